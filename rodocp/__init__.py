@@ -1,0 +1,29 @@
+"""rodocp: modeling and optimal control of tendon-driven continuum robots."""
+
+from rodocp.robot import (
+    Material,
+    Robot,
+    RobotDefinitionError,
+    Segment,
+    Tendon,
+    available_models,
+    load_robot,
+)
+from rodocp.rod.statics import StaticsError, StaticsSolver, solve_statics
+from rodocp.shape import Shape
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Material",
+    "Robot",
+    "RobotDefinitionError",
+    "Segment",
+    "Shape",
+    "StaticsError",
+    "StaticsSolver",
+    "Tendon",
+    "available_models",
+    "load_robot",
+    "solve_statics",
+]

@@ -1,0 +1,454 @@
+"""Robot definitions: materials, segments, tendons; TOML loading and validation.
+
+A :class:`Robot` is a validated, immutable description of a tendon-driven continuum robot. It is
+the only input the symbolic rod model needs. Robots are loaded from TOML files (schema in
+``design.md``) or built directly in Python, where a tendon routing may also be any CasADi
+expression of arclength.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "Material",
+    "Tendon",
+    "Segment",
+    "Robot",
+    "RobotDefinitionError",
+    "load_robot",
+    "available_models",
+]
+
+
+class RobotDefinitionError(ValueError):
+    """A robot definition (TOML file or Python arguments) is invalid."""
+
+
+RoutingFunction = Callable[[ca.SX], ca.SX]
+ROUTINGS = ("straight", "helical")
+SPANS = ("segment", "base")
+
+
+def _fail(where: str, key: str, value: Any, allowed: str) -> None:
+    raise RobotDefinitionError(f"{where}: invalid {key} = {value!r}; {allowed}")
+
+
+def _check_positive(where: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        _fail(where, key, value, "expected a finite number")
+    if value <= 0:
+        _fail(where, key, value, "expected a number > 0")
+    return float(value)
+
+
+def _check_vector3(where: str, key: str, value: Any) -> tuple[float, float, float]:
+    ok = isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 3
+    if ok:
+        ok = all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        )
+    if not ok:
+        _fail(where, key, value, "expected a list of 3 finite numbers")
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
+@dataclass(frozen=True)
+class Material:
+    """Backbone material and cross-section (solid circular rod)."""
+
+    youngs_modulus: float = 200e9
+    """Young's modulus E in Pa."""
+    poisson_ratio: float = 0.3
+    """Poisson ratio ν; the shear modulus is G = E / (2 (1 + ν))."""
+    density: float = 8000.0
+    """Density ρ in kg/m³."""
+    radius: float = 0.001
+    """Backbone radius in m."""
+    bending_damping: float = 5e-4
+    """Kelvin–Voigt bending and torsion damping in N·m²·s."""
+
+    def __post_init__(self) -> None:
+        where = "material"
+        for name in ("youngs_modulus", "density", "radius"):
+            _check_positive(where, name, getattr(self, name))
+        nu = self.poisson_ratio
+        if isinstance(nu, bool) or not isinstance(nu, int | float) or not -1.0 < nu < 0.5:
+            _fail(where, "poisson_ratio", nu, "expected a number in (-1, 0.5)")
+        b = self.bending_damping
+        if isinstance(b, bool) or not isinstance(b, int | float) or not (b >= 0 and b < math.inf):
+            _fail(where, "bending_damping", b, "expected a finite number >= 0")
+
+    @property
+    def shear_modulus(self) -> float:
+        """Shear modulus G in Pa."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def area(self) -> float:
+        """Cross-section area A in m²."""
+        return math.pi * self.radius**2
+
+    @property
+    def second_moment(self) -> float:
+        """Second moment of area I = π r⁴ / 4 in m⁴."""
+        return math.pi * self.radius**4 / 4.0
+
+    @property
+    def bending_stiffness(self) -> float:
+        """Bending stiffness E·I in N·m²."""
+        return self.youngs_modulus * self.second_moment
+
+    @property
+    def stiffness_matrix(self) -> np.ndarray:
+        """Bending/torsion stiffness K_bt = diag(EI, EI, 2GI)."""
+        i = self.second_moment
+        return np.diag([self.youngs_modulus * i, self.youngs_modulus * i,
+                        2.0 * self.shear_modulus * i])
+
+    @property
+    def damping_matrix(self) -> np.ndarray:
+        """Kelvin–Voigt damping B_bt = b·I₃."""
+        return self.bending_damping * np.eye(3)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """Second moments of area J = diag(I, I, 2I) in m⁴."""
+        i = self.second_moment
+        return np.diag([i, i, 2.0 * i])
+
+
+@dataclass(frozen=True)
+class Tendon:
+    """One tendon: where it runs in the body frame and which part of the robot it spans."""
+
+    offset: float
+    """Distance from the centreline in m."""
+    angle: float = 0.0
+    """Angle about the backbone in degrees; 0° sits at body-frame +x."""
+    routing: str | RoutingFunction = "straight"
+    """``"straight"``, ``"helical"``, or a function s ↦ r(s) (CasADi SX, body frame, m)."""
+    turns_per_meter: float = 0.0
+    """Helical routing only: turns of the tendon about the backbone per metre of arclength."""
+    span: str = "segment"
+    """``"segment"``: from its segment's base disk to its tip disk; ``"base"``: from the robot
+    base to its segment's tip disk."""
+
+    def __post_init__(self) -> None:
+        where = "tendon"
+        _check_positive(where, "offset", self.offset)
+        if not isinstance(self.angle, int | float) or not math.isfinite(self.angle):
+            _fail(where, "angle", self.angle, "expected a finite number of degrees")
+        if not callable(self.routing) and self.routing not in ROUTINGS:
+            _fail(where, "routing", self.routing,
+                  f"allowed: {', '.join(ROUTINGS)} (or, in Python, a CasADi function of s)")
+        if self.span not in SPANS:
+            _fail(where, "span", self.span, f"allowed: {', '.join(SPANS)}")
+        tpm = self.turns_per_meter
+        if isinstance(tpm, bool) or not isinstance(tpm, int | float) or not math.isfinite(tpm):
+            _fail(where, "turns_per_meter", tpm, "expected a finite number")
+        if self.routing == "straight" and tpm != 0.0:
+            _fail(where, "turns_per_meter", tpm, "only allowed with routing = \"helical\"")
+        if callable(self.routing):
+            r = ca.SX(self.routing(ca.SX.sym("s")))
+            if r.numel() != 3:
+                _fail(where, "routing", self.routing,
+                      f"a routing function must return a 3-vector, got shape {r.shape}")
+
+    def position(self, s: ca.SX) -> ca.SX:
+        """Body-frame tendon position r(s) at arclength ``s`` from the tendon's start."""
+        if callable(self.routing):
+            return ca.reshape(ca.SX(self.routing(s)), 3, 1)
+        theta = math.radians(self.angle)
+        if self.routing == "helical":
+            theta = theta + 2.0 * math.pi * self.turns_per_meter * s
+        return self.offset * ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able description; a custom routing is recorded by its expression."""
+        d: dict[str, Any] = {"offset": self.offset, "angle": self.angle, "span": self.span}
+        if callable(self.routing):
+            d["routing"] = "expression: " + str(self.position(ca.SX.sym("s")))
+        else:
+            d["routing"] = self.routing
+            if self.routing == "helical":
+                d["turns_per_meter"] = self.turns_per_meter
+        return d
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One segment of the backbone with the tendons that terminate at its tip disk."""
+
+    length: float
+    """Arclength of the segment in m."""
+    nodes: int = 100
+    """Number of spatial steps."""
+    tendons: tuple[Tendon, ...] = ()
+    """Tendons ending at this segment's tip, in the order of the tension vector."""
+    material: Material = field(default_factory=Material)
+    """Backbone material of this segment."""
+
+    def __post_init__(self) -> None:
+        where = "segment"
+        _check_positive(where, "length", self.length)
+        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 1:
+            _fail(where, "nodes", self.nodes, "expected an integer >= 1")
+        object.__setattr__(self, "tendons", tuple(self.tendons))
+        for t in self.tendons:
+            if not isinstance(t, Tendon):
+                _fail(where, "tendons", t, "expected rodocp.Tendon objects")
+        if not isinstance(self.material, Material):
+            _fail(where, "material", self.material, "expected a rodocp.Material")
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A tendon-driven continuum robot: segments from base to tip, loads and options."""
+
+    segments: tuple[Segment, ...]
+    """Segments from the base (clamped at the origin, backbone along +z) to the free tip."""
+    name: str = "robot"
+    """Name used in file names and logs."""
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Gravitational acceleration in m/s² (world frame)."""
+    tip_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """External force at the free end in N (world frame)."""
+    tip_moment: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """External moment at the free end in N·m (world frame)."""
+    alpha: float = -0.2
+    """BDF-α parameter of the time discretization (−0.5 ≤ α ≤ 0)."""
+    air_drag: float = 0.0
+    """Linear air-drag coefficient in N·s/m² (force per length per velocity)."""
+
+    def __post_init__(self) -> None:
+        where = f"robot {self.name!r}"
+        object.__setattr__(self, "segments", tuple(self.segments))
+        if not self.segments:
+            _fail(where, "segments", [], "a robot needs at least one segment")
+        for s in self.segments:
+            if not isinstance(s, Segment):
+                _fail(where, "segments", s, "expected rodocp.Segment objects")
+        for key in ("gravity", "tip_force", "tip_moment"):
+            object.__setattr__(self, key, _check_vector3(where, key, getattr(self, key)))
+        if not isinstance(self.alpha, int | float) or not -0.5 <= self.alpha <= 0.0:
+            _fail(where, "alpha", self.alpha, "expected a number in [-0.5, 0]")
+        if not isinstance(self.air_drag, int | float) or not 0.0 <= self.air_drag < math.inf:
+            _fail(where, "air_drag", self.air_drag, "expected a finite number >= 0")
+        if self.num_tendons == 0 and self.tip_force == (0, 0, 0) and self.tip_moment == (0, 0, 0):
+            pass  # a passive rod is allowed (gravity or nothing at all)
+
+    @property
+    def num_segments(self) -> int:
+        """Number of segments."""
+        return len(self.segments)
+
+    @property
+    def num_tendons(self) -> int:
+        """Total number of tendons = length of the tension vector."""
+        return sum(len(s.tendons) for s in self.segments)
+
+    @property
+    def length(self) -> float:
+        """Total backbone length in m."""
+        return float(sum(s.length for s in self.segments))
+
+    @property
+    def num_nodes(self) -> int:
+        """Number of backbone nodes of a :class:`~rodocp.Shape` (Σ nodes + 1)."""
+        return sum(s.nodes for s in self.segments) + 1
+
+    @property
+    def segment_starts(self) -> np.ndarray:
+        """Arclength at the base of every segment, shape (num_segments,)."""
+        return np.concatenate([[0.0], np.cumsum([s.length for s in self.segments])[:-1]])
+
+    @property
+    def segment_node_index(self) -> np.ndarray:
+        """Index of every segment's base node in a Shape, plus the tip node, (num_segments+1,)."""
+        return np.concatenate([[0], np.cumsum([s.nodes for s in self.segments])])
+
+    def tension_slices(self) -> list[slice]:
+        """Slice of the tension vector belonging to each segment."""
+        out, k = [], 0
+        for s in self.segments:
+            out.append(slice(k, k + len(s.tendons)))
+            k += len(s.tendons)
+        return out
+
+    def check_tensions(self, tensions: Any) -> np.ndarray:
+        """Validate a tension vector and return it as a float array (N).
+
+        Raises
+        ------
+        ValueError
+            If the length is not :attr:`num_tendons`, or a value is negative or not finite.
+        """
+        t = np.atleast_1d(np.asarray(tensions, dtype=float)).ravel()
+        if t.size != self.num_tendons:
+            raise ValueError(
+                f"robot {self.name!r} has {self.num_tendons} tendons, got {t.size} tensions")
+        if not np.all(np.isfinite(t)):
+            raise ValueError(f"tensions must be finite, got {t.tolist()}")
+        if np.any(t < 0):
+            raise ValueError(
+                f"tendons can only pull: tensions must be >= 0 N, got {t.tolist()}")
+        return t
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description of the whole robot (stored with data and caches)."""
+        return {
+            "name": self.name,
+            "gravity": list(self.gravity),
+            "tip_load": {"force": list(self.tip_force), "moment": list(self.tip_moment)},
+            "options": {"alpha": self.alpha, "air_drag": self.air_drag},
+            "segments": [
+                {
+                    "length": s.length,
+                    "nodes": s.nodes,
+                    "material": {f.name: getattr(s.material, f.name) for f in fields(Material)},
+                    "tendons": [t.describe() for t in s.tendons],
+                }
+                for s in self.segments
+            ],
+        }
+
+    def spec_hash(self) -> str:
+        """SHA-256 of the canonical description (identifies the physics of this robot)."""
+        blob = json.dumps(self.describe(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+    def with_changes(self, **changes: Any) -> Robot:
+        """A copy with some top-level fields replaced (e.g. ``tip_force``)."""
+        return replace(self, **changes)
+
+
+# ---------------------------------------------------------------------------------------------
+# TOML loading
+# ---------------------------------------------------------------------------------------------
+
+_TOP_KEYS = ("name", "gravity", "material", "segments", "tip_load", "options")
+_MATERIAL_KEYS = tuple(f.name for f in fields(Material))
+_SEGMENT_KEYS = ("length", "nodes", "tendons", "material") + _MATERIAL_KEYS
+_TENDON_KEYS = ("offset", "angle", "routing", "turns_per_meter", "span")
+_TIP_KEYS = ("force", "moment")
+_OPTION_KEYS = ("alpha", "air_drag")
+
+
+def _check_keys(where: str, table: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    if not isinstance(table, Mapping):
+        raise RobotDefinitionError(f"{where}: expected a table, got {table!r}")
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(key, allowed, n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise RobotDefinitionError(
+                f"{where}: unknown key {key!r}; {hint}allowed keys: {', '.join(allowed)}")
+
+
+def _wrap(where: str, build: Callable[[], Any]) -> Any:
+    """Build a dataclass, prefixing validation errors with the file/table location."""
+    try:
+        return build()
+    except RobotDefinitionError as err:
+        raise RobotDefinitionError(f"{where}: {err}") from None
+    except TypeError as err:
+        raise RobotDefinitionError(f"{where}: {err}") from None
+
+
+def robot_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Robot:
+    """Build a :class:`Robot` from a parsed TOML document (see ``design.md`` for the schema)."""
+    _check_keys(source, data, _TOP_KEYS)
+    material_table = data.get("material", {})
+    _check_keys(f"{source} [material]", material_table, _MATERIAL_KEYS)
+    base_material = _wrap(f"{source} [material]", lambda: Material(**material_table))
+    raw_segments = data.get("segments")
+    if not isinstance(raw_segments, list) or not raw_segments:
+        raise RobotDefinitionError(
+            f"{source}: invalid segments = {raw_segments!r}; expected at least one [[segments]]")
+    segments = []
+    for i, seg in enumerate(raw_segments):
+        where = f"{source} [[segments]] #{i + 1}"
+        _check_keys(where, seg, _SEGMENT_KEYS)
+        overrides = {k: seg[k] for k in _MATERIAL_KEYS if k in seg}
+        if "material" in seg:
+            _check_keys(f"{where} material", seg["material"], _MATERIAL_KEYS)
+            overrides.update(seg["material"])
+        material = _wrap(where, lambda o=overrides: replace(base_material, **o))
+        tendons = []
+        raw_tendons = seg.get("tendons", [])
+        if not isinstance(raw_tendons, list):
+            raise RobotDefinitionError(f"{where}: invalid tendons = {raw_tendons!r}; "
+                                       "expected [[segments.tendons]] tables")
+        for j, ten in enumerate(raw_tendons):
+            twhere = f"{where} tendon #{j + 1}"
+            _check_keys(twhere, ten, _TENDON_KEYS)
+            if "offset" not in ten:
+                raise RobotDefinitionError(f"{twhere}: missing key 'offset' (m from centreline)")
+            tendons.append(_wrap(twhere, lambda t=ten: Tendon(**t)))
+        if "length" not in seg:
+            raise RobotDefinitionError(f"{where}: missing key 'length' (m)")
+        segments.append(_wrap(where, lambda s=seg, m=material, t=tendons: Segment(
+            length=s["length"], nodes=s.get("nodes", 100), tendons=tuple(t), material=m)))
+    tip = data.get("tip_load", {})
+    _check_keys(f"{source} [tip_load]", tip, _TIP_KEYS)
+    options = data.get("options", {})
+    _check_keys(f"{source} [options]", options, _OPTION_KEYS)
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise RobotDefinitionError(f"{source}: invalid name = {name!r}; expected a string")
+    return _wrap(source, lambda: Robot(
+        segments=tuple(segments), name=name,
+        gravity=data.get("gravity", (0.0, 0.0, 0.0)),
+        tip_force=tip.get("force", (0.0, 0.0, 0.0)),
+        tip_moment=tip.get("moment", (0.0, 0.0, 0.0)),
+        **options))
+
+
+def available_models() -> list[str]:
+    """Names of the robot definitions shipped with rodocp."""
+    root = resources.files("rodocp.models")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_robot(path_or_name: str | Path) -> Robot:
+    """Load a robot from a TOML file, or by the name of a shipped model (``"tendon_3seg"``).
+
+    Raises
+    ------
+    RobotDefinitionError
+        If the file does not exist, is not valid TOML, or the definition is invalid.
+    """
+    path = Path(path_or_name)
+    if path.suffix != ".toml" and not path.exists():
+        candidate = resources.files("rodocp.models") / f"{path_or_name}.toml"
+        if not candidate.is_file():
+            names = available_models()
+            near = difflib.get_close_matches(str(path_or_name), names, n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise RobotDefinitionError(
+                f"unknown model {str(path_or_name)!r}; {hint}shipped models: {', '.join(names)} "
+                "(or give the path of a .toml file)")
+        text, source = candidate.read_text(), f"{path_or_name}.toml"
+    else:
+        if not path.is_file():
+            raise RobotDefinitionError(f"robot file not found: {path}")
+        text, source = path.read_text(), str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise RobotDefinitionError(f"{source}: malformed TOML: {err}") from None
+    return robot_from_dict(data, source)

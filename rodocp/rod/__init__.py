@@ -1,0 +1,1 @@
+"""Symbolic Kirchhoff rod with Rucker–Webster tendon loads, shooting discretization, solvers."""

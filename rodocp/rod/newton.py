@@ -1,0 +1,113 @@
+"""Newton's method with Jacobian reuse (chord steps), backtracking and honest convergence checks.
+
+CasADi's own rootfinders can report success on a diverged (NaN) iterate, so this loop checks
+the residual itself after every step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+Residual = Callable[[np.ndarray], np.ndarray]
+ResidualJacobian = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class NewtonResult:
+    """Outcome of one Newton solve."""
+
+    x: np.ndarray
+    """Last iterate (the solution when ``converged``)."""
+    converged: bool
+    """Whether max |F| ≤ tol was reached."""
+    residual: float
+    """max |F| at ``x``."""
+    iterations: int
+    """Newton (or chord) steps taken."""
+    jacobian_evaluations: int
+    """Fresh Jacobians evaluated and factorized."""
+
+
+class NewtonSolver:
+    """Damped Newton iteration that keeps its last Jacobian factorization for reuse.
+
+    A reused (possibly stale) Jacobian is kept as long as each chord step reduces the residual
+    by at least ``chord_contraction``; otherwise a fresh Jacobian is computed at the current
+    iterate and a full, backtracked Newton step is taken.
+
+    Parameters
+    ----------
+    tol
+        Convergence tolerance on max |F|.
+    max_iter
+        Maximum number of steps per solve.
+    reuse
+        Reuse the factorization across iterations and across solves.
+    chord_contraction
+        Required residual ratio for accepting a chord step.
+    """
+
+    def __init__(self, *, tol: float = 1e-9, max_iter: int = 30, reuse: bool = True,
+                 chord_contraction: float = 0.3):
+        self.tol, self.max_iter, self.reuse = tol, max_iter, reuse
+        self.chord_contraction = chord_contraction
+        self._lu = None
+
+    def forget_jacobian(self) -> None:
+        """Drop the stored factorization (e.g. after a change of parameters)."""
+        self._lu = None
+
+    def solve(self, x0: np.ndarray, residual: Residual,
+              residual_jacobian: ResidualJacobian) -> NewtonResult:
+        """Solve F(x) = 0 from ``x0``."""
+        x = np.array(x0, dtype=float)
+        F = residual(x)
+        norm = _norm(F)
+        iters = jacs = 0
+        fresh = False
+        if not self.reuse:
+            self._lu = None
+        while norm > self.tol and iters < self.max_iter:
+            iters += 1
+            if self._lu is not None and not fresh:
+                x_try = x - sla.lu_solve(self._lu, F, check_finite=False)
+                F_try = residual(x_try)
+                n_try = _norm(F_try)
+                if n_try < self.chord_contraction * norm:
+                    x, F, norm = x_try, F_try, n_try
+                    continue
+            F, J = residual_jacobian(x)
+            jacs += 1
+            if not np.all(np.isfinite(J)):
+                break
+            self._lu = sla.lu_factor(J, check_finite=False)
+            fresh = True
+            dx = sla.lu_solve(self._lu, F, check_finite=False)
+            step, merit = 1.0, _merit(F)
+            for _ in range(12):  # backtracking on ½‖F‖², for which dx is a descent direction
+                x_try = x - step * dx
+                F_try = residual(x_try)
+                n_try = _norm(F_try)
+                if _merit(F_try) <= (1.0 - 1e-4 * step) * merit:
+                    break
+                step *= 0.5
+            else:
+                break  # no descent along the Newton direction
+            x, F, norm = x_try, F_try, n_try
+            fresh = step < 1.0  # after a damped step keep using fresh Jacobians
+        converged = bool(norm <= self.tol)
+        return NewtonResult(x, converged, norm, iters, jacs)
+
+
+def _norm(F: np.ndarray) -> float:
+    n = float(np.max(np.abs(F))) if F.size else 0.0
+    return n if np.isfinite(n) else np.inf
+
+
+def _merit(F: np.ndarray) -> float:
+    m = 0.5 * float(F @ F)
+    return m if np.isfinite(m) else np.inf

@@ -1,0 +1,402 @@
+"""Multiple-shooting discretization of the rod boundary-value problem.
+
+Each segment is split into one or more shooting intervals integrated with classical RK4 in
+arclength (4th order; exact arcs to ~1e-9 at 100 steps). The unknowns are the base internal
+force and moment, and the full state at the start of every further interval. The residual
+collects continuity (with the tendon point loads at segment boundaries) and the free-end
+conditions.
+
+For dynamics every RK4 stage point carries its own BDF-α history (columns of ``hist``), so a
+stationary history reproduces the static equations exactly: dynamics and statics share one
+discrete system.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from rodocp.robot import Robot
+from rodocp.rod.model import (
+    AUX,
+    DYNAMIC_STATE,
+    STATIC_STATE,
+    SegmentPhysics,
+    entering_tendons,
+    initial_straight_state,
+    terminating_tendons,
+)
+
+
+@dataclass(frozen=True)
+class Interval:
+    """One shooting interval: ``steps`` RK4 steps of size ``h`` from arclength ``s0``."""
+
+    segment: int
+    s0: float
+    steps: int
+    h: float
+
+
+def make_intervals(robot: Robot, per_segment: int = 1) -> list[Interval]:
+    """Split every segment into ``per_segment`` shooting intervals of near-equal node count."""
+    if per_segment < 1:
+        raise ValueError(f"intervals per segment must be >= 1, got {per_segment}")
+    out = []
+    for k, (seg, s_start) in enumerate(zip(robot.segments, robot.segment_starts, strict=True)):
+        h = seg.length / seg.nodes
+        counts = np.diff(np.linspace(0, seg.nodes, min(per_segment, seg.nodes) + 1).round())
+        first = 0
+        for c in counts.astype(int):
+            out.append(Interval(k, float(s_start + first * h), int(c), h))
+            first += int(c)
+    return out
+
+
+class ShootingProblem:
+    """Symbolic multiple-shooting residual of the static or BDF-α dynamic rod BVP.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    dynamic
+        Build the BDF-α time-step problem (velocity states, histories, ``c0``) instead of statics.
+    per_segment
+        Shooting intervals per segment.
+    """
+
+    def __init__(self, robot: Robot, *, dynamic: bool, per_segment: int = 1):
+        self.robot, self.dynamic = robot, dynamic
+        self.nx = DYNAMIC_STATE if dynamic else STATIC_STATE
+        self.intervals = make_intervals(robot, per_segment)
+        self.physics = [SegmentPhysics(robot, k, dynamic) for k in range(robot.num_segments)]
+        self.hist_columns = [4 * iv.steps + 1 for iv in self.intervals]
+        self.num_hist = int(sum(self.hist_columns))
+        self.num_unknowns = 6 + self.nx * (len(self.intervals) - 1)
+        self.num_nodes_raw = sum(iv.steps + 1 for iv in self.intervals)
+
+    # -- symbolic building blocks --------------------------------------------------------------
+    def _sx_inputs(self, k: int):
+        y = ca.SX.sym("y", self.nx)
+        s = ca.SX.sym("s")
+        tau = ca.SX.sym("tau", len(self.physics[k].tendons))
+        hist = ca.SX.sym("hist", AUX)
+        c0 = ca.SX.sym("c0")
+        return y, s, tau, hist, c0
+
+    def _rhs_functions(self, k: int) -> tuple[ca.Function, ca.Function]:
+        """SX functions (y, s, tau, hist, c0) ↦ (f, aux) and ↦ (f, aux, ∂f/∂y)."""
+        y, s, tau, hist, c0 = self._sx_inputs(k)
+        f, aux = self.physics[k].rhs(y, s, tau, hist, c0)
+        ins = [y, s, tau, hist, c0]
+        return (ca.Function(f"rhs_seg{k}", ins, [f, aux]),
+                ca.Function(f"rhs_jac_seg{k}", ins, [f, aux, ca.jacobian(f, y)]))
+
+    def _rk4_steps(self, k: int, h: float) -> tuple[ca.Function, ca.Function]:
+        """One RK4 step, and the same step carrying its state-transition matrix Φ.
+
+        The sensitivity is the exact derivative of the discrete RK4 map (chain rule through
+        the four stages), so Newton sees the true Jacobian of the discretized residual.
+        """
+        rhs, rhs_jac = self._rhs_functions(k)
+        y, s, tau, _, c0 = self._sx_inputs(k)
+        hist4 = ca.SX.sym("hist4", AUX, 4)
+        k1, a1 = rhs(y, s, tau, hist4[:, 0], c0)
+        k2, a2 = rhs(y + h / 2 * k1, s + h / 2, tau, hist4[:, 1], c0)
+        k3, a3 = rhs(y + h / 2 * k2, s + h / 2, tau, hist4[:, 2], c0)
+        k4, a4 = rhs(y + h * k3, s + h, tau, hist4[:, 3], c0)
+        y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = ca.Function(f"rk4_seg{k}", [y, s, tau, hist4, c0],
+                           [y_next, ca.horzcat(a1, a2, a3, a4)])
+        ym = ca.MX.sym("y", self.nx)
+        phi = ca.MX.sym("phi", self.nx, self.nx)
+        sm, taum = ca.MX.sym("s"), ca.MX.sym("tau", tau.shape[0])
+        hm, cm = ca.MX.sym("hist4", AUX, 4), ca.MX.sym("c0")
+        eye = ca.DM.eye(self.nx)
+        k1, _, J1 = rhs_jac(ym, sm, taum, hm[:, 0], cm)
+        k2, _, J2 = rhs_jac(ym + h / 2 * k1, sm + h / 2, taum, hm[:, 1], cm)
+        D2 = ca.mtimes(J2, eye + h / 2 * J1)
+        k3, _, J3 = rhs_jac(ym + h / 2 * k2, sm + h / 2, taum, hm[:, 2], cm)
+        D3 = ca.mtimes(J3, eye + h / 2 * D2)
+        k4, _, J4 = rhs_jac(ym + h * k3, sm + h, taum, hm[:, 3], cm)
+        D4 = ca.mtimes(J4, eye + h * D3)
+        A = eye + h / 6 * (J1 + 2 * D2 + 2 * D3 + D4)
+        y_next = ym + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        sens = ca.Function(f"rk4_sens_seg{k}", [ym, phi, sm, taum, hm, cm],
+                           [y_next, ca.mtimes(A, phi)]).expand()
+        return step, sens
+
+    def _pointwise(self, k: int) -> tuple[ca.Function, ca.Function, ca.Function]:
+        """(aux at a node, point load of terminating tendons, point load of entering ones)."""
+        phys = self.physics[k]
+        y, s, tau, hist, c0 = self._sx_inputs(k)
+        _, aux = phys.rhs(y, s, tau, hist, c0)
+        f_aux = ca.Function(f"aux_seg{k}", [y, s, tau, hist, c0], [aux])
+        term = phys.point_load(y, s, tau, hist, c0, terminating_tendons(self.robot, k), -1.0)
+        ent = phys.point_load(y, s, tau, hist, c0, entering_tendons(self.robot, k), +1.0)
+        f_term = ca.Function(f"term_seg{k}", [y, s, tau, hist, c0], list(term))
+        f_ent = ca.Function(f"enter_seg{k}", [y, s, tau, hist, c0], list(ent))
+        return f_aux, f_term, f_ent
+
+    def _base_state(self, nm: ca.MX) -> ca.MX:
+        y = ca.MX(initial_straight_state(0.0, self.dynamic))
+        return ca.vertcat(y[0:12], nm, y[18:])
+
+    def _interval_start(self, x: ca.MX, i: int) -> ca.MX:
+        if i == 0:
+            return self._base_state(x[0:6])
+        off = 6 + self.nx * (i - 1)
+        return x[off:off + self.nx]
+
+    def _boundary_residual(self, x, ends, tau_parts, hist_parts, c0, point) -> ca.MX:
+        """Continuity/jump and free-end conditions, given the interval end states ``ends``."""
+        robot = self.robot
+        seg_start = robot.segment_starts
+        residuals = []
+        for i, iv in enumerate(self.intervals):
+            y_end, h_end = ends[i], hist_parts[i][:, -1]
+            s_end = iv.s0 - seg_start[iv.segment] + iv.h * iv.steps
+            tau_k = tau_parts[iv.segment]
+            last = i == len(self.intervals) - 1
+            f_term = m_term = 0
+            if last or self.intervals[i + 1].segment != iv.segment:
+                f_term, m_term = point[iv.segment][1](y_end, s_end, tau_k, h_end, c0)
+            if last:
+                R_end = ca.reshape(y_end[3:12], 3, 3)
+                f_tip = ca.DM(robot.tip_force) + f_term
+                m_tip = ca.mtimes(R_end.T, ca.DM(robot.tip_moment)) + m_term
+                residuals += [y_end[12:15] - f_tip, y_end[15:18] - m_tip]
+                continue
+            nxt = self.intervals[i + 1]
+            y_next = self._interval_start(x, i + 1)
+            if nxt.segment == iv.segment:
+                residuals.append(y_next - y_end)
+                continue
+            f_ent, m_ent = point[nxt.segment][2](y_next, 0.0, tau_parts[nxt.segment],
+                                                 hist_parts[i + 1][:, 0], c0)
+            jump = ca.vertcat(ca.MX.zeros(12), f_term + f_ent, m_term + m_ent,
+                              ca.MX.zeros(self.nx - STATIC_STATE))
+            residuals.append(y_next - (y_end - jump))
+        return ca.vertcat(*residuals)
+
+    def build(self) -> dict[str, ca.Function]:
+        """CasADi functions ``residual``, ``residual_jacobian`` and ``profile``.
+
+        Inputs are ``(x, tau)`` for statics and ``(x, tau, hist, c0)`` for dynamics, where
+        ``hist`` is (AUX × num_hist) and ``c0`` the BDF-α coefficient.
+        """
+        robot = self.robot
+        x = ca.MX.sym("x", self.num_unknowns)
+        tau = ca.MX.sym("tau", robot.num_tendons)
+        if self.dynamic:
+            hist = ca.MX.sym("hist", AUX, self.num_hist)
+            c0 = ca.MX.sym("c0")
+        else:
+            hist, c0 = ca.MX.zeros(AUX, self.num_hist), ca.MX(0.0)
+        by_signature: dict[str, tuple] = {}
+        steppers: dict[tuple, tuple] = {}
+        for k, phys in enumerate(self.physics):
+            by_signature.setdefault(phys.signature(), self._pointwise(k))
+        point = [by_signature[phys.signature()] for phys in self.physics]
+        seg_start = robot.segment_starts
+        tau_parts = [tau[p.tension_indices] if p.tension_indices else ca.MX(0, 1)
+                     for p in self.physics]
+        hist_parts, col = [], 0
+        for cols in self.hist_columns:
+            hist_parts.append(hist[:, col:col + cols])
+            col += cols
+        nodes, auxes, ends, sens_ends, phis = [], [], [], [], []
+        for i, iv in enumerate(self.intervals):
+            y0 = self._interval_start(x, i)
+            key = (self.physics[iv.segment].signature(), iv.steps, iv.h)
+            if key not in steppers:
+                step, sens = self._rk4_steps(iv.segment, iv.h)
+                steppers[key] = (step.mapaccum(iv.steps), sens.mapaccum("sens", iv.steps, 2))
+            many, many_sens = steppers[key]
+            tau_k, h_iv = tau_parts[iv.segment], hist_parts[i]
+            s_local = iv.s0 - seg_start[iv.segment]
+            s_row = s_local + iv.h * ca.DM(np.arange(iv.steps)).T
+            args = (s_row, ca.repmat(tau_k, 1, iv.steps), h_iv[:, :4 * iv.steps],
+                    ca.repmat(c0, 1, iv.steps))
+            y_all, aux_all = many(y0, *args)
+            y_end = y_all[:, -1]
+            aux_end = point[iv.segment][0](y_end, s_local + iv.h * iv.steps, tau_k,
+                                          h_iv[:, -1], c0)
+            nodes.append(ca.horzcat(y0, y_all))
+            auxes.append(ca.horzcat(aux_all, aux_end))
+            ends.append(y_end)
+            y_sens, phi_all = many_sens(y0, ca.DM.eye(self.nx), *args)
+            sens_ends.append(y_sens[:, -1])
+            phis.append(phi_all[:, -self.nx:])
+        F = self._boundary_residual(x, ends, tau_parts, hist_parts, c0, point)
+        # Jacobian by the chain rule: F(x, Y_end(x)) with dY_end/dx = Φ · dY0/dx.
+        end_syms = [ca.MX.sym(f"ye{i}", self.nx) for i in range(len(self.intervals))]
+        F_sym = self._boundary_residual(x, end_syms, tau_parts, hist_parts, c0, point)
+        starts = ca.vertcat(*[self._interval_start(x, i) for i in range(len(self.intervals))])
+        dstart_dx = ca.jacobian(starts, x)
+        dF_dx = ca.jacobian(F_sym, x)
+        dF_dend = ca.jacobian(F_sym, ca.vertcat(*end_syms))
+        ins = [x, tau, hist, c0] if self.dynamic else [x, tau]
+        names = ["x", "tau", "hist", "c0"] if self.dynamic else ["x", "tau"]
+        partials = ca.Function("partials", ins + end_syms, [F_sym, dF_dx, dF_dend])
+        F_s, dF_dx_v, dF_dend_v = partials(*ins, *sens_ends)
+        J = dF_dx_v + ca.mtimes(ca.mtimes(dF_dend_v, ca.diagcat(*phis)), dstart_dx)
+        return {
+            "residual": ca.Function("residual", ins, [F], names, ["F"]),
+            "residual_jacobian": ca.Function("residual_jacobian", ins, [F_s, J],
+                                             names, ["F", "J"]),
+            "profile": ca.Function("profile", ins,
+                                   [ca.horzcat(*nodes), ca.horzcat(*auxes)],
+                                   names, ["nodes", "aux"]),
+        }
+
+    # -- numeric helpers -----------------------------------------------------------------------
+    def unknowns_from_nodes(self, nodes: np.ndarray) -> np.ndarray:
+        """Shooting unknowns from a raw node profile (nx × num_nodes_raw)."""
+        out = [nodes[12:18, 0]]
+        col = 0
+        for i, iv in enumerate(self.intervals):
+            if i > 0:
+                out.append(nodes[:, col])
+            col += iv.steps + 1
+        return np.concatenate(out)
+
+    def curvature_guess(self, tau: np.ndarray) -> np.ndarray:
+        """Unknowns of the piecewise-constant-curvature shape the tendon moments alone would
+        give (m = K u), with the tendons' compression n = −Σ τ R e3: a good Newton start far
+        from straight."""
+        funcs = {}
+        for k, phys in enumerate(self.physics):
+            s, t = ca.SX.sym("s"), ca.SX.sym("t", len(phys.tendons))
+            funcs[k] = (ca.Function("u", [s, t], [phys.moment_curvature(s, t)]),
+                        np.asarray(tau)[phys.tension_indices])
+        p, R = np.zeros(3), np.eye(3)
+        out = []
+        seg_start = self.robot.segment_starts
+        for iv in self.intervals:
+            f, t = funcs[iv.segment]
+            K = np.diag(self.physics[iv.segment].K.full())
+            s0 = iv.s0 - seg_start[iv.segment]
+            u0 = np.asarray(f(s0, t)).ravel()
+            y = np.zeros(self.nx)
+            y[0:3], y[3:12], y[15:18] = p, R.ravel(order="F"), K * u0
+            y[12:15] = -float(np.sum(t)) * R[:, 2]
+            out.append(y)
+            s_mid = s0 + (np.arange(iv.steps) + 0.5) * iv.h
+            u_mid = np.asarray(f.map(iv.steps)(s_mid[None, :], t)).T
+            for u in u_mid:
+                R_half = R @ _expm_hat(0.5 * iv.h * u)
+                p = p + iv.h * R_half[:, 2]
+                R = R @ _expm_hat(iv.h * u)
+        return np.concatenate([out[0][12:18]] + out[1:])
+
+    def _tendon_offsets(self) -> list[np.ndarray]:
+        """Per interval start: body-frame tendon offsets r (T_k × 3) of the active tendons."""
+        if not hasattr(self, "_offsets"):
+            self._offsets = []
+            seg_start = self.robot.segment_starts
+            for iv in self.intervals:
+                rows = []
+                for t in self.physics[iv.segment].tendons:
+                    sym = ca.SX.sym("s")
+                    f = ca.Function("r", [sym], [t.tendon.position(sym + t.lead)])
+                    rows.append(np.asarray(f(iv.s0 - seg_start[iv.segment])).ravel())
+                self._offsets.append(np.reshape(rows, (-1, 3)))
+        return self._offsets
+
+    def predict_for_tensions(self, x: np.ndarray, tau_old: np.ndarray,
+                             tau_new: np.ndarray) -> np.ndarray:
+        """Shift a solution for ``tau_old`` toward the one for ``tau_new``.
+
+        A tendon's pull compresses the backbone (n ≈ −Σ τ R e3) and bends it (m ≈ Σ τ e3 × r).
+        Newton linearized at the old compression overshoots badly on the slender rod (its
+        compression is far above the Euler load of a dead load), so the compression and moment
+        are moved with the tensions first; Newton then only corrects the small remainder.
+        """
+        x = np.array(x, dtype=float)
+        dtau = np.asarray(tau_new, float) - np.asarray(tau_old, float)
+        offsets = self._tendon_offsets()
+        for i, iv in enumerate(self.intervals):
+            d = dtau[self.physics[iv.segment].tension_indices]
+            r = offsets[i]
+            dm = np.cross([0.0, 0.0, 1.0], (d[:, None] * r).sum(axis=0)) if d.size else 0.0
+            if i == 0:
+                x[0:3] += -d.sum() * np.array([0.0, 0.0, 1.0])
+                x[3:6] += dm
+                continue
+            off = 6 + self.nx * (i - 1)
+            R = x[off + 3:off + 12].reshape(3, 3, order="F")
+            x[off + 12:off + 15] += -d.sum() * R[:, 2]
+            x[off + 15:off + 18] += dm
+        return x
+
+    def align_frames(self, x: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Move every interval start rigidly onto the end of the interval before it.
+
+        ``F`` is the residual at ``x``; its position/rotation rows give each interval's end
+        pose. A warm start from another shape keeps the distal intervals' relative geometry but
+        not their placement; aligning them (one residual evaluation, no integration) keeps
+        Newton inside its basin. Exact in the absence of world-frame loads.
+        """
+        x = np.array(x, dtype=float)
+        nx = self.nx
+        C_R, C_p, C_origin = np.eye(3), np.zeros(3), np.zeros(3)
+        for i in range(1, len(self.intervals)):
+            off = 6 + nx * (i - 1)
+            f = F[nx * (i - 1):nx * i]
+            p_start = x[off:off + 3].copy()
+            R_start = x[off + 3:off + 12].reshape(3, 3, order="F").copy()
+            p_end = p_start - f[0:3]
+            R_end = R_start - f[3:12].reshape(3, 3, order="F")
+            # this interval's end lies on the already-moved previous interval
+            p_end = C_p + C_R @ (p_end - C_origin)
+            R_end = C_R @ R_end
+            U, _, Vt = np.linalg.svd(R_end @ R_start.T)
+            T_R = U @ Vt
+            x[off:off + 3] = p_end
+            x[off + 3:off + 12] = (T_R @ R_start).ravel(order="F")
+            x[off + 12:off + 15] = T_R @ x[off + 12:off + 15]
+            C_R, C_p, C_origin = T_R, p_end, p_start
+        return x
+
+    def straight_guess(self) -> np.ndarray:
+        """Unknowns of the straight, unloaded rod."""
+        out = [np.zeros(6)]
+        out += [initial_straight_state(iv.s0, self.dynamic) for iv in self.intervals[1:]]
+        return np.concatenate(out)
+
+    def shape_columns(self) -> np.ndarray:
+        """Raw-node columns forming the Shape's nodes (distal side at interval boundaries)."""
+        cols, col = [], 0
+        for iv in self.intervals:
+            cols.extend(range(col, col + iv.steps))
+            col += iv.steps + 1
+        cols.append(col - 1)
+        return np.asarray(cols)
+
+    def aux_node_columns(self) -> np.ndarray:
+        """Columns of the ``aux`` output that belong to the Shape's nodes."""
+        cols, col = [], 0
+        for iv in self.intervals:
+            cols.extend(range(col, col + 4 * iv.steps, 4))
+            col += 4 * iv.steps + 1
+        cols.append(col - 1)
+        return np.asarray(cols)
+
+    def node_arclength(self) -> np.ndarray:
+        """Arclength of the Shape's nodes."""
+        s = [iv.s0 + iv.h * np.arange(iv.steps) for iv in self.intervals]
+        last = self.intervals[-1]
+        return np.concatenate(s + [[last.s0 + last.h * last.steps]])
+
+
+def _expm_hat(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp(hat(w)) (Rodrigues)."""
+    th = float(np.linalg.norm(w))
+    W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    if th < 1e-12:
+        return np.eye(3) + W
+    return np.eye(3) + np.sin(th) / th * W + (1 - np.cos(th)) / th**2 * W @ W

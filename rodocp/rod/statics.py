@@ -1,0 +1,170 @@
+"""Static equilibrium of a tendon robot: compiled multiple shooting + Newton + continuation."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from rodocp.compile import compiled_functions
+from rodocp.robot import Robot
+from rodocp.rod.newton import NewtonResult, NewtonSolver
+from rodocp.rod.shooting import ShootingProblem
+from rodocp.shape import Shape, shape_from_nodes
+
+__all__ = ["StaticsSolver", "StaticsError", "solve_statics"]
+
+
+class StaticsError(RuntimeError):
+    """The static equilibrium could not be found."""
+
+
+class StaticsSolver:
+    """Compiled static solver of one robot; keeps its last Jacobian for warm starts.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    intervals_per_segment
+        Shooting intervals per segment (≥ 1).
+    tol
+        Newton tolerance on the max-norm of the shooting residual.
+    """
+
+    def __init__(self, robot: Robot, *, intervals_per_segment: int = 1, tol: float = 1e-9):
+        self.robot = robot
+        self.problem = ShootingProblem(robot, dynamic=False, per_segment=intervals_per_segment)
+        key = {"robot": robot.describe(), "kind": "statics",
+               "intervals_per_segment": intervals_per_segment}
+        self.functions, self.compile_info = compiled_functions(
+            key, self.problem.build, label=f"statics_{robot.name}")
+        self.newton = NewtonSolver(tol=tol, max_iter=40)
+        self._node_s = self.problem.node_arclength()
+        self._cols = self.problem.shape_columns()
+        self._aux_cols = self.problem.aux_node_columns()
+        self.last_result: NewtonResult | None = None
+
+    # -- numeric wrappers ----------------------------------------------------------------------
+    def _residual(self, tau: np.ndarray):
+        f = self.functions["residual"]
+        return lambda x: f(x, tau).full().ravel()
+
+    def _residual_jacobian(self, tau: np.ndarray):
+        f = self.functions["residual_jacobian"]
+
+        def rj(x):
+            F, J = f(x, tau)
+            return F.full().ravel(), J.full()
+        return rj
+
+    def _newton(self, x0: np.ndarray, tau: np.ndarray) -> NewtonResult:
+        residual = self._residual(tau)
+        x0 = self.problem.align_frames(x0, residual(x0))
+        return self.newton.solve(x0, residual, self._residual_jacobian(tau))
+
+    def unknowns_from_shape(self, shape: Shape) -> np.ndarray:
+        """Shooting unknowns of a Shape of this robot (for warm starts)."""
+        if shape.num_nodes != self.robot.num_nodes:
+            raise ValueError(f"initial_guess has {shape.num_nodes} nodes, robot "
+                             f"{self.robot.name!r} has {self.robot.num_nodes}")
+        moment_body = np.einsum("nji,nj->ni", shape.rotations, shape.moment)
+        rot = shape.rotations.transpose(0, 2, 1).reshape(-1, 9)
+        nodes = np.hstack([shape.positions, rot, shape.force, moment_body]).T
+        raw = np.zeros((nodes.shape[0], self.problem.num_nodes_raw))
+        raw[:, self._cols] = nodes
+        return self.problem.unknowns_from_nodes(raw)
+
+    def shape(self, x: np.ndarray, tau: np.ndarray) -> Shape:
+        """The Shape of the shooting solution ``x``."""
+        nodes, aux = (v.full() for v in self.functions["profile"](x, tau))
+        return shape_from_nodes(nodes[:, self._cols], aux[6:9, self._aux_cols], self._node_s,
+                                tau, self.robot.segment_node_index)
+
+    # -- solving -------------------------------------------------------------------------------
+    def solve_unknowns(self, tensions: Any, x0: np.ndarray | None = None) -> np.ndarray:
+        """Shooting unknowns of the equilibrium, with continuation in tension as fallback."""
+        tau = self.robot.check_tensions(tensions)
+        x_start = self.problem.curvature_guess(tau) if x0 is None else np.asarray(x0, float)
+        result = self._newton(x_start, tau)
+        if not result.converged:
+            result = self._continuation(tau)
+        self.last_result = result
+        if not result.converged:
+            raise StaticsError(
+                f"statics of {self.robot.name!r} did not converge for tensions {tau.tolist()} "
+                f"(residual {result.residual:.3g} after {result.iterations} iterations)")
+        return result.x
+
+    def _continuation(self, tau: np.ndarray) -> NewtonResult:
+        """Follow λ·τ from λ = 0 (external loads only) to λ = 1 with adaptive steps."""
+        self.newton.forget_jacobian()
+        res = self._newton(self.problem.straight_guess(), 0.0 * tau)
+        if not res.converged:
+            return res
+        lam, dlam, total_iters = 0.0, 0.25, res.iterations
+        x, prev = res.x, None  # prev: (λ, x) of the solution before, for a secant predictor
+        while lam < 1.0 and dlam > 1e-4 and total_iters < 5000:
+            nxt = min(1.0, lam + dlam)
+            guess = x if prev is None else x + (x - prev[1]) * (nxt - lam) / (lam - prev[0])
+            self.newton.forget_jacobian()
+            res = self._newton(guess, nxt * tau)
+            total_iters += res.iterations
+            if res.converged:
+                prev, lam, x = (lam, x), nxt, res.x
+                dlam *= 1.5
+            else:
+                dlam *= 0.5
+        res.iterations = total_iters
+        return res
+
+    def solve(self, tensions: Any, initial_guess: Shape | None = None) -> Shape:
+        """Static Shape for ``tensions`` (N), optionally warm-started from a previous Shape."""
+        tau = self.robot.check_tensions(tensions)
+        x0 = None
+        if initial_guess is not None:
+            x0 = self.problem.predict_for_tensions(self.unknowns_from_shape(initial_guess),
+                                                   initial_guess.tensions, tau)
+        return self.shape(self.solve_unknowns(tau, x0), tau)
+
+
+_SOLVERS: dict[str, StaticsSolver] = {}
+
+
+def statics_solver(robot: Robot) -> StaticsSolver:
+    """The (process-wide, cached) default StaticsSolver of a robot."""
+    key = robot.spec_hash()
+    if key not in _SOLVERS:
+        _SOLVERS[key] = StaticsSolver(robot)
+    return _SOLVERS[key]
+
+
+def solve_statics(robot: Robot, tensions: Any, *, initial_guess: Shape | None = None) -> Shape:
+    """Static equilibrium shape of ``robot`` under tendon ``tensions``.
+
+    Parameters
+    ----------
+    robot
+        The robot (see :func:`rodocp.load_robot`).
+    tensions
+        Tendon tensions in N, ordered by segment then tendon, all ≥ 0.
+    initial_guess
+        A previous Shape of the same robot to start Newton from (warm start).
+
+    Returns
+    -------
+    Shape
+        Backbone positions, rotations, internal force/moment and curvature at every node.
+
+    Raises
+    ------
+    ValueError
+        For a tension vector of the wrong length, negative or non-finite tensions.
+    StaticsError
+        If neither Newton nor continuation in tension converges.
+    """
+    start = time.perf_counter()
+    shape = statics_solver(robot).solve(tensions, initial_guess)
+    del start
+    return shape

@@ -1,0 +1,1 @@
+"""Visualization: matplotlib figures drawn from results, and Rerun logging of rollouts."""
