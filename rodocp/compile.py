@@ -12,6 +12,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -87,6 +88,7 @@ def compiled_functions(
         ``compiled`` (bool) and ``seconds`` (time spent building/compiling/loading).
     """
     t0 = time.perf_counter()
+    label = re.sub(r"\W", "_", label)  # a C identifier: names the generated file and symbols
     digest = content_hash(key)
     cc = compiler()
     folder = cache_dir() / f"{label}_{digest}"

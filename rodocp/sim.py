@@ -1,0 +1,227 @@
+"""The :class:`Simulator`: stateful BDF-α stepping of the compiled rod dynamics.
+
+Each time step is a boundary-value problem in arclength (the same multiple-shooting residual as
+statics, with velocities and the BDF-α history), solved by Newton with Jacobian reuse across
+iterations and steps. Time derivatives are x_t ≈ c0·x + x_h with (Till, Aloi & Rucker 2019)
+
+    c0 = (1.5 + α) / (dt (1 + α)),  c1 = −2/dt,  c2 = (0.5 + α) / (dt (1 + α)),  d1 = α / (1 + α),
+    x_h ← (c1 + c0 d1) x + c2 x_prev + d1 x_h.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from rodocp.compile import compiled_functions
+from rodocp.robot import Robot
+from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
+from rodocp.rod.newton import NewtonSolver
+from rodocp.rod.shooting import ShootingProblem
+from rodocp.rod.statics import StaticsSolver
+from rodocp.shape import Shape, shape_from_nodes
+
+__all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats"]
+
+
+class SimulationError(RuntimeError):
+    """A time step did not converge; the simulator stays at its last good state."""
+
+
+@dataclass(frozen=True)
+class BDFAlpha:
+    """BDF-α coefficients for a time step ``dt`` and parameter ``alpha`` (−0.5 ≤ α ≤ 0)."""
+
+    dt: float
+    alpha: float
+
+    @property
+    def c0(self) -> float:
+        return (1.5 + self.alpha) / (self.dt * (1.0 + self.alpha))
+
+    @property
+    def c1(self) -> float:
+        return -2.0 / self.dt
+
+    @property
+    def c2(self) -> float:
+        return (0.5 + self.alpha) / (self.dt * (1.0 + self.alpha))
+
+    @property
+    def d1(self) -> float:
+        return self.alpha / (1.0 + self.alpha)
+
+    def next_history(self, x: np.ndarray, x_prev: np.ndarray, x_h: np.ndarray) -> np.ndarray:
+        """History for the next step after solving ``x``."""
+        return (self.c1 + self.c0 * self.d1) * x + self.c2 * x_prev + self.d1 * x_h
+
+
+@dataclass(frozen=True)
+class StepStats:
+    """Solver statistics of the last step."""
+
+    iterations: int
+    jacobian_evaluations: int
+    residual: float
+    seconds: float
+
+
+class Simulator:
+    """Time-stepping simulator of a tendon robot (the plant of every later experiment).
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    dt
+        Time step in s (the paper: 0.01).
+    intervals_per_segment
+        Shooting intervals per segment.
+    tol
+        Newton tolerance on the max-norm of the residual.
+    max_iter
+        Newton iterations per step before the step is declared failed.
+    reuse_jacobian
+        Reuse the Jacobian across Newton iterations and steps (fallback: full Newton).
+
+    Examples
+    --------
+    >>> sim = Simulator(load_robot("tendon_1seg"), dt=0.01)   # doctest: +SKIP
+    >>> sim.reset()
+    >>> shape = sim.step([2.0, 0.0, 0.0])
+    """
+
+    def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int = 2,
+                 tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True):
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
+        self.robot, self.dt = robot, float(dt)
+        self.bdf = BDFAlpha(self.dt, robot.alpha)
+        self.problem = ShootingProblem(robot, dynamic=True, per_segment=intervals_per_segment)
+        key = {"robot": robot.describe(), "kind": "dynamics",
+               "intervals_per_segment": intervals_per_segment}
+        self.functions, self.compile_info = compiled_functions(
+            key, self.problem.build, label=f"dynamics_{robot.name}")
+        self.statics = StaticsSolver(robot, intervals_per_segment=intervals_per_segment)
+        self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian)
+        self._cols = self.problem.shape_columns()
+        self._aux_cols = self.problem.aux_node_columns()
+        self._node_s = self.problem.node_arclength()
+        self.last_stats: StepStats | None = None
+        self._state: dict[str, Any] | None = None
+
+    # -- state ---------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulation time in s."""
+        return self._require()["t"]
+
+    @property
+    def step_count(self) -> int:
+        """Steps taken since the last reset."""
+        return self._require()["k"]
+
+    @property
+    def shape(self) -> Shape:
+        """The current Shape."""
+        return self._require()["shape"]
+
+    def _require(self) -> dict[str, Any]:
+        if self._state is None:
+            raise RuntimeError("call Simulator.reset() before stepping")
+        return self._state
+
+    def _dynamic_unknowns(self, x_static: np.ndarray) -> np.ndarray:
+        """Append zero velocities to every interval start of a static solution."""
+        parts = [x_static[0:6]]
+        for i in range(1, len(self.problem.intervals)):
+            off = 6 + STATIC_STATE * (i - 1)
+            parts += [x_static[off:off + STATIC_STATE], np.zeros(DYNAMIC_STATE - STATIC_STATE)]
+        return np.concatenate(parts)
+
+    def _profile(self, x, tau, hist, c0) -> tuple[np.ndarray, ca.DM]:
+        """Node states (numpy) and the BDF-α quantities at every stage point (kept as DM:
+        the history never leaves CasADi, which saves a costly conversion per call)."""
+        nodes, aux = self.functions["profile"](x, tau, hist, c0)
+        return nodes.full(), aux
+
+    def _shape(self, nodes, aux, tau, t) -> Shape:
+        u = aux[6:9, :].full()[:, self._aux_cols]
+        return shape_from_nodes(nodes[:, self._cols], u, self._node_s,
+                                tau, self.robot.segment_node_index, time=t)
+
+    def reset(self, tensions: Any = None) -> Shape:
+        """Start at rest in the static equilibrium of ``tensions`` (default: all zero)."""
+        tau = self.robot.check_tensions(
+            np.zeros(self.robot.num_tendons) if tensions is None else tensions)
+        x = self._dynamic_unknowns(self.statics.solve_unknowns(tau))
+        zero_hist = ca.DM.zeros(AUX, self.problem.num_hist)
+        nodes, aux = self._profile(x, tau, zero_hist, 0.0)
+        self.newton.forget_jacobian()
+        shape = self._shape(nodes, aux, tau, 0.0)
+        self._state = {
+            "t": 0.0, "k": 0, "x": x, "tau": tau, "past": [(x, tau)] * 3,
+            "aux": aux, "hist": -self.bdf.c0 * aux,  # at rest: x_t = c0 x + x_h = 0
+            "shape": shape,
+        }
+        return shape
+
+    def _predict(self, st: dict[str, Any], tau: np.ndarray) -> np.ndarray:
+        """Quadratic extrapolation of the last three solutions (and tensions); the deviation of
+        the new tensions from their extrapolation moves the tendon compression and moment."""
+        (x0, t0), (x1, t1), (x2, t2) = st["past"]
+        x_ex = 3.0 * x0 - 3.0 * x1 + x2
+        tau_ex = 3.0 * t0 - 3.0 * t1 + t2
+        return self.problem.predict_for_tensions(x_ex, tau_ex, tau)
+
+    def step(self, tensions: Any) -> Shape:
+        """Advance one ``dt`` with the given tendon tensions and return the new Shape.
+
+        Raises
+        ------
+        SimulationError
+            If Newton does not converge; the simulator keeps its last good state.
+        """
+        st = self._require()
+        tau = self.robot.check_tensions(tensions)
+        c0 = self.bdf.c0
+        hist = st["hist"]
+        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
+
+        def residual(x):
+            return f_res(x, tau, hist, c0).full().ravel()
+
+        def residual_jacobian(x):
+            F, J = f_jac(x, tau, hist, c0)
+            return F.full().ravel(), J.full()
+
+        t0 = time.perf_counter()
+        guess = self._predict(st, tau)
+        guess = self.problem.align_frames(guess, residual(guess))
+        result = self.newton.solve(guess, residual, residual_jacobian)
+        if not result.converged:
+            # fallback: from the last solution itself, with fresh Jacobians
+            self.newton.forget_jacobian()
+            result = self.newton.solve(st["x"], residual, residual_jacobian)
+        if not result.converged:
+            self.newton.forget_jacobian()
+            raise SimulationError(
+                f"{self.robot.name}: step {st['k'] + 1} (t = {st['t'] + self.dt:.4f} s) did not "
+                f"converge: residual {result.residual:.3g} after {result.iterations} Newton "
+                f"iterations; the simulator stays at t = {st['t']:.4f} s")
+        nodes, aux = self._profile(result.x, tau, hist, c0)
+        t = st["t"] + self.dt
+        shape = self._shape(nodes, aux, tau, t)
+        self._state = {
+            "t": t, "k": st["k"] + 1, "x": result.x, "tau": tau,
+            "past": [(result.x, tau)] + st["past"][:2], "aux": aux,
+            "hist": self.bdf.next_history(aux, st["aux"], hist), "shape": shape,
+        }
+        self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
+                                    result.residual, time.perf_counter() - t0)
+        return shape

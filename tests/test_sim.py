@@ -1,0 +1,142 @@
+"""Dynamics against known solutions: statics agreement, beam frequency and damping, order."""
+
+import math
+
+import numpy as np
+import pytest
+
+import rodocp
+from rodocp.data import RampHoldSchedule
+from rodocp.sim import BDFAlpha, SimulationError, Simulator
+
+
+def paper_segment(bending_damping=5e-4, nodes=100):
+    mat = rodocp.Material(bending_damping=bending_damping)
+    seg = rodocp.Segment(length=1.0, nodes=nodes, material=mat,
+                         tendons=(rodocp.Tendon(offset=0.04),))
+    return rodocp.Robot(segments=(seg,), name=f"seg_b{bending_damping:g}_n{nodes}")
+
+
+def test_bdf_alpha_coefficients():
+    b = BDFAlpha(0.01, 0.0)  # α = 0 is BDF2
+    assert (b.c0, b.c1, b.c2, b.d1) == pytest.approx((150.0, -200.0, 50.0, 0.0))
+    b = BDFAlpha(0.01, -0.2)
+    assert b.c0 + b.c1 + b.c2 == pytest.approx(0.0, abs=1e-9)  # constants have zero rate
+
+
+def test_held_tension_converges_to_statics():
+    robot = paper_segment(bending_damping=0.025, nodes=50)  # ζ ≈ 0.7: settles in ~1.5 s
+    sim = Simulator(robot, dt=0.01)
+    sim.reset()
+    for _ in range(250):
+        shape = sim.step([3.0])
+    static = rodocp.solve_statics(robot, [3.0])
+    assert np.linalg.norm(shape.tip_position - static.tip_position) < 1e-4
+    assert np.abs(shape.linear_velocity).max() < 1e-3
+
+
+def test_reset_to_tension_is_stationary():
+    robot = rodocp.load_robot("tendon_2seg")
+    tau = [1.0, 0.0, 3.0, 0.0, 2.0, 0.5]
+    sim = Simulator(robot)
+    start = sim.reset(tau)
+    for _ in range(5):
+        shape = sim.step(tau)
+    np.testing.assert_allclose(shape.positions, start.positions, atol=1e-9)
+    np.testing.assert_allclose(start.positions, rodocp.solve_statics(robot, tau).positions,
+                               atol=1e-9)
+
+
+def _release(robot, dt, steps):
+    sim = Simulator(robot, dt=dt)
+    sim.reset([0.1])  # small initial bend (~0.03 rad), then release
+    return np.array([sim.step([0.0]).tip_position[0] for _ in range(steps)])
+
+
+def _zero_crossings(t, x):
+    i = np.where(np.diff(np.sign(x)) != 0)[0]
+    return t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i]), i
+
+
+def test_first_bending_frequency_and_kelvin_voigt_damping():
+    dt = 0.005
+    mat = rodocp.Material()
+    f1 = 1.8751**2 / (2 * math.pi) * math.sqrt(mat.bending_stiffness / (mat.density * mat.area))
+    assert f1 == pytest.approx(1.399, abs=1e-3)
+    x = _release(paper_segment(bending_damping=2e-5), dt, 600)
+    t = dt * np.arange(1, x.size + 1)
+    tc, _ = _zero_crossings(t, x)
+    f = 1.0 / (2 * np.mean(np.diff(tc)))
+    assert abs(f / f1 - 1) < 0.01
+    # damping ratio of the paper's Kelvin–Voigt damping: ζ = b ω1 / (2 EI)
+    b = 5e-4
+    x = _release(paper_segment(bending_damping=b), dt, 600)
+    _, idx = _zero_crossings(t, x)
+    peaks = np.array([np.abs(x[a:c]).max() for a, c in zip(idx[:-1], idx[1:], strict=True)])
+    zeta = -np.polyfit(np.arange(peaks.size), np.log(peaks), 1)[0] / math.pi
+    zeta_kv = b * 2 * math.pi * f1 / (2 * mat.bending_stiffness)
+    assert abs(zeta / zeta_kv - 1) < 0.10, (zeta, zeta_kv)
+
+
+def test_time_step_refinement_shows_second_order():
+    robot = paper_segment(nodes=20)
+    T = 0.16
+
+    def tip(dt):
+        sim = Simulator(robot, dt=dt)
+        sim.reset()
+        n = int(round(T / dt))
+        for k in range(n):
+            t = (k + 1) * dt
+            shape = sim.step([2.0 * (1 - math.cos(math.pi * t / T)) / 2])  # smooth ramp
+        return shape.tip_position
+
+    ref = tip(0.00125)
+    errors = [np.linalg.norm(tip(dt) - ref) for dt in (0.02, 0.01, 0.005)]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 1.6), (errors, orders)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
+def test_ramp_and_hold_runs_on_paper_robots(n):
+    robot = rodocp.load_robot(f"tendon_{n}seg")
+    sim = Simulator(robot)
+    schedule = RampHoldSchedule(robot.num_tendons, seed=100 + n)
+    sim.reset()
+    for k in range(schedule.num_steps):
+        shape = sim.step(schedule.tension(k))
+    assert sim.step_count == 250 and np.all(np.isfinite(shape.positions))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
+def test_ramp_and_hold_many_seeds(n):
+    robot = rodocp.load_robot(f"tendon_{n}seg")
+    sim = Simulator(robot)
+    for seed in range(20):
+        schedule = RampHoldSchedule(robot.num_tendons, seed=seed)
+        sim.reset()
+        for k in range(schedule.num_steps):
+            sim.step(schedule.tension(k))
+
+
+def test_failed_step_raises_and_keeps_last_good_state():
+    robot = paper_segment(nodes=20)
+    sim = Simulator(robot, tol=1e-30, max_iter=3)  # an unreachable tolerance
+    start = sim.reset()
+    with pytest.raises(SimulationError, match=r"step 1 \(t = 0.0100 s\) did not converge"):
+        sim.step([5.0])
+    assert sim.time == 0.0 and sim.step_count == 0
+    np.testing.assert_array_equal(sim.shape.positions, start.positions)
+
+
+def test_simulator_input_errors():
+    robot = paper_segment(nodes=20)
+    with pytest.raises(ValueError, match="dt must be a finite number > 0"):
+        Simulator(robot, dt=0.0)
+    sim = Simulator(robot)
+    with pytest.raises(RuntimeError, match=r"call Simulator.reset\(\)"):
+        sim.step([1.0])
+    sim.reset()
+    with pytest.raises(ValueError, match="tendons can only pull"):
+        sim.step([-1.0])
