@@ -33,11 +33,13 @@ class NewtonResult:
 
 
 class NewtonSolver:
-    """Damped Newton iteration that keeps its last Jacobian factorization for reuse.
+    """Damped Newton iteration that keeps (and Broyden-updates) its last inverse Jacobian.
 
-    A reused (possibly stale) Jacobian is kept as long as each chord step reduces the residual
-    by at least ``chord_contraction``; otherwise a fresh Jacobian is computed at the current
-    iterate and a full, backtracked Newton step is taken.
+    A reused inverse Jacobian H is kept as long as each quasi-Newton step x ← x − H F reduces
+    the residual by at least ``chord_contraction``; after every accepted step H receives a
+    "good" Broyden rank-one update, so reuse converges superlinearly instead of linearly. When a
+    step does not contract enough, a fresh Jacobian is computed at the current iterate and a
+    full, backtracked Newton step is taken.
 
     Parameters
     ----------
@@ -46,20 +48,30 @@ class NewtonSolver:
     max_iter
         Maximum number of steps per solve.
     reuse
-        Reuse the factorization across iterations and across solves.
+        Reuse the inverse Jacobian across iterations and across solves.
     chord_contraction
-        Required residual ratio for accepting a chord step.
+        Required residual ratio for accepting a quasi-Newton step.
+    broyden
+        Apply Broyden updates to the reused inverse Jacobian.
     """
 
     def __init__(self, *, tol: float = 1e-9, max_iter: int = 30, reuse: bool = True,
-                 chord_contraction: float = 0.3):
+                 chord_contraction: float = 0.3, broyden: bool = False):
         self.tol, self.max_iter, self.reuse = tol, max_iter, reuse
-        self.chord_contraction = chord_contraction
-        self._lu = None
+        self.chord_contraction, self.broyden = chord_contraction, broyden
+        self._H: np.ndarray | None = None
 
     def forget_jacobian(self) -> None:
-        """Drop the stored factorization (e.g. after a change of parameters)."""
-        self._lu = None
+        """Drop the stored inverse Jacobian (e.g. after a change of parameters)."""
+        self._H = None
+
+    def _update(self, dx: np.ndarray, dF: np.ndarray) -> None:
+        if not self.broyden or self._H is None:
+            return
+        Hy = self._H @ dF
+        denom = float(dx @ Hy)
+        if abs(denom) > 1e-300 and np.isfinite(denom):
+            self._H += np.outer(dx - Hy, dx @ self._H) / denom
 
     def solve(self, x0: np.ndarray, residual: Residual,
               residual_jacobian: ResidualJacobian) -> NewtonResult:
@@ -70,23 +82,28 @@ class NewtonSolver:
         iters = jacs = 0
         fresh = False
         if not self.reuse:
-            self._lu = None
+            self._H = None
         while norm > self.tol and iters < self.max_iter:
             iters += 1
-            if self._lu is not None and not fresh:
-                x_try = x - sla.lu_solve(self._lu, F, check_finite=False)
+            if self._H is not None and not fresh:
+                x_try = x - self._H @ F
                 F_try = residual(x_try)
                 n_try = _norm(F_try)
                 if n_try < self.chord_contraction * norm:
+                    self._update(x_try - x, F_try - F)
                     x, F, norm = x_try, F_try, n_try
                     continue
             F, J = residual_jacobian(x)
             jacs += 1
             if not np.all(np.isfinite(J)):
                 break
-            self._lu = sla.lu_factor(J, check_finite=False)
+            try:
+                lu = sla.lu_factor(J, check_finite=False)
+            except (ValueError, np.linalg.LinAlgError):
+                break
+            self._H = sla.lu_solve(lu, np.eye(J.shape[0]), check_finite=False)
             fresh = True
-            dx = sla.lu_solve(self._lu, F, check_finite=False)
+            dx = self._H @ F
             step, merit = 1.0, _merit(F)
             for _ in range(12):  # backtracking on ½‖F‖², for which dx is a descent direction
                 x_try = x - step * dx
@@ -97,6 +114,7 @@ class NewtonSolver:
                 step *= 0.5
             else:
                 break  # no descent along the Newton direction
+            self._update(x_try - x, F_try - F)
             x, F, norm = x_try, F_try, n_try
             fresh = step < 1.0  # after a damped step keep using fresh Jacobians
         converged = bool(norm <= self.tol)
