@@ -159,6 +159,7 @@ class Simulator:
         """Start at rest in the static equilibrium of ``tensions`` (default: all zero)."""
         tau = self.robot.check_tensions(
             np.zeros(self.robot.num_tendons) if tensions is None else tensions)
+        self.statics.newton.forget_jacobian()  # reproducible: no state from earlier solves
         x = self._dynamic_unknowns(self.statics.solve_unknowns(tau))
         zero_hist = ca.DM.zeros(AUX, self.problem.num_hist)
         nodes, aux = self._profile(x, tau, zero_hist, 0.0)

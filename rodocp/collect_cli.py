@@ -1,0 +1,58 @@
+"""``rodocp collect``: ramp-and-hold trajectories into a Zarr dataset."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    """Register the ``collect`` sub-command."""
+    p = sub.add_parser("collect", help="collect ramp-and-hold trajectories into a Zarr store")
+    p.add_argument("model", help="shipped model name or path to a .toml file")
+    p.add_argument("--trajectories", type=int, default=480)
+    p.add_argument("--steps", type=int, default=250)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dt", type=float, default=0.01)
+    p.add_argument("--points-per-segment", type=int, default=10)
+    p.add_argument("--full-shape", action="store_true", help="also store every node")
+    p.add_argument("--out", required=True, help="output .zarr directory")
+    ex = p.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, default=1, help="local worker processes")
+    ex.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a local "
+                                        "Dask cluster (its size: --dask-workers)")
+    p.add_argument("--dask-workers", type=int, default=2, help="workers of --scheduler local")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    p.add_argument("--on-failure", choices=("skip", "retry"), default="skip",
+                   help="on resume, skip or retry trajectories whose simulation failed")
+    p.set_defaults(func=cmd_collect)
+
+
+def cmd_collect(args: argparse.Namespace) -> int:
+    from rodocp.cli import UserError
+    from rodocp.collect import CollectionSettings, collect
+    from rodocp.dataset import DatasetError
+    from rodocp.robot import load_robot
+
+    robot = load_robot(args.model)
+    if not args.out.endswith(".zarr"):
+        raise UserError(f"--out: expected a directory ending in .zarr, got {args.out!r}")
+    try:
+        settings = CollectionSettings(
+            trajectories=args.trajectories, steps=args.steps, seed=args.seed, dt=args.dt,
+            points_per_segment=args.points_per_segment, full_shape=args.full_shape)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    workers = args.dask_workers if args.scheduler else args.workers
+    try:
+        summary = collect(robot, args.out, settings, workers=workers, scheduler=args.scheduler,
+                          resume=args.resume, on_failure=args.on_failure)
+    except (DatasetError, ValueError) as err:
+        raise UserError(str(err)) from None
+    except KeyboardInterrupt:
+        raise UserError(f"interrupted; completed trajectories are kept in {args.out}; "
+                        "continue with --resume") from None
+    snaps = summary.completed * settings.steps
+    print(f"{robot.name}: {summary.completed} trajectories ({snaps} snapshots) in "
+          f"{summary.seconds:.1f} s, {summary.failed} failed, {summary.skipped} skipped; "
+          f"{summary.total_complete}/{settings.trajectories} complete in {summary.path}")
+    return 0 if summary.failed == 0 else 1
