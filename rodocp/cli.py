@@ -89,9 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a 3D figure of the backbone (.png/.pdf/.svg)")
     p.add_argument("--save", help="write the shape to a Rerun .rrd file")
     p.set_defaults(func=cmd_statics)
-    from rodocp import collect_cli, sim_cli
+    from rodocp import collect_cli, koopman_cli, sim_cli
     sim_cli.add_parser(sub)
     collect_cli.add_parser(sub)
+    koopman_cli.add_parser(sub)
     return parser
 
 

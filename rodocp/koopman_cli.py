@@ -1,0 +1,48 @@
+"""``rodocp fit``: a Koopman model from a trajectory dataset."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    """Register the ``fit`` sub-command."""
+    p = sub.add_parser("fit", help="fit a Koopman model to a trajectory dataset")
+    p.add_argument("data", help="dataset (.zarr) written by `rodocp collect`")
+    p.add_argument("--input", choices=("u", "delta"), default="delta")
+    p.add_argument("--projection", choices=("on", "off"), default="on")
+    p.add_argument("--delays", type=int, default=2)
+    p.add_argument("--alpha", type=float, help="LASSO weight (0: least squares; default: "
+                                               "chosen on held-out trajectories)")
+    p.add_argument("--ridge", type=float, default=0.0)
+    p.add_argument("--model", help="check the dataset belongs to this robot (name or .toml)")
+    p.add_argument("--out", required=True, help="output .npz (a .json sidecar is written too)")
+    p.set_defaults(func=cmd_fit)
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from rodocp.cli import UserError
+    from rodocp.dataset import DatasetError, TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+    from rodocp.robot import load_robot
+
+    if not args.out.endswith(".npz"):
+        raise UserError(f"--out: expected a file ending in .npz, got {args.out!r}")
+    try:
+        data = TrajectoryDataset(args.data, load_robot(args.model) if args.model else None)
+        lifting = Lifting(num_segments=len(data.attrs["robot"]["segments"]),
+                          points_per_segment=data.settings["points_per_segment"],
+                          projection=args.projection == "on", delays=args.delays,
+                          input=args.input)
+        model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge)
+    except (DatasetError, ValueError) as err:
+        raise UserError(str(err)) from None
+    model.save(args.out)
+    p = model.provenance
+    val = p.get("validation_mse")
+    print(f"fit {p['robot']} ({p['trajectories']} trajectories, {p['snapshots']} snapshots, "
+          f"lifted dimension {lifting.lifted_dim}) in {p['fit_seconds']:.1f} s: "
+          f"alpha = {p['alpha']:.3g}, one-step MSE train {p['train_mse']:.3e}"
+          + (f", validation {val:.3e}" if val is not None else "")
+          + f"; spectral radius {model.spectral_radius():.4f}; wrote {args.out}")
+    return 0
