@@ -53,11 +53,17 @@ class NewtonSolver:
         Required residual ratio for accepting a quasi-Newton step.
     broyden
         Apply Broyden updates to the reused inverse Jacobian.
+    max_uphill
+        Non-monotone steps allowed per solve when backtracking finds no descent.
+
+    A solve also counts as converged when the exact Newton step is below rounding (relative
+    1e-12) and max |F| ≤ 1000·tol: the residual's floor on ill-conditioned steps.
     """
 
     def __init__(self, *, tol: float = 1e-9, max_iter: int = 30, reuse: bool = True,
-                 chord_contraction: float = 0.3, broyden: bool = False):
+                 chord_contraction: float = 0.3, broyden: bool = False, max_uphill: int = 0):
         self.tol, self.max_iter, self.reuse = tol, max_iter, reuse
+        self.max_uphill = max_uphill
         self.chord_contraction, self.broyden = chord_contraction, broyden
         self._H: np.ndarray | None = None
 
@@ -79,8 +85,8 @@ class NewtonSolver:
         x = np.array(x0, dtype=float)
         F = residual(x)
         norm = _norm(F)
-        iters = jacs = 0
-        fresh = False
+        iters = jacs = uphill = 0
+        fresh = roundoff = False
         if not self.reuse:
             self._H = None
         while norm > self.tol and iters < self.max_iter:
@@ -104,20 +110,32 @@ class NewtonSolver:
             self._H = sla.lu_solve(lu, np.eye(J.shape[0]), check_finite=False)
             fresh = True
             dx = self._H @ F
+            if np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
+                roundoff = True  # the exact Newton step is below rounding: x is the solution
+                break
             step, merit = 1.0, _merit(F)
+            best = None
             for _ in range(12):  # backtracking on ½‖F‖², for which dx is a descent direction
                 x_try = x - step * dx
                 F_try = residual(x_try)
                 n_try = _norm(F_try)
-                if _merit(F_try) <= (1.0 - 1e-4 * step) * merit:
+                m_try = _merit(F_try)
+                if m_try <= (1.0 - 1e-4 * step) * merit:
                     break
+                if best is None or m_try < best[3]:
+                    best = (x_try, F_try, n_try, m_try)
                 step *= 0.5
             else:
-                break  # no descent along the Newton direction
+                # No descent: on this stiff residual Newton often climbs before it converges,
+                # so a few non-monotone steps (the least bad trial) are allowed.
+                uphill += 1
+                if best is None or not np.isfinite(best[3]) or uphill > self.max_uphill:
+                    break
+                x_try, F_try, n_try, _ = best
             self._update(x_try - x, F_try - F)
             x, F, norm = x_try, F_try, n_try
             fresh = step < 1.0  # after a damped step keep using fresh Jacobians
-        converged = bool(norm <= self.tol)
+        converged = bool(norm <= self.tol or (roundoff and norm <= 1e3 * self.tol))
         return NewtonResult(x, converged, norm, iters, jacs)
 
 
