@@ -69,6 +69,8 @@ class StepStats:
     jacobian_evaluations: int
     residual: float
     seconds: float
+    substeps: int = 0
+    """Backward-Euler sub-steps used by the fallback (0: a normal BDF-α step)."""
 
 
 class Simulator:
@@ -209,13 +211,16 @@ class Simulator:
             # fallback: from the last solution itself, with fresh Jacobians
             self.newton.forget_jacobian()
             result = self.newton.solve(st["x"], residual, residual_jacobian)
+        substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
+        if not result.converged:
+            result, used, substeps = self._substep_fallback(st, tau)
         if not result.converged:
             self.newton.forget_jacobian()
             raise SimulationError(
                 f"{self.robot.name}: step {st['k'] + 1} (t = {st['t'] + self.dt:.4f} s) did not "
                 f"converge: residual {result.residual:.3g} after {result.iterations} Newton "
                 f"iterations; the simulator stays at t = {st['t']:.4f} s")
-        nodes, aux = self._profile(result.x, tau, hist, c0)
+        nodes, aux = self._profile(result.x, tau, *used)
         t = st["t"] + self.dt
         shape = self._shape(nodes, aux, tau, t)
         self._state = {
@@ -224,5 +229,42 @@ class Simulator:
             "hist": self.bdf.next_history(aux, st["aux"], hist), "shape": shape,
         }
         self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
-                                    result.residual, time.perf_counter() - t0)
+                                    result.residual, time.perf_counter() - t0, substeps)
         return shape
+
+    def _substep_fallback(self, st: dict[str, Any], tau: np.ndarray):
+        """Reach t + dt by 2, 4, … backward-Euler sub-steps when the BDF-α step fails.
+
+        Each sub-step is the same residual with c0 = 1/h and history −x_j/h (backward Euler
+        from the sub-step's start), with tensions interpolated linearly; no extra compiled code.
+        The BDF-α history then continues from the state reached, as after a normal step. The
+        step is first-order accurate instead of second, which is the price of not failing.
+        """
+        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
+        result = None
+        for n in (2, 4, 8):
+            x, aux = st["x"], st["aux"]
+            h = self.dt / n
+            ok = True
+            for j in range(n):
+                tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
+                hist_j = -aux / h
+
+                def residual(z, tau_j=tau_j, hist_j=hist_j, h=h):
+                    return f_res(z, tau_j, hist_j, 1 / h).full().ravel()
+
+                def residual_jacobian(z, tau_j=tau_j, hist_j=hist_j, h=h):
+                    F, J = f_jac(z, tau_j, hist_j, 1 / h)
+                    return F.full().ravel(), J.full()
+
+                self.newton.forget_jacobian()
+                result = self.newton.solve(x, residual, residual_jacobian)
+                if not result.converged:
+                    ok = False
+                    break
+                x = result.x
+                _, aux = self._profile(x, tau_j, hist_j, 1 / h)
+            if ok:
+                self.newton.forget_jacobian()
+                return result, (hist_j, 1 / h), n
+        return result, None, 0

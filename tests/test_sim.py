@@ -120,6 +120,32 @@ def test_ramp_and_hold_many_seeds(n):
             sim.step(schedule.tension(k))
 
 
+def test_substep_fallback_matches_the_bdf_step_and_rescues_a_hard_trajectory():
+    robot = rodocp.load_robot("tendon_1seg")
+    sim = Simulator(robot)
+    sim.reset()
+    for _ in range(5):
+        sim.step([2.0, 0.0, 0.0])
+    state = sim._state
+    result, used, n = sim._substep_fallback(state, np.array([2.2, 0.0, 0.0]))
+    assert result.converged and n == 2
+    bdf = sim.step([2.2, 0.0, 0.0])
+    tip = sim._profile(result.x, np.array([2.2, 0.0, 0.0]), *used)[0][0:3, -1]
+    step = np.linalg.norm(bdf.tip_position - state["shape"].tip_position)
+    assert np.linalg.norm(tip - bdf.tip_position) < 0.05 * step  # a first-order step
+    # trajectory 257 of seed 0 on the 3-segment robot has a step where BDF-α Newton fails
+    from rodocp.collect import CollectionSettings
+    robot3 = rodocp.load_robot("tendon_3seg")
+    sim3 = Simulator(robot3)
+    schedule = CollectionSettings().schedule(robot3.num_tendons, 257)
+    sim3.reset()
+    used_substeps = 0
+    for k in range(160):
+        sim3.step(schedule.tension(k))
+        used_substeps += sim3.last_stats.substeps > 0
+    assert used_substeps >= 1 and sim3.step_count == 160
+
+
 def test_failed_step_raises_and_keeps_last_good_state():
     robot = paper_segment(nodes=20)
     sim = Simulator(robot, tol=1e-30, max_iter=3)  # an unreachable tolerance

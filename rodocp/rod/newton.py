@@ -145,5 +145,6 @@ def _norm(F: np.ndarray) -> float:
 
 
 def _merit(F: np.ndarray) -> float:
-    m = 0.5 * float(F @ F)
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = 0.5 * float(F @ F)
     return m if np.isfinite(m) else np.inf
