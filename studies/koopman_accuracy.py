@@ -1,0 +1,120 @@
+"""Study: Koopman prediction accuracy vs horizon for {u, Δu} × {projected, not projected}.
+
+The paper's Fig. koopman-accuracy: world-frame shape MSE of open-loop predictions from the
+start of held-out trajectories, mean and ±1 std over trajectories, for each horizon.
+
+Run (datasets from `rodocp collect`):
+    python studies/koopman_accuracy.py --robot tendon_3seg --train data/3seg.zarr \
+        --test data/3seg_test.zarr [--alpha 0] [--horizon 197]
+Writes studies/results/koopman_accuracy_<robot>.json and .png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import rodocp
+from rodocp.dataset import TrajectoryDataset
+from rodocp.koopman import KoopmanModel, Lifting
+from rodocp.koopman.model import dataset_states
+
+VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
+RESULTS = Path(__file__).parent / "results"
+
+
+def label(inp: str, projection: bool) -> str:
+    return f"{'Δu' if inp == 'delta' else 'u'}, {'projected' if projection else 'not projected'}"
+
+
+def prediction_errors(model: KoopmanModel, test: TrajectoryDataset, horizon: int) -> np.ndarray:
+    """World-frame MSE (n_traj, horizon) of predictions from step ``delays`` of every test
+    trajectory, with the recorded tensions."""
+    lif = model.lifting
+    x, u = dataset_states(test, lif)
+    points = test.array("points")
+    d = lif.delays
+    out = np.empty((x.shape[0], horizon))
+    for i in range(x.shape[0]):
+        hist = x[i, d::-1][: d + 1]
+        pred = model.predict(hist, u[i, d + 1:d + 1 + horizon], previous_tension=u[i, d])
+        truth = points[i, d + 1:d + 1 + horizon]
+        out[i] = np.mean(np.sum((pred - truth) ** 2, axis=-1), axis=-1)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robot", required=True)
+    parser.add_argument("--train", required=True)
+    parser.add_argument("--test", required=True)
+    parser.add_argument("--alpha", type=float, default=0.0)
+    parser.add_argument("--delays", type=int, default=2)
+    parser.add_argument("--horizon", type=int, default=197)
+    parser.add_argument("--results", default=str(RESULTS), help="output folder")
+    args = parser.parse_args(argv)
+    robot = rodocp.load_robot(args.robot)
+    train, test = TrajectoryDataset(args.train, robot), TrajectoryDataset(args.test, robot)
+    horizon = min(args.horizon, test.settings["steps"] - args.delays)
+    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+               "robot": robot.name, "train": str(train.path), "test": str(test.path),
+               "train_trajectories": len(train), "test_trajectories": len(test),
+               "alpha": args.alpha, "delays": args.delays, "horizon": horizon, "variants": {}}
+    for inp, proj in VARIANTS:
+        lifting = Lifting(num_segments=robot.num_segments,
+                          points_per_segment=train.settings["points_per_segment"],
+                          projection=proj, delays=args.delays, input=inp)
+        t0 = time.perf_counter()
+        model = KoopmanModel.fit(train, lifting, alpha=args.alpha, validation_fraction=0.0)
+        fit_s = time.perf_counter() - t0
+        err = prediction_errors(model, test, horizon)
+        mean, std = err.mean(axis=0), err.std(axis=0)
+        results["variants"][label(inp, proj)] = {
+            "input": inp, "projection": proj, "fit_seconds": fit_s,
+            "spectral_radius": model.spectral_radius(), "train_mse": model.provenance["train_mse"],
+            "mse_mean": mean.tolist(), "mse_std": std.tolist(),
+            "mse_at": {str(h): float(mean[h - 1]) for h in (1, 10, 50, 200) if h <= horizon},
+        }
+        print(f"{label(inp, proj):>24}: MSE@1 {mean[0]:.2e}, @10 {mean[min(9, horizon-1)]:.2e}, "
+              f"@50 {mean[min(49, horizon-1)]:.2e}, @{horizon} {mean[-1]:.2e} "
+              f"(fit {fit_s:.1f} s, ρ(A) = {model.spectral_radius():.4f})", flush=True)
+    folder = Path(args.results)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / f"koopman_accuracy_{robot.name}.json"
+    out.write_text(json.dumps(results, indent=1))
+    plot(results, out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+def plot(results: dict, path: Path) -> None:
+    """Mean ± 1 std of the MSE vs horizon (semilog), from the saved results."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, v in results["variants"].items():
+        mean, std = np.array(v["mse_mean"]), np.array(v["mse_std"])
+        h = np.arange(1, mean.size + 1)
+        ax.semilogy(h, mean, label=name)
+        ax.fill_between(h, np.maximum(mean - std, mean * 1e-3), mean + std, alpha=0.2)
+    ax.set_xlabel("prediction horizon [steps]")
+    ax.set_ylabel("world-frame shape MSE [m²]")
+    ax.set_title(f"Koopman prediction accuracy, {results['robot']} "
+                 f"({results['test_trajectories']} held-out trajectories)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
