@@ -23,7 +23,7 @@ from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
 from rodocp.rod.newton import NewtonSolver
 from rodocp.rod.shooting import ShootingProblem
-from rodocp.rod.statics import StaticsSolver
+from rodocp.rod.statics import statics_solver
 from rodocp.shape import Shape, shape_from_nodes
 
 __all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats"]
@@ -109,7 +109,9 @@ class Simulator:
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"dynamics_{robot.name}")
-        self.statics = StaticsSolver(robot, intervals_per_segment=intervals_per_segment)
+        self.statics = statics_solver(robot)  # shared, compiled once per robot
+        self._static_layout = ShootingProblem(robot, dynamic=False,
+                                              per_segment=intervals_per_segment)
         self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian)
         self._cols = self.problem.shape_columns()
         self._aux_cols = self.problem.aux_node_columns()
@@ -162,7 +164,8 @@ class Simulator:
         tau = self.robot.check_tensions(
             np.zeros(self.robot.num_tendons) if tensions is None else tensions)
         self.statics.newton.forget_jacobian()  # reproducible: no state from earlier solves
-        x = self._dynamic_unknowns(self.statics.solve_unknowns(tau))
+        static = self.statics.solve(tau)
+        x = self._dynamic_unknowns(self._static_layout.unknowns_from_shape(static))
         zero_hist = ca.DM.zeros(AUX, self.problem.num_hist)
         nodes, aux = self._profile(x, tau, zero_hist, 0.0)
         self.newton.forget_jacobian()

@@ -362,6 +362,18 @@ class ShootingProblem:
             C_R, C_p, C_origin = T_R, p_end, p_start
         return x
 
+    def unknowns_from_shape(self, shape) -> np.ndarray:
+        """Static shooting unknowns (p, R, n, m per interval start) of a :class:`Shape`."""
+        if shape.num_nodes != self.robot.num_nodes:
+            raise ValueError(f"initial_guess has {shape.num_nodes} nodes, robot "
+                             f"{self.robot.name!r} has {self.robot.num_nodes}")
+        moment_body = np.einsum("nji,nj->ni", shape.rotations, shape.moment)
+        rot = shape.rotations.transpose(0, 2, 1).reshape(-1, 9)
+        nodes = np.hstack([shape.positions, rot, shape.force, moment_body]).T
+        raw = np.zeros((STATIC_STATE, self.num_nodes_raw))
+        raw[:, self.shape_columns()] = nodes
+        return self.unknowns_from_nodes(raw)
+
     def straight_guess(self) -> np.ndarray:
         """Unknowns of the straight, unloaded rod."""
         out = [np.zeros(6)]

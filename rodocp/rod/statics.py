@@ -66,15 +66,7 @@ class StaticsSolver:
 
     def unknowns_from_shape(self, shape: Shape) -> np.ndarray:
         """Shooting unknowns of a Shape of this robot (for warm starts)."""
-        if shape.num_nodes != self.robot.num_nodes:
-            raise ValueError(f"initial_guess has {shape.num_nodes} nodes, robot "
-                             f"{self.robot.name!r} has {self.robot.num_nodes}")
-        moment_body = np.einsum("nji,nj->ni", shape.rotations, shape.moment)
-        rot = shape.rotations.transpose(0, 2, 1).reshape(-1, 9)
-        nodes = np.hstack([shape.positions, rot, shape.force, moment_body]).T
-        raw = np.zeros((nodes.shape[0], self.problem.num_nodes_raw))
-        raw[:, self._cols] = nodes
-        return self.problem.unknowns_from_nodes(raw)
+        return self.problem.unknowns_from_shape(shape)
 
     def shape(self, x: np.ndarray, tau: np.ndarray) -> Shape:
         """The Shape of the shooting solution ``x``."""
