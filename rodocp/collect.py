@@ -13,8 +13,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import time
-from collections.abc import Iterable, Iterator
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -312,21 +312,3 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
         bar.close()
     total = int(np.sum(np.asarray(group["status"][:]) == 1))
     return CollectionSummary(path, done, failed, skipped, total, time.perf_counter() - t0)
-
-
-def settings_from_args(**kwargs: Any) -> CollectionSettings:
-    """CollectionSettings from keyword arguments, ignoring ``None`` values."""
-    names = {f.name for f in fields(CollectionSettings)}
-    return CollectionSettings(**{k: v for k, v in kwargs.items() if v is not None and k in names})
-
-
-def iter_chunks(items: Iterable[int], size: int) -> Iterator[list[int]]:
-    """Split ``items`` into lists of at most ``size``."""
-    chunk: list[int] = []
-    for i in items:
-        chunk.append(i)
-        if len(chunk) == size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk

@@ -248,8 +248,6 @@ class Robot:
             _fail(where, "alpha", self.alpha, "expected a number in [-0.5, 0]")
         if not isinstance(self.air_drag, int | float) or not 0.0 <= self.air_drag < math.inf:
             _fail(where, "air_drag", self.air_drag, "expected a finite number >= 0")
-        if self.num_tendons == 0 and self.tip_force == (0, 0, 0) and self.tip_moment == (0, 0, 0):
-            pass  # a passive rod is allowed (gravity or nothing at all)
 
     @property
     def num_segments(self) -> int:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -156,7 +155,4 @@ def solve_statics(robot: Robot, tensions: Any, *, initial_guess: Shape | None = 
     StaticsError
         If neither Newton nor continuation in tension converges.
     """
-    start = time.perf_counter()
-    shape = statics_solver(robot).solve(tensions, initial_guess)
-    del start
-    return shape
+    return statics_solver(robot).solve(tensions, initial_guess)
