@@ -1,7 +1,9 @@
 """Study: Koopman prediction accuracy vs horizon for {u, Δu} × {projected, not projected}.
 
 The paper's Fig. koopman-accuracy: world-frame shape MSE of open-loop predictions from the
-start of held-out trajectories, mean and ±1 std over trajectories, for each horizon.
+start of held-out trajectories, mean and ±1 std over trajectories, for each horizon. Projected
+models are rebuilt from their own predicted state (relative base rotations included) and, as a
+dashed comparison, with the measured segment base frames (an oracle the model does not have).
 
 Run (datasets from `rodocp collect`):
     python studies/koopman_accuracy.py --robot tendon_3seg --train data/3seg.zarr \
@@ -32,20 +34,31 @@ def label(inp: str, projection: bool) -> str:
     return f"{'Δu' if inp == 'delta' else 'u'}, {'projected' if projection else 'not projected'}"
 
 
-def prediction_errors(model: KoopmanModel, test: TrajectoryDataset, horizon: int) -> np.ndarray:
+def prediction_errors(model: KoopmanModel, test: TrajectoryDataset,
+                      horizon: int) -> tuple[np.ndarray, np.ndarray | None]:
     """World-frame MSE (n_traj, horizon) of predictions from step ``delays`` of every test
-    trajectory, with the recorded tensions."""
+    trajectory, with the recorded tensions: rebuilt from the model's own state, and (projected
+    models only) with the measured segment base frames instead of the predicted ones."""
     lif = model.lifting
     x, u = dataset_states(test, lif)
     points = test.array("points")
-    d = lif.delays
-    out = np.empty((x.shape[0], horizon))
+    base_p, base_R = test.array("base_positions"), test.array("base_rotations")
+    d, S, M = lif.delays, lif.num_segments, lif.points_per_segment
+    own = np.empty((x.shape[0], horizon))
+    measured = np.empty_like(own) if lif.projection else None
     for i in range(x.shape[0]):
         hist = x[i, d::-1][: d + 1]
-        pred = model.predict(hist, u[i, d + 1:d + 1 + horizon], previous_tension=u[i, d])
-        truth = points[i, d + 1:d + 1 + horizon]
-        out[i] = np.mean(np.sum((pred - truth) ** 2, axis=-1), axis=-1)
-    return out
+        pred = model.predict(hist, u[i, d + 1:d + 1 + horizon], previous_tension=u[i, d],
+                             world=False)
+        steps = slice(d + 1, d + 1 + horizon)
+        truth = points[i, steps]
+        own[i] = np.mean(np.sum((lif.world_points(pred) - truth) ** 2, axis=-1), axis=-1)
+        if measured is not None:
+            local = pred[:, :3 * lif.num_points].reshape(-1, S, M, 3)
+            world = base_p[i, steps, :, None, :] + np.einsum("tsij,tsmj->tsmi",
+                                                             base_R[i, steps], local)
+            measured[i] = np.mean(np.sum((world.reshape(truth.shape) - truth) ** 2, -1), -1)
+    return own, measured
 
 
 def main(argv=None) -> int:
@@ -73,8 +86,15 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         model = KoopmanModel.fit(train, lifting, alpha=args.alpha, validation_fraction=0.0)
         fit_s = time.perf_counter() - t0
-        err = prediction_errors(model, test, horizon)
+        err, err_measured = prediction_errors(model, test, horizon)
         mean, std = err.mean(axis=0), err.std(axis=0)
+        if err_measured is not None:
+            mm = err_measured.mean(axis=0)
+            results.setdefault("with_measured_base_frames", {})[label(inp, proj)] = {
+                "mse_mean": mm.tolist(), "mse_std": err_measured.std(axis=0).tolist(),
+                "mse_at": {str(h): float(mm[h - 1]) for h in (1, 10, 50, 200) if h <= horizon}}
+            print(f"{'(measured base frames)':>24}: MSE@10 {mm[min(9, horizon - 1)]:.2e}, "
+                  f"@50 {mm[min(49, horizon - 1)]:.2e}", flush=True)
         results["variants"][label(inp, proj)] = {
             "input": inp, "projection": proj, "fit_seconds": fit_s,
             "spectral_radius": model.spectral_radius(), "train_mse": model.provenance["train_mse"],
@@ -106,12 +126,16 @@ def plot(results: dict, path: Path) -> None:
         h = np.arange(1, mean.size + 1)
         ax.semilogy(h, mean, label=name)
         ax.fill_between(h, np.maximum(mean - std, mean * 1e-3), mean + std, alpha=0.2)
+    for name, v in results.get("with_measured_base_frames", {}).items():
+        mean = np.array(v["mse_mean"])
+        ax.semilogy(np.arange(1, mean.size + 1), mean, "--", lw=1,
+                    label=f"{name} (measured base frames)")
     ax.set_xlabel("prediction horizon [steps]")
     ax.set_ylabel("world-frame shape MSE [m²]")
     ax.set_title(f"Koopman prediction accuracy, {results['robot']} "
                  f"({results['test_trajectories']} held-out trajectories)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    ax.legend(fontsize=7)
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
 
