@@ -11,6 +11,7 @@ from rodocp.robot import (
 )
 from rodocp.rod.statics import StaticsError, StaticsSolver, solve_statics
 from rodocp.shape import Shape
+from rodocp.sim import SimulationError, Simulator
 
 __version__ = "0.1.0"
 
@@ -20,6 +21,8 @@ __all__ = [
     "RobotDefinitionError",
     "Segment",
     "Shape",
+    "SimulationError",
+    "Simulator",
     "StaticsError",
     "StaticsSolver",
     "Tendon",

@@ -17,6 +17,10 @@ def paper_segment(bending_damping=5e-4, nodes=100):
     return rodocp.Robot(segments=(seg,), name=f"seg_b{bending_damping:g}_n{nodes}")
 
 
+def test_public_api_names():
+    assert rodocp.Simulator is Simulator and rodocp.SimulationError is SimulationError
+
+
 def test_bdf_alpha_coefficients():
     b = BDFAlpha(0.01, 0.0)  # α = 0 is BDF2
     assert (b.c0, b.c1, b.c2, b.d1) == pytest.approx((150.0, -200.0, 50.0, 0.0))
