@@ -1,0 +1,14 @@
+"""Shape control: targets, Koopman linear MPC and the closed-loop runner."""
+
+from rodocp.control.closed_loop import ClosedLoopResult, Controller, run_closed_loop
+from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
+from rodocp.control.targets import (
+    Measurement,
+    Target,
+    random_target,
+    shape_mse,
+    target_from_shape,
+)
+
+__all__ = ["ClosedLoopResult", "ControlStep", "Controller", "LinearMPC", "Measurement", "Target",
+           "q_weights", "random_target", "run_closed_loop", "shape_mse", "target_from_shape"]

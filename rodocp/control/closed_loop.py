@@ -1,0 +1,162 @@
+"""The closed loop: the :class:`~rodocp.Simulator` is the plant, a controller closes the loop
+through motion-capture measurements (backbone points and segment base frames)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from rodocp.control.linear_mpc import ControlStep
+from rodocp.control.targets import Measurement, Target, shape_mse
+from rodocp.robot import Robot
+from rodocp.sim import SimulationError, Simulator
+
+__all__ = ["Controller", "ClosedLoopResult", "run_closed_loop"]
+
+
+class Controller(Protocol):
+    """What :func:`run_closed_loop` needs from a controller."""
+
+    num_inputs: int
+
+    def reset(self, measurement: Measurement, target: Target,
+              tensions: np.ndarray | None = None) -> None: ...
+
+    def control(self, measurement: Measurement) -> ControlStep: ...
+
+
+@dataclass
+class ClosedLoopResult:
+    """One closed-loop run."""
+
+    mse: np.ndarray
+    """World-frame shape MSE to the target at steps 0 … steps, (steps+1,), m²."""
+    tensions: np.ndarray
+    """Applied tensions, (steps, m); row k is applied over the step into state k+1."""
+    solve_seconds: np.ndarray
+    """Controller wall time per step, (steps,)."""
+    sim_seconds: np.ndarray
+    """Simulator wall time per step, (steps,)."""
+    failed_solves: int
+    """Steps at which the controller's solve failed and the last input was held."""
+    points: np.ndarray
+    """Measured backbone points at steps 0 … steps, (steps+1, P, 3)."""
+    target: Target
+    dt: float
+    error: str | None = None
+    """Set when the simulation stopped early (the arrays then end at the last good step)."""
+    statuses: list[str] = field(default_factory=list)
+
+    @property
+    def initial_mse(self) -> float:
+        return float(self.mse[0])
+
+    @property
+    def final_mse(self) -> float:
+        return float(self.mse[-1])
+
+    @property
+    def reduction(self) -> float:
+        """initial / final MSE."""
+        return self.initial_mse / max(self.final_mse, 1e-300)
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated time / wall time of simulation and control."""
+        wall = float(np.sum(self.solve_seconds) + np.sum(self.sim_seconds))
+        return self.dt * self.tensions.shape[0] / max(wall, 1e-12)
+
+    def summary(self) -> dict:
+        """JSON-able numbers of the run."""
+        return {"initial_mse": self.initial_mse, "final_mse": self.final_mse,
+                "min_mse": float(np.min(self.mse)), "reduction": self.reduction,
+                "failed_solves": self.failed_solves,
+                "solve_ms_median": 1e3 * float(np.median(self.solve_seconds)),
+                "solve_ms_p99": 1e3 * float(np.percentile(self.solve_seconds, 99)),
+                "real_time_factor": self.real_time_factor, "error": self.error}
+
+
+def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps: int = 200, *,
+                    dt: float = 0.01, points_per_segment: int = 10,
+                    simulator: Simulator | None = None, rrd: str | Path | None = None,
+                    progress: bool = False) -> ClosedLoopResult:
+    """Drive the simulated ``robot`` from rest (zero tension) towards ``target``.
+
+    Parameters
+    ----------
+    robot
+        The plant.
+    controller
+        Anything with ``reset(measurement, target)`` and ``control(measurement) -> ControlStep``
+        (e.g. :class:`~rodocp.control.LinearMPC`).
+    target
+        The reference shape.
+    steps
+        Closed-loop steps of ``dt``.
+    simulator
+        Reuse a simulator (its ``dt`` must match); default: a new one.
+    rrd
+        Log the rollout (backbone, target, tensions, error, solve time) to this Rerun file.
+    progress
+        Show a progress bar.
+    """
+    if int(steps) < 1:
+        raise ValueError(f"steps must be >= 1, got {steps!r}")
+    sim = simulator if simulator is not None else Simulator(robot, dt=dt)
+    if abs(sim.dt - dt) > 1e-15:
+        raise ValueError(f"simulator dt {sim.dt} differs from dt {dt}")
+    if target.points.shape != (robot.num_segments * points_per_segment, 3):
+        raise ValueError(f"target has {target.points.shape[0]} points, the robot is measured at "
+                         f"{robot.num_segments * points_per_segment}")
+    shape = sim.reset()
+    meas = Measurement.from_shape(shape, points_per_segment)
+    controller.reset(meas, target)
+    logger = None
+    if rrd is not None:
+        from rodocp.viz.rerun_log import RolloutLogger
+
+        logger = RolloutLogger(robot, rrd)
+        logger.log_reference(target.shape.positions if target.shape is not None
+                             else target.points, "target")
+    mse = [shape_mse(meas.points, target.points)]
+    points = [meas.points]
+    tensions, solve_s, sim_s, statuses = [], [], [], []
+    failed, error = 0, None
+    if logger is not None:
+        logger.log_shape(shape, 0, shape_error=mse[0])
+    rng = range(int(steps))
+    if progress:
+        from tqdm import tqdm
+
+        rng = tqdm(rng, desc="closed loop", unit="step", leave=False)
+    try:
+        for k in rng:
+            step = controller.control(meas)
+            failed += 0 if step.success else 1
+            t0 = time.perf_counter()
+            try:
+                shape = sim.step(step.tensions)
+            except SimulationError as err:
+                error = str(err)
+                break
+            sim_s.append(time.perf_counter() - t0)
+            solve_s.append(step.seconds)
+            tensions.append(step.tensions)
+            statuses.append(step.status)
+            meas = Measurement.from_shape(shape, points_per_segment)
+            mse.append(shape_mse(meas.points, target.points))
+            points.append(meas.points)
+            if logger is not None:
+                logger.log_shape(shape, k + 1, shape_error=mse[-1], solve_time=step.seconds,
+                                 solve_failed=float(not step.success))
+    finally:
+        if logger is not None:
+            logger.close()
+    m = controller.num_inputs
+    return ClosedLoopResult(np.array(mse), np.array(tensions).reshape(-1, m), np.array(solve_s),
+                            np.array(sim_s), failed, np.array(points), target, dt, error,
+                            statuses)

@@ -1,0 +1,277 @@
+"""Linear MPC on a Koopman model: a condensed QP in CasADi ``Opti('conic')`` solved by OSQP.
+
+The paper's cost (Eq. mpc_error) over a horizon H,
+
+    Σ_{k=1..H} (C z_{k+1} − r)ᵀ Q (C z_{k+1} − r) + Δu_kᵀ R Δu_k,
+
+with 0 ≤ u ≤ u_max and optionally |Δu| ≤ Δu_max. The decision variables are the input moves
+D = [Δu_0; …; Δu_{H−1}] (so u_k = u_prev + Σ_{i≤k} Δu_i); the lifted states are eliminated
+numerically once (condensing), so the QP has H·m variables and H·m constraints and its Hessian
+is constant: every step only the linear term and the bounds change.
+
+Move blocking keeps long horizons cheap: with ``blocks = (b_1, …, b_J)`` (Σ b_j = H) the move
+Δu is constant within each block, so u is piecewise linear (like the ramps the model was trained
+on), the QP has J·m variables, and the bounds 0 ≤ u ≤ u_max need checking only at block ends. Building the problem with
+symbolic states instead makes CasADi re-evaluate the dense QP matrices at every call (design.md).
+
+Offset-free option (``disturbance_filter = β``): the model gets an additive disturbance w on
+its fitted rows, z_{k+1} = A z_k + B v_k + E w, with w estimated each step from the one-step
+prediction residual of the measured state and low-pass filtered by β (β = 1: the latest
+residual). At a true steady state the estimate cancels the model's drift exactly, so the
+prediction under held inputs stays put and the controller stops chasing the model's
+steady-state error (the paper's dip-then-rise, its Sec. Limitations).
+
+Q acts on the backbone points of x (for projected models: on the points in each segment's own
+base frame, with the target projected the same way); the relative base rotations carried in the
+projected state get zero weight.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from rodocp.control.targets import Measurement, Target
+from rodocp.koopman.model import KoopmanModel
+
+__all__ = ["LinearMPC", "ControlStep", "q_weights", "Q_PRESETS"]
+
+Q_PRESETS = ("identity", "weighted")
+
+
+def q_weights(preset: str | np.ndarray, num_points: int, scale: float = 20.0) -> np.ndarray:
+    """Diagonal of Q over the 3·P point coordinates of x.
+
+    ``"identity"``: Q = 20 I. ``"weighted"`` (the paper's Eq. opt_q_matrix): Q = 20 diag(vec(
+    [p̄, p̄−1, …, 1] repeated for x, y, z)) with p̄ = P, i.e. point i (counted from the base,
+    i = 1 … P) weighs 20 (P − i + 1): larger near the fixed end. An array is used as given.
+    """
+    if isinstance(preset, str):
+        if preset == "identity":
+            return np.full(3 * num_points, scale)
+        if preset == "weighted":
+            return scale * np.repeat(np.arange(num_points, 0, -1, dtype=float), 3)
+        raise ValueError(f"Q preset must be one of {Q_PRESETS} or an array, got {preset!r}")
+    q = np.asarray(preset, dtype=float).ravel()
+    if q.size != 3 * num_points or np.any(q < 0) or not np.all(np.isfinite(q)):
+        raise ValueError(f"Q weights must be {3 * num_points} finite non-negative numbers")
+    return q
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """One controller call."""
+
+    tensions: np.ndarray
+    """Tensions to apply over the next step, (m,)."""
+    seconds: float
+    """Wall time of the solve."""
+    success: bool
+    """False when the solve failed and the last input was held."""
+    status: str = ""
+
+
+class LinearMPC:
+    """Koopman linear MPC (condensed QP, Opti('conic') + OSQP, warm-started).
+
+    Parameters
+    ----------
+    model
+        A fitted :class:`~rodocp.koopman.KoopmanModel` (u or Δu input, projected or not).
+    horizon
+        Prediction horizon H in steps.
+    q
+        ``"identity"``, ``"weighted"`` or a diagonal (3·P,) for the point coordinates.
+    r
+        Weight of Δu: a scalar (R = r I) or a diagonal (m,).
+    u_max
+        Upper tension bound, N (lower bound 0: tendons only pull).
+    du_max
+        Optional bound on |Δu_k| per step, N.
+    blocks
+        Move-blocking lengths summing to ``horizon`` (default: every step free).
+    disturbance_filter
+        β in (0, 1] for the offset-free disturbance estimate; None: the paper's controller.
+    solver
+        CasADi conic plugin (``"osqp"`` by default; e.g. ``"qpoases"`` to cross-check).
+    tol
+        OSQP's absolute and relative tolerance.
+    """
+
+    def __init__(self, model: KoopmanModel, *, horizon: int = 10,
+                 q: str | np.ndarray = "weighted", r: float | np.ndarray = 1.0,
+                 u_max: float = 8.0, du_max: float | None = None,
+                 blocks: tuple[int, ...] | None = None, disturbance_filter: float | None = None,
+                 solver: str = "osqp", tol: float = 1e-6):
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        if not (np.isfinite(u_max) and u_max > 0):
+            raise ValueError(f"u_max must be a positive number, got {u_max!r}")
+        if du_max is not None and not (np.isfinite(du_max) and du_max > 0):
+            raise ValueError(f"du_max must be a positive number, got {du_max!r}")
+        self.model, self.lifting = model, model.lifting
+        self.horizon, self.u_max, self.du_max = int(horizon), float(u_max), du_max
+        blocks = (1,) * self.horizon if blocks is None else tuple(int(b) for b in blocks)
+        if min(blocks) < 1 or sum(blocks) != self.horizon:
+            raise ValueError(f"blocks must be positive lengths summing to horizon "
+                             f"{self.horizon}, got {blocks}")
+        self.blocks = blocks
+        if disturbance_filter is not None and not 0 < disturbance_filter <= 1:
+            raise ValueError(f"disturbance_filter must be in (0, 1], got {disturbance_filter!r}")
+        self.disturbance_filter = disturbance_filter
+        m, P = model.num_inputs, self.lifting.num_points
+        self.num_inputs = m
+        self.q = q_weights(q, P)
+        r = np.broadcast_to(np.asarray(r, dtype=float), (m,)).copy()
+        if np.any(r < 0) or not np.all(np.isfinite(r)):
+            raise ValueError("R weights must be finite and non-negative")
+        self.r = r
+        self._condense()
+        self._build(solver, tol)
+        self._history: np.ndarray | None = None
+
+    # -- condensed matrices -----------------------------------------------------------------------
+    def _condense(self) -> None:
+        """Y = Φ z0 + Γ v over the horizon (Y: the point coordinates of x_{1..H}), then the QP
+        in D: ½ Dᵀ H D + (G_z z0 + G_u u_prev + G_r r)ᵀ D."""
+        A, B = self.model.A, self.model.B
+        H, m, ny = self.horizon, self.num_inputs, 3 * self.lifting.num_points
+        L = A.shape[0]
+        Phi = np.empty((H * ny, L))
+        Gam = np.zeros((H * ny, H * m))
+        AkB = [B]  # A^j B for j = 0 … H−1
+        n = self.lifting.state_dim
+        Psi = np.empty((H * ny, n))  # response of Y to a constant disturbance w
+        Ak = np.eye(L)
+        acc = np.zeros((ny, n))
+        for k in range(H):
+            acc = acc + Ak[:ny, :n]
+            Psi[k * ny:(k + 1) * ny] = acc
+            Ak = A @ Ak
+            Phi[k * ny:(k + 1) * ny] = Ak[:ny]
+            if k:
+                AkB.append(A @ AkB[-1])
+            for j in range(k + 1):  # x_{k+1} depends on v_j through A^{k−j} B
+                Gam[k * ny:(k + 1) * ny, j * m:(j + 1) * m] = AkB[k - j][:ny]
+        T = np.kron(np.tril(np.ones((H, H))), np.eye(m))  # u_k = u_prev + Σ_{i≤k} Δu_i
+        ones = np.kron(np.ones((H, 1)), np.eye(m))
+        if self.lifting.input == "delta":
+            S, E = np.eye(H * m), np.zeros((H * m, m))
+        else:
+            S, E = T, ones
+        J = len(self.blocks)
+        owner = np.repeat(np.arange(J), self.blocks)  # block of every step
+        Bm = np.kron(np.eye(J)[owner], np.eye(m))  # full moves (H·m) from block moves (J·m)
+        M = Gam @ S @ Bm
+        MQ = M.T * np.tile(self.q, H)
+        self.hessian = 2 * (MQ @ M + Bm.T @ (np.tile(self.r, H)[:, None] * Bm))
+        self.g_z = 2 * MQ @ Phi
+        self.g_u = 2 * MQ @ (Gam @ E)
+        self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
+        self.g_w = 2 * MQ @ Psi
+        ends = np.cumsum(self.blocks) - 1
+        self.expand = Bm
+        self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
+        self.cumulative_full = T @ Bm
+        self.prediction = (Phi, Gam, S, E, Psi)
+
+    def _build(self, solver: str, tol: float) -> None:
+        m, L, ny = self.num_inputs, self.model.A.shape[0], self.g_r.shape[1]
+        J = len(self.blocks)
+        opti = ca.Opti("conic")
+        D = opti.variable(J * m)
+        z0, u_prev, ref = opti.parameter(L), opti.parameter(m), opti.parameter(ny)
+        w = opti.parameter(self.lifting.state_dim)
+        g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
+             + ca.DM(self.g_w) @ w)
+        opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
+        u = ca.repmat(u_prev, J, 1) + ca.DM(self.cumulative) @ D
+        opti.subject_to(opti.bounded(0, u, self.u_max))
+        if self.du_max is not None:
+            opti.subject_to(opti.bounded(-self.du_max, D, self.du_max))
+        if solver == "osqp":
+            opts = {"osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 4000, "verbose": False,
+                             "polish": False},
+                    "warm_start_primal": True, "warm_start_dual": True}
+        else:
+            opts = {"printLevel": "none"} if solver == "qpoases" else {}
+        opti.solver(solver, dict(opts, error_on_fail=False))
+        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, w, D, opti.lam_g],
+                                       [D, opti.lam_g])
+        self._num_constraints = opti.lam_g.numel()
+
+    # -- controller interface ---------------------------------------------------------------------
+    def reset(self, measurement: Measurement, target: Target,
+              tensions: np.ndarray | None = None) -> None:
+        """Start a run: the robot at rest in ``measurement`` with ``tensions`` (default 0)."""
+        lif = self.lifting
+        x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
+        self._history = np.repeat(x[None, :], lif.delays + 1, axis=0)
+        tm = target.measurement
+        self.reference = lif.state(tm.points, tm.base_positions, tm.base_rotations)[
+            :3 * lif.num_points]
+        m = self.num_inputs
+        self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
+        self._D = np.zeros(len(self.blocks) * m)
+        self._lam = np.zeros(self._num_constraints)
+        self.disturbance = np.zeros(lif.state_dim)
+        self._last_prediction: np.ndarray | None = None
+
+    def solve(self, z0: np.ndarray, u_prev: np.ndarray, reference: np.ndarray,
+              disturbance: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
+        """The optimal block moves D (J·m,) from lifted state ``z0``; also whether they are
+        valid (finite and within the tension bounds)."""
+        w = np.zeros(self.lifting.state_dim) if disturbance is None else disturbance
+        D, lam = self._solve(z0, u_prev, reference, w, self._D, self._lam)
+        D, lam = D.full().ravel(), lam.full().ravel()
+        u = np.tile(u_prev, len(self.blocks)) + self.cumulative @ D
+        tol = 1e-3 * max(self.u_max, 1.0)
+        if not np.all(np.isfinite(D)):
+            return D, False, "solver returned NaN"
+        if np.any(u < -tol) or np.any(u > self.u_max + tol):
+            return D, False, "solution violates the tension bounds (infeasible or not converged)"
+        self._D, self._lam = D, lam
+        return D, True, "ok"
+
+    def control(self, measurement: Measurement) -> ControlStep:
+        """Measure, solve, and return the tensions for the next step."""
+        if self._history is None:
+            raise RuntimeError("call reset(measurement, target) before control()")
+        lif = self.lifting
+        x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
+        self._history = np.concatenate([x[None, :], self._history[:-1]])
+        t0 = time.perf_counter()
+        if self.disturbance_filter is not None and self._last_prediction is not None:
+            beta = self.disturbance_filter
+            residual = x - self._last_prediction
+            self.disturbance = (1 - beta) * self.disturbance + beta * residual
+        z0 = self._history.reshape(-1)
+        D, ok, status = self.solve(z0, self.u_prev, self.reference, self.disturbance)
+        seconds = time.perf_counter() - t0
+        if ok:
+            u = np.clip(self.u_prev + D[:self.num_inputs], 0.0, self.u_max)
+            if self.blocks[0] == 1:  # shift the warm start by one move
+                self._D = np.concatenate([D[self.num_inputs:], np.zeros(self.num_inputs)])
+        else:
+            u = self.u_prev.copy()
+        if self.disturbance_filter is not None:
+            v = u - self.u_prev if lif.input == "delta" else u
+            n = lif.state_dim
+            self._last_prediction = self.model.A[:n] @ z0 + self.model.B[:n] @ v
+            self._last_prediction += self.disturbance
+        self.u_prev = u
+        return ControlStep(u, seconds, ok, status)
+
+    def planned_tensions(self, u_prev: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Tensions u_0 … u_{H−1} of block moves D, (H, m)."""
+        return u_prev + (self.cumulative_full @ D).reshape(self.horizon, -1)
+
+    def predicted_points(self, z0: np.ndarray, u_prev: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Point coordinates of x_{1..H} the condensed model predicts for block moves D,
+        (H, 3P)."""
+        Phi, Gam, S, E, Psi = self.prediction
+        y = Phi @ z0 + Gam @ (S @ self.expand @ D + E @ u_prev)
+        return y.reshape(self.horizon, -1)

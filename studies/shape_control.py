@@ -1,0 +1,209 @@
+"""Study: Koopman linear-MPC shape control of the 1–5 segment robots (the paper's Fig.
+convergence and its results table).
+
+For every robot and each of the paper's three controllers — not projected with weighted Q,
+projected with Q = 20 I, projected with weighted Q (all Δu models with 2 delays, least squares)
+— drive the simulated robot from rest to seeded random static targets (tensions U(0, 8) N,
+seeds 0 … targets−1) for 200 steps and record the world-frame shape MSE over time.
+
+Every run is appended to a JSON-lines log as soon as it finishes (re-running resumes), runs are
+interleaved over robots so a partial run still covers all of them, and the summary JSON and
+figure are rebuilt from the log:
+
+    python studies/shape_control.py --data /work/data --targets 200 --workers 2
+    python studies/shape_control.py --data /work/data --plot-only
+
+Writes studies/results/shape_control.json and .png. Datasets: ``<data>/<N>seg.zarr`` from
+``rodocp collect tendon_<N>seg --trajectories 480 --steps 250 --seed 0``; fitted models are
+cached in ``<data>/models``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+CONTROLLERS = {  # name: (projection, Q preset)
+    "not projected, weighted Q": (False, "weighted"),
+    "projected, Q = 20 I": (True, "identity"),
+    "projected, weighted Q": (True, "weighted"),
+}
+MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
+"""Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
+2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
+
+
+def model_path(data: Path, segments: int, projection: bool) -> Path:
+    return data / "models" / f"koopman_{segments}seg_{'on' if projection else 'off'}.npz"
+
+
+def ensure_model(data: Path, segments: int, projection: bool):
+    """Load (or fit and cache) the Δu model with 2 delays of one robot."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+
+    path = model_path(data, segments, projection)
+    if path.is_file():
+        return KoopmanModel.load(path)
+    ds = TrajectoryDataset(data / f"{segments}seg.zarr")
+    lifting = Lifting(segments, ds.settings["points_per_segment"], projection, 2, "delta")
+    model = KoopmanModel.fit(ds, lifting, alpha=0.0)
+    model.save(path)
+    return model
+
+
+_CACHE: dict = {}
+
+
+def _run(item: tuple[str, int, str, int, int]) -> dict:
+    """One closed loop (worker process; simulators and MPCs are cached per process)."""
+    import rodocp
+    from rodocp.control import LinearMPC, random_target, run_closed_loop
+    from rodocp.koopman import KoopmanModel
+
+    data, segments, controller, seed, steps = item
+    data = Path(data)
+    robot = rodocp.load_robot(f"tendon_{segments}seg")
+    if ("sim", segments) not in _CACHE:
+        _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
+    key = ("mpc", segments, controller)
+    if key not in _CACHE:
+        projection, q = CONTROLLERS[controller]
+        model = KoopmanModel.load(model_path(data, segments, projection))
+        _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS)
+    target = random_target(robot, seed)
+    res = run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
+    out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
+           "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
+           "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
+    return out
+
+
+def summarize(runs: list[dict]) -> dict:
+    """The results table and the mean/±0.25 std curves from the per-run records."""
+    table = {}
+    for segments in sorted({r["segments"] for r in runs}):
+        for controller in CONTROLLERS:
+            rs = [r for r in runs if r["segments"] == segments and r["controller"] == controller]
+            if not rs:
+                continue
+            length = min(len(r["mse"]) for r in rs)
+            mse = np.array([r["mse"][:length] for r in rs])
+            red = np.array([r["reduction"] for r in rs])
+            solve = np.concatenate([r["solve_seconds"] for r in rs]) * 1e3
+            final, minimum = mse[:, -1], mse.min(axis=1)
+            table.setdefault(f"tendon_{segments}seg", {})[controller] = {
+                "runs": len(rs),
+                "median_initial_mse": float(np.median(mse[:, 0])),
+                "median_final_mse": float(np.median(final)),
+                "median_min_mse": float(np.median(minimum)),
+                "median_reduction": float(np.median(red)),
+                "fraction_reduced_100x": float(np.mean(red >= 100)),
+                "median_final_over_min": float(np.median(final / np.maximum(minimum, 1e-300))),
+                "solve_ms_median": float(np.median(solve)),
+                "solve_ms_p99": float(np.percentile(solve, 99)),
+                "failed_solves": int(sum(r["failed_solves"] for r in rs)),
+                "simulation_errors": int(sum(1 for r in rs if r["error"])),
+                "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
+                "mse_mean": mse.mean(axis=0).tolist(), "mse_std": mse.std(axis=0).tolist(),
+            }
+    return table
+
+
+def plot(results: dict, path: Path) -> None:
+    """Mean and ±0.25 std of the MSE over time (semilog), one panel per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = results["table"]
+    fig, axes = plt.subplots(1, len(CONTROLLERS), figsize=(15, 4.2), sharey=True)
+    for ax, controller in zip(axes, CONTROLLERS, strict=True):
+        for robot, rows in table.items():
+            if controller not in rows:
+                continue
+            row = rows[controller]
+            mean, std = np.array(row["mse_mean"]), np.array(row["mse_std"])
+            k = np.arange(mean.size)
+            line, = ax.semilogy(k, mean, label=f"{robot.split('_')[1]} ({row['runs']} runs)")
+            ax.fill_between(k, np.maximum(mean - 0.25 * std, 1e-9), mean + 0.25 * std,
+                            color=line.get_color(), alpha=0.2)
+        ax.set_title(controller)
+        ax.set_xlabel("time step")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("world-frame shape MSE [m²]")
+    fig.suptitle("Koopman MPC shape control: mean and ±0.25 std over seeded targets")
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--targets", type=int, default=200)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--results", default=str(RESULTS))
+    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    args = parser.parse_args(argv)
+    data, folder = Path(args.data), Path(args.results)
+    folder.mkdir(parents=True, exist_ok=True)
+    log = data / "shape_control_runs.jsonl"
+    segments = [int(s) for s in args.segments.split(",")]
+    done = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[r["segments"], r["controller"], r["seed"]] = r
+    if not args.plot_only:
+        for n in segments:
+            for projection in (False, True):
+                ensure_model(data, n, projection)
+        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
+                 for n in segments for c in CONTROLLERS if (n, c, s) not in done]
+        print(f"{len(done)} runs done, {len(items)} to go", flush=True)
+        t0 = time.perf_counter()
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(args.workers) as pool, log.open("a") as fh:
+            for i, r in enumerate(pool.imap_unordered(_run, items)):
+                fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                done[r["segments"], r["controller"], r["seed"]] = r
+                if (i + 1) % 10 == 0 or i + 1 == len(items):
+                    print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; last: "
+                          f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: "
+                          f"reduction {r['reduction']:.3g}", flush=True)
+    runs = [r for r in done.values() if r["segments"] in segments and r["seed"] < args.targets]
+    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+               "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
+               "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
+               "targets": args.targets, "steps": args.steps, "table": summarize(runs)}
+    out = folder / "shape_control.json"
+    out.write_text(json.dumps(results, indent=1))
+    plot(results, out.with_suffix(".png"))
+    for robot, rows in results["table"].items():
+        for c, row in rows.items():
+            print(f"{robot:12s} {c:28s} runs {row['runs']:3d}  initial {row['median_initial_mse']:.2e}"
+                  f"  final {row['median_final_mse']:.2e}  min {row['median_min_mse']:.2e}  "
+                  f"reduction {row['median_reduction']:8.3g}  ≥100×: "
+                  f"{row['fraction_reduced_100x']:.2f}  solve {row['solve_ms_median']:.2f}/"
+                  f"{row['solve_ms_p99']:.2f} ms")
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
