@@ -37,9 +37,20 @@ import numpy as np
 from rodocp.control.targets import Measurement, Target
 from rodocp.koopman.model import KoopmanModel
 
-__all__ = ["LinearMPC", "ControlStep", "q_weights", "Q_PRESETS"]
+__all__ = ["LinearMPC", "ControlStep", "q_weights", "default_blocks", "Q_PRESETS"]
 
 Q_PRESETS = ("identity", "weighted")
+
+
+def default_blocks(horizon: int) -> tuple[int, ...]:
+    """Move blocks 5, 5, 10, 20, 20, … (the last one shortened) summing to ``horizon``; every
+    step free for horizons ≤ 10."""
+    if horizon <= 10:
+        return (1,) * horizon
+    blocks, lengths = [], iter([5, 5, 10])
+    while sum(blocks) < horizon:
+        blocks.append(min(next(lengths, 20), horizon - sum(blocks)))
+    return tuple(blocks)
 
 
 def q_weights(preset: str | np.ndarray, num_points: int, scale: float = 20.0) -> np.ndarray:
@@ -92,7 +103,11 @@ class LinearMPC:
     du_max
         Optional bound on |Δu_k| per step, N.
     blocks
-        Move-blocking lengths summing to ``horizon`` (default: every step free).
+        Move-blocking lengths summing to ``horizon``; ``"auto"``: :func:`default_blocks`;
+        None: every step free. The defaults (H = 60 = 0.6 s, about one period of the paper's
+        robots' first bending mode, r = 300) were chosen on tuning targets of the 1- and
+        2-segment robots: H = 10 without blocking let the controller chase the rod's fast
+        response and the inputs chattered between the bounds.
     disturbance_filter
         β in (0, 1] for the offset-free disturbance estimate; None: the paper's controller.
     solver
@@ -101,10 +116,10 @@ class LinearMPC:
         OSQP's absolute and relative tolerance.
     """
 
-    def __init__(self, model: KoopmanModel, *, horizon: int = 10,
-                 q: str | np.ndarray = "weighted", r: float | np.ndarray = 1.0,
+    def __init__(self, model: KoopmanModel, *, horizon: int = 60,
+                 q: str | np.ndarray = "weighted", r: float | np.ndarray = 300.0,
                  u_max: float = 8.0, du_max: float | None = None,
-                 blocks: tuple[int, ...] | None = None, disturbance_filter: float | None = None,
+                 blocks: tuple[int, ...] | str | None = "auto", disturbance_filter: float | None = None,
                  solver: str = "osqp", tol: float = 1e-6):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
@@ -114,6 +129,10 @@ class LinearMPC:
             raise ValueError(f"du_max must be a positive number, got {du_max!r}")
         self.model, self.lifting = model, model.lifting
         self.horizon, self.u_max, self.du_max = int(horizon), float(u_max), du_max
+        if isinstance(blocks, str):
+            if blocks != "auto":
+                raise ValueError(f"blocks must be 'auto', None or lengths, got {blocks!r}")
+            blocks = default_blocks(self.horizon)
         blocks = (1,) * self.horizon if blocks is None else tuple(int(b) for b in blocks)
         if min(blocks) < 1 or sum(blocks) != self.horizon:
             raise ValueError(f"blocks must be positive lengths summing to horizon "
@@ -132,6 +151,8 @@ class LinearMPC:
         self._condense()
         self._build(solver, tol)
         self._history: np.ndarray | None = None
+        self._D = np.zeros(len(self.blocks) * m)
+        self._lam = np.zeros(self._num_constraints)
 
     # -- condensed matrices -----------------------------------------------------------------------
     def _condense(self) -> None:

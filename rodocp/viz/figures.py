@@ -75,3 +75,43 @@ def plot_time_series(t: np.ndarray, series: dict[str, np.ndarray], path: str | P
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def plot_closed_loop(result, path: str | Path, *, title: str = "",
+                     snapshots: Sequence[int] | None = None) -> Path:
+    """Backbone snapshots against the dashed target (x–z and y–z views) and the MSE over time
+    (semilog) of a :class:`~rodocp.control.ClosedLoopResult`."""
+    base = np.zeros((1, 3))  # measured points exclude the robot base at the origin
+    pts = np.concatenate([np.broadcast_to(base, (result.points.shape[0], 1, 3)), result.points],
+                         axis=1)
+    target = np.concatenate([base, result.target.points])
+    steps = pts.shape[0] - 1
+    snapshots = list(snapshots) if snapshots else sorted({0, steps // 4, steps // 2, steps})
+    fig = plt.figure(figsize=(11, 4))
+    grid = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.6])
+    colors = plt.cm.viridis(np.linspace(0.1, 0.9, len(snapshots)))
+    for i, (a, b) in enumerate([(0, 2), (1, 2)]):
+        ax = fig.add_subplot(grid[0, i])
+        for k, c in zip(snapshots, colors, strict=True):
+            ax.plot(pts[k, :, a], pts[k, :, b], "-o", ms=2, color=c, label=f"step {k}")
+        ax.plot(target[:, a], target[:, b], "k--", lw=1.5, label="target")
+        ax.set_xlabel("xyz"[a] + " [m]")
+        ax.set_ylabel("xyz"[b] + " [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(fontsize=7)
+    ax = fig.add_subplot(grid[0, 2])
+    ax.semilogy(np.arange(steps + 1), result.mse)
+    for k in snapshots:
+        ax.axvline(k, color="tab:pink", ls="--", lw=0.8)
+    ax.set_xlabel("time step")
+    ax.set_ylabel("shape MSE [m²]")
+    ax.grid(alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
