@@ -196,8 +196,9 @@ def main(argv=None) -> int:
     plot(results, out.with_suffix(".png"))
     for robot, rows in results["table"].items():
         for c, row in rows.items():
-            print(f"{robot:12s} {c:28s} runs {row['runs']:3d}  initial {row['median_initial_mse']:.2e}"
-                  f"  final {row['median_final_mse']:.2e}  min {row['median_min_mse']:.2e}  "
+            print(f"{robot:12s} {c:28s} runs {row['runs']:3d}  initial "
+                  f"{row['median_initial_mse']:.2e}  final {row['median_final_mse']:.2e}  min "
+                  f"{row['median_min_mse']:.2e}  "
                   f"reduction {row['median_reduction']:8.3g}  ≥100×: "
                   f"{row['fraction_reduced_100x']:.2f}  solve {row['solve_ms_median']:.2f}/"
                   f"{row['solve_ms_p99']:.2f} ms")

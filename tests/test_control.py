@@ -100,7 +100,7 @@ def test_q_presets_and_bad_settings(rng):
 
 
 class _FailingSolve(LinearMPC):
-    def solve(self, z0, u_prev, reference, disturbance=None):
+    def solve(self, z0, u_prev, reference):
         return np.full(len(self.blocks) * self.num_inputs, np.nan), False, "solver failed"
 
 

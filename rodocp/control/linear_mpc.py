@@ -9,17 +9,12 @@ D = [Δu_0; …; Δu_{H−1}] (so u_k = u_prev + Σ_{i≤k} Δu_i); the lifted s
 numerically once (condensing), so the QP has H·m variables and H·m constraints and its Hessian
 is constant: every step only the linear term and the bounds change.
 
+Building the problem with symbolic states instead makes CasADi re-evaluate the dense QP
+matrices at every call (design.md).
+
 Move blocking keeps long horizons cheap: with ``blocks = (b_1, …, b_J)`` (Σ b_j = H) the move
 Δu is constant within each block, so u is piecewise linear (like the ramps the model was trained
-on), the QP has J·m variables, and the bounds 0 ≤ u ≤ u_max need checking only at block ends. Building the problem with
-symbolic states instead makes CasADi re-evaluate the dense QP matrices at every call (design.md).
-
-Offset-free option (``disturbance_filter = β``): the model gets an additive disturbance w on
-its fitted rows, z_{k+1} = A z_k + B v_k + E w, with w estimated each step from the one-step
-prediction residual of the measured state and low-pass filtered by β (β = 1: the latest
-residual). At a true steady state the estimate cancels the model's drift exactly, so the
-prediction under held inputs stays put and the controller stops chasing the model's
-steady-state error (the paper's dip-then-rise, its Sec. Limitations).
+on), the QP has J·m variables, and the bounds 0 ≤ u ≤ u_max need checking only at block ends.
 
 Q acts on the backbone points of x (for projected models: on the points in each segment's own
 base frame, with the target projected the same way); the relative base rotations carried in the
@@ -108,8 +103,6 @@ class LinearMPC:
         robots' first bending mode, r = 300) were chosen on tuning targets of the 1- and
         2-segment robots: H = 10 without blocking let the controller chase the rod's fast
         response and the inputs chattered between the bounds.
-    disturbance_filter
-        β in (0, 1] for the offset-free disturbance estimate; None: the paper's controller.
     solver
         CasADi conic plugin (``"osqp"`` by default; e.g. ``"qpoases"`` to cross-check).
     tol
@@ -119,7 +112,7 @@ class LinearMPC:
     def __init__(self, model: KoopmanModel, *, horizon: int = 60,
                  q: str | np.ndarray = "weighted", r: float | np.ndarray = 300.0,
                  u_max: float = 8.0, du_max: float | None = None,
-                 blocks: tuple[int, ...] | str | None = "auto", disturbance_filter: float | None = None,
+                 blocks: tuple[int, ...] | str | None = "auto",
                  solver: str = "osqp", tol: float = 1e-6):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
@@ -138,9 +131,6 @@ class LinearMPC:
             raise ValueError(f"blocks must be positive lengths summing to horizon "
                              f"{self.horizon}, got {blocks}")
         self.blocks = blocks
-        if disturbance_filter is not None and not 0 < disturbance_filter <= 1:
-            raise ValueError(f"disturbance_filter must be in (0, 1], got {disturbance_filter!r}")
-        self.disturbance_filter = disturbance_filter
         m, P = model.num_inputs, self.lifting.num_points
         self.num_inputs = m
         self.q = q_weights(q, P)
@@ -164,13 +154,8 @@ class LinearMPC:
         Phi = np.empty((H * ny, L))
         Gam = np.zeros((H * ny, H * m))
         AkB = [B]  # A^j B for j = 0 … H−1
-        n = self.lifting.state_dim
-        Psi = np.empty((H * ny, n))  # response of Y to a constant disturbance w
         Ak = np.eye(L)
-        acc = np.zeros((ny, n))
         for k in range(H):
-            acc = acc + Ak[:ny, :n]
-            Psi[k * ny:(k + 1) * ny] = acc
             Ak = A @ Ak
             Phi[k * ny:(k + 1) * ny] = Ak[:ny]
             if k:
@@ -192,12 +177,11 @@ class LinearMPC:
         self.g_z = 2 * MQ @ Phi
         self.g_u = 2 * MQ @ (Gam @ E)
         self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
-        self.g_w = 2 * MQ @ Psi
         ends = np.cumsum(self.blocks) - 1
         self.expand = Bm
         self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
         self.cumulative_full = T @ Bm
-        self.prediction = (Phi, Gam, S, E, Psi)
+        self.prediction = (Phi, Gam, S, E)
 
     def _build(self, solver: str, tol: float) -> None:
         m, L, ny = self.num_inputs, self.model.A.shape[0], self.g_r.shape[1]
@@ -205,9 +189,7 @@ class LinearMPC:
         opti = ca.Opti("conic")
         D = opti.variable(J * m)
         z0, u_prev, ref = opti.parameter(L), opti.parameter(m), opti.parameter(ny)
-        w = opti.parameter(self.lifting.state_dim)
-        g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
-             + ca.DM(self.g_w) @ w)
+        g = ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
         opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
         u = ca.repmat(u_prev, J, 1) + ca.DM(self.cumulative) @ D
         opti.subject_to(opti.bounded(0, u, self.u_max))
@@ -220,7 +202,7 @@ class LinearMPC:
         else:
             opts = {"printLevel": "none"} if solver == "qpoases" else {}
         opti.solver(solver, dict(opts, error_on_fail=False))
-        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, w, D, opti.lam_g],
+        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, D, opti.lam_g],
                                        [D, opti.lam_g])
         self._num_constraints = opti.lam_g.numel()
 
@@ -238,15 +220,13 @@ class LinearMPC:
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
         self._D = np.zeros(len(self.blocks) * m)
         self._lam = np.zeros(self._num_constraints)
-        self.disturbance = np.zeros(lif.state_dim)
-        self._last_prediction: np.ndarray | None = None
 
-    def solve(self, z0: np.ndarray, u_prev: np.ndarray, reference: np.ndarray,
-              disturbance: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
+
+    def solve(self, z0: np.ndarray, u_prev: np.ndarray,
+              reference: np.ndarray) -> tuple[np.ndarray, bool, str]:
         """The optimal block moves D (J·m,) from lifted state ``z0``; also whether they are
         valid (finite and within the tension bounds)."""
-        w = np.zeros(self.lifting.state_dim) if disturbance is None else disturbance
-        D, lam = self._solve(z0, u_prev, reference, w, self._D, self._lam)
+        D, lam = self._solve(z0, u_prev, reference, self._D, self._lam)
         D, lam = D.full().ravel(), lam.full().ravel()
         u = np.tile(u_prev, len(self.blocks)) + self.cumulative @ D
         tol = 1e-3 * max(self.u_max, 1.0)
@@ -265,12 +245,7 @@ class LinearMPC:
         x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
         self._history = np.concatenate([x[None, :], self._history[:-1]])
         t0 = time.perf_counter()
-        if self.disturbance_filter is not None and self._last_prediction is not None:
-            beta = self.disturbance_filter
-            residual = x - self._last_prediction
-            self.disturbance = (1 - beta) * self.disturbance + beta * residual
-        z0 = self._history.reshape(-1)
-        D, ok, status = self.solve(z0, self.u_prev, self.reference, self.disturbance)
+        D, ok, status = self.solve(self._history.reshape(-1), self.u_prev, self.reference)
         seconds = time.perf_counter() - t0
         if ok:
             u = np.clip(self.u_prev + D[:self.num_inputs], 0.0, self.u_max)
@@ -278,11 +253,6 @@ class LinearMPC:
                 self._D = np.concatenate([D[self.num_inputs:], np.zeros(self.num_inputs)])
         else:
             u = self.u_prev.copy()
-        if self.disturbance_filter is not None:
-            v = u - self.u_prev if lif.input == "delta" else u
-            n = lif.state_dim
-            self._last_prediction = self.model.A[:n] @ z0 + self.model.B[:n] @ v
-            self._last_prediction += self.disturbance
         self.u_prev = u
         return ControlStep(u, seconds, ok, status)
 
@@ -293,6 +263,6 @@ class LinearMPC:
     def predicted_points(self, z0: np.ndarray, u_prev: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Point coordinates of x_{1..H} the condensed model predicts for block moves D,
         (H, 3P)."""
-        Phi, Gam, S, E, Psi = self.prediction
+        Phi, Gam, S, E = self.prediction
         y = Phi @ z0 + Gam @ (S @ self.expand @ D + E @ u_prev)
         return y.reshape(self.horizon, -1)
