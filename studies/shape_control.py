@@ -13,7 +13,8 @@ figure are rebuilt from the log:
     python studies/shape_control.py --data /work/data --targets 200 --workers 2
     python studies/shape_control.py --data /work/data --plot-only
 
-Writes studies/results/shape_control.json and .png. Datasets: ``<data>/<N>seg.zarr`` from
+Writes studies/results/shape_control.json and .png from every run in the log (robots may have
+different numbers of targets; the table gives the count). Datasets: ``<data>/<N>seg.zarr`` from
 ``rodocp collect tendon_<N>seg --trajectories 480 --steps 250 --seed 0``; fitted models are
 cached in ``<data>/models``.
 """
@@ -186,11 +187,12 @@ def main(argv=None) -> int:
                     print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; last: "
                           f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: "
                           f"reduction {r['reduction']:.3g}", flush=True)
-    runs = [r for r in done.values() if r["segments"] in segments and r["seed"] < args.targets]
-    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+    runs = list(done.values())  # every run in the log: robots may have different target counts
+    command = " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:]))
+    results = {"command": command, "log": str(log),
                "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
                "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
-               "targets": args.targets, "steps": args.steps, "table": summarize(runs)}
+               "steps": args.steps, "table": summarize(runs)}
     out = folder / "shape_control.json"
     out.write_text(json.dumps(results, indent=1))
     plot(results, out.with_suffix(".png"))

@@ -1,0 +1,99 @@
+"""Study: the Koopman models' steady-state error (the paper's Fig. steady_err).
+
+From the robot's rest shape with zero tension (a true equilibrium: the plant does not move),
+every model variant {u, Δu} × {projected, not projected} predicts open loop with the inputs held
+at zero; the figure shows how far the predicted world-frame shape drifts from the rest shape,
+‖P̂_k − P_0‖_F (and the RMS point distance), over time.
+
+    python studies/steady_state_error.py --robot tendon_3seg --train /work/data/3seg.zarr \
+        [--steps 1000]
+
+Writes studies/results/steady_state_error_<robot>.json and .png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import rodocp
+from rodocp.control import Measurement
+from rodocp.dataset import TrajectoryDataset
+from rodocp.koopman import KoopmanModel, Lifting
+
+sys.path.insert(0, str(Path(__file__).parent))
+from koopman_accuracy import RESULTS, VARIANTS, label  # noqa: E402
+
+
+def drift(model: KoopmanModel, rest: Measurement, steps: int) -> np.ndarray:
+    """‖P̂_k − P_0‖_F for k = 1 … steps under zero input from the stationary rest history."""
+    lif = model.lifting
+    x0 = lif.state(rest.points, rest.base_positions, rest.base_rotations)
+    history = np.repeat(x0[None, :], lif.delays + 1, axis=0)
+    pred = model.predict(history, np.zeros((steps, model.num_inputs)),
+                         previous_tension=np.zeros(model.num_inputs))
+    return np.linalg.norm(pred - rest.points, axis=(1, 2))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robot", required=True)
+    parser.add_argument("--train", required=True)
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--alpha", type=float, default=0.0)
+    parser.add_argument("--results", default=str(RESULTS))
+    args = parser.parse_args(argv)
+    robot = rodocp.load_robot(args.robot)
+    train = TrajectoryDataset(args.train, robot)
+    pps = train.settings["points_per_segment"]
+    rest = Measurement.from_shape(rodocp.solve_statics(robot, np.zeros(robot.num_tendons)), pps)
+    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+               "robot": robot.name, "train": str(train.path), "steps": args.steps,
+               "alpha": args.alpha, "variants": {}}
+    for inp, proj in VARIANTS:
+        lifting = Lifting(robot.num_segments, pps, projection=proj, delays=2, input=inp)
+        model = KoopmanModel.fit(train, lifting, alpha=args.alpha, validation_fraction=0.0)
+        d = drift(model, rest, args.steps)
+        results["variants"][label(inp, proj)] = {
+            "deviation_norm": d.tolist(), "spectral_radius": model.spectral_radius(),
+            "deviation_at": {str(k): float(d[k - 1]) for k in (10, 50, 200, 1000)
+                             if k <= args.steps},
+            "rms_point_distance_at_end": float(d[-1] / np.sqrt(rest.points.shape[0]))}
+        print(f"{label(inp, proj):>24}: ‖ΔP‖ after 50 steps {d[min(49, d.size - 1)]:.3e} m, "
+              f"after {args.steps}: {d[-1]:.3e} m (ρ(A) = {model.spectral_radius():.4f})",
+              flush=True)
+    folder = Path(args.results)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / f"steady_state_error_{robot.name}.json"
+    out.write_text(json.dumps(results, indent=1))
+    plot(results, out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, v in results["variants"].items():
+        d = np.array(v["deviation_norm"])
+        ax.semilogy(np.arange(1, d.size + 1), d, label=name)
+    ax.set_xlabel("time step (inputs held at zero)")
+    ax.set_ylabel("‖predicted − rest shape‖_F [m]")
+    ax.set_title(f"Koopman steady-state error from rest, {results['robot']}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
