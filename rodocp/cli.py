@@ -1,4 +1,5 @@
-"""The ``rodocp`` command line: ``statics``, ``simulate``, ``collect``, ``fit``, ``control``.
+"""The ``rodocp`` command line: ``statics``, ``simulate``, ``collect``, ``fit``, ``control``,
+``demo``.
 
 User errors (bad model, bad tensions, malformed files) print one line to stderr and exit with
 status 2; no traceback.
@@ -89,11 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a 3D figure of the backbone (.png/.pdf/.svg)")
     p.add_argument("--save", help="write the shape to a Rerun .rrd file")
     p.set_defaults(func=cmd_statics)
-    from rodocp import collect_cli, control_cli, koopman_cli, sim_cli
+    from rodocp import collect_cli, control_cli, demo, koopman_cli, sim_cli
     sim_cli.add_parser(sub)
     collect_cli.add_parser(sub)
     koopman_cli.add_parser(sub)
     control_cli.add_parser(sub)
+    demo.add_parser(sub)
     return parser
 
 

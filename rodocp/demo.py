@@ -1,0 +1,194 @@
+"""``rodocp demo``: the whole pipeline on a small robot, with a self-contained report.
+
+compile → collect a reduced ramp-and-hold data set → fit the projected Δu Koopman model (and
+the non-projected one for comparison) → check its prediction accuracy on held-out
+trajectories → drive the simulated robot to seeded random targets with the linear MPC → write
+``report.md`` with figures, a results table and the Rerun ``.rrd`` rollouts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(sub) -> None:
+    """Register the ``demo`` sub-command."""
+    p = sub.add_parser("demo", help="the whole pipeline end to end, with a report")
+    p.add_argument("--model", default="tendon_2seg", help="robot (default: tendon_2seg)")
+    p.add_argument("--out", default="rodocp-demo", help="report folder (default: rodocp-demo)")
+    p.add_argument("--trajectories", type=int, default=60, help="training trajectories")
+    p.add_argument("--targets", type=int, default=3, help="closed-loop targets")
+    p.add_argument("--steps", type=int, default=200, help="closed-loop steps per target")
+    p.add_argument("--workers", type=int, default=2, help="collection worker processes")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_demo)
+
+
+def _stage(text: str) -> float:
+    print(f"\n== {text}", flush=True)
+    return time.perf_counter()
+
+
+def _accuracy(model, test, horizon: int) -> np.ndarray:
+    """World-frame MSE vs horizon of open-loop predictions from the start of each held-out
+    trajectory (mean over trajectories)."""
+    from rodocp.koopman.model import dataset_states
+
+    lif = model.lifting
+    x, u = dataset_states(test, lif)
+    points = test.array("points")
+    d = lif.delays
+    err = []
+    for i in range(x.shape[0]):
+        pred = model.predict(x[i, d::-1][:d + 1], u[i, d + 1:d + 1 + horizon],
+                             previous_tension=u[i, d])
+        err.append(np.mean(np.sum((pred - points[i, d + 1:d + 1 + horizon]) ** 2, -1), -1))
+    return np.mean(err, axis=0)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import rodocp
+    from rodocp.cli import UserError
+    from rodocp.collect import CollectionSettings, collect
+    from rodocp.control import LinearMPC, random_target, run_closed_loop
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+    from rodocp.viz.figures import plot_closed_loop
+
+    if args.trajectories < 4 or args.targets < 1 or args.steps < 1:
+        raise UserError("--trajectories must be >= 4, --targets and --steps >= 1")
+    t_start = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = rodocp.load_robot(args.model)
+    timings: dict[str, float] = {}
+
+    t0 = _stage(f"1/5 compile {robot.name} ({robot.num_segments} segments, "
+                f"{robot.num_tendons} tendons; cached after the first run)")
+    sim = rodocp.Simulator(robot, dt=0.01)
+    rodocp.solve_statics(robot, np.zeros(robot.num_tendons))
+    timings["compile"] = time.perf_counter() - t0
+    print(f"   ready in {timings['compile']:.1f} s")
+
+    t0 = _stage(f"2/5 collect {args.trajectories} training + {max(4, args.trajectories // 6)} "
+                f"held-out ramp-and-hold trajectories (250 steps of 10 ms)")
+    data = {}
+    for name, n, seed in (("train", args.trajectories, args.seed),
+                          ("test", max(4, args.trajectories // 6), args.seed + 1)):
+        path = out / "data" / f"{name}.zarr"
+        settings = CollectionSettings(trajectories=n, steps=250, seed=seed)
+        resume = path.exists()
+        try:
+            collect(robot, path, settings, workers=args.workers, resume=resume)
+        except ValueError:  # an old store with other settings: start over
+            import shutil
+
+            shutil.rmtree(path)
+            collect(robot, path, settings, workers=args.workers)
+        data[name] = TrajectoryDataset(path, robot)
+    timings["collect"] = time.perf_counter() - t0
+    print(f"   collected in {timings['collect']:.1f} s")
+
+    t0 = _stage("3/5 fit Koopman models (Δu input, 2 delays, least squares)")
+    models, accuracy = {}, {}
+    for projection in (True, False):
+        lif = Lifting(robot.num_segments, 10, projection=projection, delays=2, input="delta")
+        model = KoopmanModel.fit(data["train"], lif, alpha=0.0)
+        name = "projected" if projection else "not projected"
+        models[name] = model
+        model.save(out / f"koopman_{name.replace(' ', '_')}.npz")
+        accuracy[name] = _accuracy(model, data["test"], 150)
+        print(f"   {name:>13}: lifted dimension {lif.lifted_dim}, one-step validation MSE "
+              f"{model.provenance.get('validation_mse', float('nan')):.2e}; open-loop MSE "
+              f"at 10 / 50 steps {accuracy[name][9]:.2e} / {accuracy[name][49]:.2e} m²")
+    timings["fit"] = time.perf_counter() - t0
+
+    t0 = _stage(f"4/5 linear MPC (projected model, Q = 20 I) to {args.targets} random targets, "
+                f"{args.steps} steps each")
+    mpc = LinearMPC(models["projected"], q="identity")
+    runs = []
+    for i in range(args.targets):
+        target = random_target(robot, args.seed + i)
+        rrd = out / f"target_{i}.rrd"
+        res = run_closed_loop(robot, mpc, target, args.steps, simulator=sim, rrd=rrd,
+                              progress=True)
+        plot_closed_loop(res, out / f"target_{i}.png",
+                         title=f"{robot.name}, target seed {args.seed + i}")
+        s = res.summary()
+        runs.append({"seed": args.seed + i, "target_tensions": target.tensions.tolist(), **s})
+        print(f"   target {i}: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
+              f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); solve median "
+              f"{s['solve_ms_median']:.2f} ms; {s['real_time_factor']:.2f}× real time")
+        runs[-1]["mse"] = res.mse.tolist()
+    timings["control"] = time.perf_counter() - t0
+
+    _stage("5/5 report")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for name, acc in accuracy.items():
+        axes[0].semilogy(np.arange(1, acc.size + 1), acc, label=name)
+    axes[0].set(xlabel="prediction horizon [steps]", ylabel="world-frame MSE [m²]",
+                title="Koopman open-loop accuracy (held-out)")
+    for r in runs:
+        axes[1].semilogy(r["mse"], label=f"target seed {r['seed']}")
+    axes[1].set(xlabel="time step", ylabel="shape MSE [m²]", title="linear MPC closed loop")
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.savefig(out / "summary.png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    timings["total"] = time.perf_counter() - t_start
+    results = {"robot": robot.name, "trajectories": args.trajectories, "timings_s": timings,
+               "accuracy_mse_at": {k: {h: float(v[h - 1]) for h in (1, 10, 50, 150)}
+                                   for k, v in accuracy.items()},
+               "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs]}
+    (out / "results.json").write_text(json.dumps(results, indent=1))
+    (out / "report.md").write_text(_report(results, runs))
+    print(f"\nreport: {out / 'report.md'} (figures, table, results.json)")
+    print(f"rollouts: open with `rerun {out / 'target_0.rrd'}` (one .rrd per target)")
+    print(f"total {timings['total']:.0f} s")
+    return 0
+
+
+def _report(results: dict, runs: list[dict]) -> str:
+    t = results["timings_s"]
+    lines = [
+        f"# rodocp demo: {results['robot']}",
+        "",
+        f"Pipeline in {t['total']:.0f} s: compile {t['compile']:.1f} s, collect "
+        f"{t['collect']:.1f} s ({results['trajectories']} training trajectories), fit "
+        f"{t['fit']:.1f} s, closed loop {t['control']:.1f} s.",
+        "",
+        "![summary](summary.png)",
+        "",
+        "## Koopman prediction accuracy (world-frame MSE, m², held-out trajectories)",
+        "",
+        "| model | 1 step | 10 steps | 50 steps | 150 steps |",
+        "|---|---|---|---|---|",
+    ]
+    for name, acc in results["accuracy_mse_at"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{acc[h]:.2e}" for h in (1, 10, 50, 150))
+                     + " |")
+    lines += ["", "## Linear MPC closed loop (projected Δu model, Q = 20 I)", "",
+              "| target seed | initial MSE | final MSE | reduction | lowest MSE | solve median "
+              "[ms] | solve p99 [ms] | real-time factor | rollout |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for i, r in enumerate(runs):
+        lines.append(f"| {r['seed']} | {r['initial_mse']:.2e} | {r['final_mse']:.2e} | "
+                     f"{r['reduction']:.3g}× | {r['min_mse']:.2e} | {r['solve_ms_median']:.2f} | "
+                     f"{r['solve_ms_p99']:.2f} | {r['real_time_factor']:.2f} | "
+                     f"[target_{i}.rrd](target_{i}.rrd) |")
+    lines += [""] + [f"![target {i}](target_{i}.png)" for i in range(len(runs))]
+    lines += ["", "Open a rollout in the Rerun viewer: `rerun target_0.rrd`.",
+              "Nonlinear MPC on the physics model is not part of rodocp yet (issue #7), so "
+              "this demo has no NMPC comparison.", ""]
+    return "\n".join(lines)
