@@ -8,7 +8,8 @@ dashed comparison, with the measured segment base frames (an oracle the model do
 Run (datasets from `rodocp collect`):
     python studies/koopman_accuracy.py --robot tendon_3seg --train data/3seg.zarr \
         --test data/3seg_test.zarr [--alpha 0] [--horizon 197]
-Writes studies/results/koopman_accuracy_<robot>.json and .png.
+Writes studies/results/koopman_accuracy_<robot>.json and .png; ``--table`` collects the
+robots' results into studies/results/koopman_accuracy_table.json.
 """
 
 from __future__ import annotations
@@ -61,17 +62,45 @@ def prediction_errors(model: KoopmanModel, test: TrajectoryDataset,
     return own, measured
 
 
+def table(folder: Path) -> dict:
+    """The five-robot table (MSE at horizons 1, 10, 50, 200) from the per-robot results."""
+    rows = {}
+    for path in sorted(folder.glob("koopman_accuracy_tendon_*seg.json")):
+        r = json.loads(path.read_text())
+        def at(mean):  # horizons 1, 10, 50 and 200 (or the longest the test data allows)
+            return {str(min(h, len(mean))): float(mean[min(h, len(mean)) - 1])
+                    for h in (1, 10, 50, 200)}
+
+        rows[r["robot"]] = {name: at(v["mse_mean"]) for name, v in r["variants"].items()}
+        for name, v in r.get("with_measured_base_frames", {}).items():
+            rows[r["robot"]][f"{name} (measured base frames)"] = at(v["mse_mean"])
+    out = {"command": "koopman_accuracy.py --table", "sources": "koopman_accuracy_<robot>.json",
+           "mse_at_horizon": rows}
+    (folder / "koopman_accuracy_table.json").write_text(json.dumps(out, indent=1))
+    for robot, variants in rows.items():
+        for name, at in variants.items():
+            print(f"{robot:12s} {name:44s} " + "  ".join(f"@{h} {m:.2e}" for h, m in at.items()))
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--robot", required=True)
-    parser.add_argument("--train", required=True)
-    parser.add_argument("--test", required=True)
+    parser.add_argument("--table", action="store_true",
+                        help="only rebuild the five-robot table from the saved results")
+    parser.add_argument("--robot")
+    parser.add_argument("--train")
+    parser.add_argument("--test")
     parser.add_argument("--alpha", type=float, default=0.0)
     parser.add_argument("--delays", type=int, default=2)
     parser.add_argument("--horizon", type=int, default=197)
     parser.add_argument("--results", default=str(RESULTS), help="output folder")
     args = parser.parse_args(argv)
+    if args.table:
+        table(Path(args.results))
+        return 0
+    if not (args.robot and args.train and args.test):
+        parser.error("--robot, --train and --test are required (or --table)")
     robot = rodocp.load_robot(args.robot)
     train, test = TrajectoryDataset(args.train, robot), TrajectoryDataset(args.test, robot)
     horizon = min(args.horizon, test.settings["steps"] - args.delays)
