@@ -1,0 +1,68 @@
+"""Every command fails on bad input with one clear line on stderr, exit status 2, no traceback,
+and no partly written output."""
+
+import numpy as np
+import pytest
+
+from rodocp.cli import main
+from rodocp.koopman import KoopmanModel, Lifting
+
+
+@pytest.fixture
+def files(tmp_path):
+    bad_zarr = tmp_path / "bad.zarr"
+    bad_zarr.mkdir()
+    (bad_zarr / "zarr.json").write_text("not json")
+    lifting = Lifting(num_segments=1, points_per_segment=10, projection=True, delays=2)
+    L = lifting.lifted_dim
+    KoopmanModel(lifting, 0.5 * np.eye(L), np.zeros((L, 3))).save(tmp_path / "k1.npz")
+    (tmp_path / "corrupt.npz").write_bytes(b"garbage")
+    (tmp_path / "corrupt.json").write_text("{")
+    (tmp_path / "bad.toml").write_text("name = 'x'\n[[segments]]\nlength = -1\n")
+    return tmp_path
+
+
+CASES = [
+    (["statics", "no_such_model"], "unknown model"),
+    (["statics", "{tmp}/missing.toml"], "not found"),
+    (["statics", "{tmp}/bad.toml"], "length"),
+    (["statics", "tendon_1seg", "--tensions", "nan,0,0"], "finite"),
+    (["statics", "tendon_1seg", "--tensions", "1,2"], "3 tendons"),
+    (["statics", "tendon_1seg", "--tensions", "a,b,c"], "numbers"),
+    (["statics", "tendon_1seg", "--tensions=-1,0,0"], ">= 0"),
+    (["statics", "tendon_1seg", "--plot", "{tmp}/x.txt"], ".png"),
+    (["simulate", "tendon_1seg", "--duration", "-1"], "duration"),
+    (["collect", "tendon_1seg", "--trajectories", "0", "--out", "{tmp}/a.zarr"], "trajectories"),
+    (["collect", "tendon_1seg", "--out", "{tmp}/a.txt"], ".zarr"),
+    (["fit", "{tmp}/missing.zarr", "--out", "{tmp}/m.npz"], "not found"),
+    (["fit", "{tmp}/bad.zarr", "--out", "{tmp}/m.npz"], "not a readable"),
+    (["fit", "{tmp}/bad.zarr", "--out", "{tmp}/m.txt"], ".npz"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/missing.npz"], "cannot read"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/corrupt.npz"], "cannot read"),
+    (["control", "tendon_2seg", "--koopman", "{tmp}/k1.npz"], "1 segments"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--horizon", "0"], "horizon"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--blocks", "1,x"], "--blocks"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--steps", "0"], "--steps"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--save", "{tmp}/r.txt"], ".rrd"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--target-tensions", "nan,1,1"],
+     "finite"),
+    (["demo", "--trajectories", "1"], "--trajectories"),
+]
+
+
+@pytest.mark.parametrize("argv, message", CASES, ids=[" ".join(c[0][:3]) for c in CASES])
+def test_bad_input_fails_with_one_line(files, capsys, argv, message):
+    before = set(files.rglob("*"))
+    argv = [a.replace("{tmp}", str(files)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err and "Traceback" not in err
+    assert set(files.rglob("*")) == before  # nothing written
+
+
+def test_unknown_option_exits_with_usage(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["statics", "tendon_1seg", "--bogus"])
+    assert exc.value.code == 2
+    assert "unrecognized arguments: --bogus" in capsys.readouterr().err
