@@ -11,7 +11,10 @@ def add_parser(sub) -> None:
     """Register the ``control`` sub-command."""
     p = sub.add_parser("control", help="closed-loop shape control of a simulated robot")
     p.add_argument("model", help="shipped model name (e.g. tendon_3seg) or path to a .toml file")
-    p.add_argument("--koopman", required=True, help="Koopman model (.npz from `rodocp fit`)")
+    p.add_argument("--controller", choices=("koopman", "quasistatic"), default="koopman",
+                   help="Koopman linear MPC (needs --koopman) or the quasi-static baseline "
+                        "(inverse statics by IPOPT each step)")
+    p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
                         help="random static target: tensions U(0, u_max) from this seed")
@@ -22,7 +25,8 @@ def add_parser(sub) -> None:
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
                         "'auto' or 'none'")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
-    p.add_argument("--r", type=float, default=300.0, help="weight of Δu")
+    p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 1e-4 for "
+                                            "quasistatic)")
     p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
     p.add_argument("--du-max", type=float, help="bound on |Δu| per step in N")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
@@ -44,6 +48,7 @@ def _blocks(text: str):
 def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.cli import UserError, _output_path, parse_tensions
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
+    from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
     from rodocp.robot import load_robot
     from rodocp.rod.statics import solve_statics
@@ -53,44 +58,58 @@ def cmd_control(args: argparse.Namespace) -> int:
     plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
-    try:
-        model = KoopmanModel.load(args.koopman)
-    except (ValueError, KeyError, OSError) as err:
-        raise UserError(f"--koopman: cannot read {args.koopman}: {err}") from None
-    lif = model.lifting
-    if lif.num_segments != robot.num_segments or model.num_inputs != robot.num_tendons:
-        raise UserError(f"--koopman: {args.koopman} models {lif.num_segments} segments and "
-                        f"{model.num_inputs} tendons, {robot.name} has {robot.num_segments} "
-                        f"and {robot.num_tendons}")
-    fitted_for = model.provenance.get("robot")
-    if fitted_for and fitted_for != robot.name:
-        print(f"note: {args.koopman} was fitted on data of {fitted_for!r}")
-    try:
-        mpc = LinearMPC(model, horizon=args.horizon, q=args.q, r=args.r, u_max=args.u_max,
-                        du_max=args.du_max, blocks=_blocks(args.blocks))
-    except ValueError as err:
-        raise UserError(str(err)) from None
+    points_per_segment = 10
+    if args.controller == "quasistatic":
+        try:
+            controller = QuasiStaticController(robot, r=1e-4 if args.r is None else args.r,
+                                               u_max=args.u_max)
+        except ValueError as err:
+            raise UserError(str(err)) from None
+        name = "quasi-static inverse statics"
+    else:
+        if not args.koopman:
+            raise UserError("--koopman is required with --controller koopman")
+        try:
+            model = KoopmanModel.load(args.koopman)
+        except (ValueError, KeyError, OSError) as err:
+            raise UserError(f"--koopman: cannot read {args.koopman}: {err}") from None
+        lif = model.lifting
+        if lif.num_segments != robot.num_segments or model.num_inputs != robot.num_tendons:
+            raise UserError(f"--koopman: {args.koopman} models {lif.num_segments} segments and "
+                            f"{model.num_inputs} tendons, {robot.name} has "
+                            f"{robot.num_segments} and {robot.num_tendons}")
+        fitted_for = model.provenance.get("robot")
+        if fitted_for and fitted_for != robot.name:
+            print(f"note: {args.koopman} was fitted on data of {fitted_for!r}")
+        try:
+            controller = LinearMPC(model, horizon=args.horizon, q=args.q,
+                                   r=300.0 if args.r is None else args.r, u_max=args.u_max,
+                                   du_max=args.du_max, blocks=_blocks(args.blocks))
+        except ValueError as err:
+            raise UserError(str(err)) from None
+        points_per_segment = lif.points_per_segment
+        name = "Koopman MPC"
     if args.target_tensions:
         target = target_from_shape(solve_statics(robot, parse_tensions(args.target_tensions,
                                                                        robot)),
-                                   lif.points_per_segment)
+                                   points_per_segment)
     else:
-        target = random_target(robot, args.target_seed, points_per_segment=lif.points_per_segment,
+        target = random_target(robot, args.target_seed, points_per_segment=points_per_segment,
                                u_max=args.u_max)
-    res = run_closed_loop(robot, mpc, target, args.steps, rrd=save, progress=True,
-                          points_per_segment=lif.points_per_segment)
+    res = run_closed_loop(robot, controller, target, args.steps, rrd=save, progress=True,
+                          points_per_segment=points_per_segment)
     s = res.summary()
     print(f"{robot.name}: target tensions {np.round(target.tensions, 2).tolist()} N; "
           f"MSE {s['initial_mse']:.3e} -> {s['final_mse']:.3e} m² (reduction "
           f"{s['reduction']:.3g}×, lowest {s['min_mse']:.3e}) in {res.tensions.shape[0]} steps; "
-          f"MPC solve median {s['solve_ms_median']:.2f} ms, p99 {s['solve_ms_p99']:.2f} ms; "
+          f"{name} solve median {s['solve_ms_median']:.2f} ms, p99 {s['solve_ms_p99']:.2f} ms; "
           f"{s['failed_solves']} failed solves; {s['real_time_factor']:.2f}× real time")
     if res.error:
         print(f"simulation stopped early: {res.error}")
     if plot:
         from rodocp.viz.figures import plot_closed_loop
 
-        plot_closed_loop(res, plot, title=f"{robot.name}, Koopman MPC")
+        plot_closed_loop(res, plot, title=f"{robot.name}, {name}")
         print(f"figure: {plot}")
     if save:
         print(f"rerun: {save}  (open with: rerun {save})")

@@ -141,3 +141,30 @@ def test_target_of_wrong_size_is_rejected(one_segment_model):
     bad = Target(Measurement(np.zeros((5, 3)), np.zeros((1, 3)), np.eye(3)[None]))
     with pytest.raises(ValueError, match="points"):
         run_closed_loop(robot, LinearMPC(model), bad, 2)
+
+
+def test_inverse_statics_recovers_tensions_and_flags_unreachable_curves():
+    from rodocp.control.quasi_static import inverse_statics
+
+    robot = rodocp.load_robot("tendon_1seg")
+    tau = np.array([3.0, 0.5, 0.0])  # one zero per segment fixes the common mode
+    target = target_from_shape(rodocp.solve_statics(robot, tau), 10)
+    u, err = inverse_statics(robot, target.points)
+    np.testing.assert_allclose(u, tau, atol=1e-3)
+    assert err < 1e-9
+    # a straight line tilted 30° from the base: the clamped base tangent makes it unreachable
+    s = np.linspace(0.1, 1.0, 10)
+    tilted = np.stack([0.5 * s, 0 * s, np.sqrt(0.75) * s], axis=1)
+    _, err = inverse_statics(robot, tilted)
+    assert err > 1e-4
+
+
+def test_quasi_static_controller_closes_the_loop():
+    from rodocp.control.quasi_static import QuasiStaticController
+
+    robot = rodocp.load_robot("tendon_1seg")
+    target = target_from_shape(rodocp.solve_statics(robot, [3.0, 0.5, 0.0]), 10)
+    res = run_closed_loop(robot, QuasiStaticController(robot), target, 15)
+    assert res.failed_solves == 0 and res.error is None
+    assert res.mse[-1] < 0.1 * res.mse[0]
+    assert np.all(res.tensions >= 0) and np.all(res.tensions <= 8.0)

@@ -2,6 +2,7 @@
 
 from rodocp.control.closed_loop import ClosedLoopResult, Controller, run_closed_loop
 from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
+from rodocp.control.quasi_static import QuasiStaticController, inverse_statics
 from rodocp.control.targets import (
     Measurement,
     Target,
@@ -10,5 +11,5 @@ from rodocp.control.targets import (
     target_from_shape,
 )
 
-__all__ = ["ClosedLoopResult", "ControlStep", "Controller", "LinearMPC", "Measurement", "Target",
-           "q_weights", "random_target", "run_closed_loop", "shape_mse", "target_from_shape"]
+__all__ = ["ClosedLoopResult", "ControlStep", "Controller", "LinearMPC", "Measurement", "QuasiStaticController",
+           "Target", "inverse_statics", "q_weights", "random_target", "run_closed_loop", "shape_mse", "target_from_shape"]
