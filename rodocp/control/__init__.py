@@ -11,5 +11,8 @@ from rodocp.control.targets import (
     target_from_shape,
 )
 
-__all__ = ["ClosedLoopResult", "ControlStep", "Controller", "LinearMPC", "Measurement", "QuasiStaticController",
-           "Target", "inverse_statics", "q_weights", "random_target", "run_closed_loop", "shape_mse", "target_from_shape"]
+__all__ = [
+    "ClosedLoopResult", "ControlStep", "Controller", "LinearMPC", "Measurement",
+    "QuasiStaticController", "Target", "inverse_statics", "q_weights", "random_target",
+    "run_closed_loop", "shape_mse", "target_from_shape",
+]
