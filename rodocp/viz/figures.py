@@ -88,7 +88,7 @@ def plot_closed_loop(result, path: str | Path, *, title: str = "",
     steps = pts.shape[0] - 1
     snapshots = list(snapshots) if snapshots else sorted({0, steps // 4, steps // 2, steps})
     fig = plt.figure(figsize=(11, 4))
-    grid = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.6])
+    grid = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.6], wspace=0.35)
     colors = plt.cm.viridis(np.linspace(0.1, 0.9, len(snapshots)))
     for i, (a, b) in enumerate([(0, 2), (1, 2)]):
         ax = fig.add_subplot(grid[0, i])
