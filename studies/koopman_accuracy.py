@@ -28,7 +28,8 @@ from rodocp.koopman import KoopmanModel, Lifting
 from rodocp.koopman.model import dataset_states
 
 VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
-RESULTS = Path(__file__).parent / "results"
+sys.path.insert(0, str(Path(__file__).parent))
+from common import RESULTS, command, write_results  # noqa: E402
 
 
 def label(inp: str, projection: bool) -> str:
@@ -104,7 +105,7 @@ def main(argv=None) -> int:
     robot = rodocp.load_robot(args.robot)
     train, test = TrajectoryDataset(args.train, robot), TrajectoryDataset(args.test, robot)
     horizon = min(args.horizon, test.settings["steps"] - args.delays)
-    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+    results = {"command": command(argv),
                "robot": robot.name, "train": str(train.path), "test": str(test.path),
                "train_trajectories": len(train), "test_trajectories": len(test),
                "alpha": args.alpha, "delays": args.delays, "horizon": horizon, "variants": {}}
@@ -133,12 +134,7 @@ def main(argv=None) -> int:
         print(f"{label(inp, proj):>24}: MSE@1 {mean[0]:.2e}, @10 {mean[min(9, horizon-1)]:.2e}, "
               f"@50 {mean[min(49, horizon-1)]:.2e}, @{horizon} {mean[-1]:.2e} "
               f"(fit {fit_s:.1f} s, ρ(A) = {model.spectral_radius():.4f})", flush=True)
-    folder = Path(args.results)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = folder / f"koopman_accuracy_{robot.name}.json"
-    out.write_text(json.dumps(results, indent=1))
-    plot(results, out.with_suffix(".png"))
-    print(f"wrote {out} and {out.with_suffix('.png')}")
+    write_results(args.results, f"koopman_accuracy_{robot.name}", results, plot)
     return 0
 
 

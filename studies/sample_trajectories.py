@@ -14,7 +14,6 @@ studies/results/sample_trajectories.json and .png; the ``.rrd`` files (several M
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -24,7 +23,8 @@ import rodocp
 from rodocp.control import LinearMPC, random_target, run_closed_loop
 
 sys.path.insert(0, str(Path(__file__).parent))
-from shape_control import CONTROLLERS, MPC_SETTINGS, RESULTS, ensure_model  # noqa: E402
+from common import RESULTS, command, write_results  # noqa: E402
+from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
@@ -61,14 +61,9 @@ def main(argv=None) -> int:
                          "snapshots": {str(k): res.points[k].tolist()
                                        for k in snapshot_steps(args.steps)},
                          "target": res.target.points.tolist()})
-    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+    results = {"command": command(argv),
                "controller": CONTROLLER, "mpc_settings": MPC_SETTINGS, "runs": runs}
-    folder = Path(args.results)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = folder / "sample_trajectories.json"
-    out.write_text(json.dumps(results))
-    plot(results, out.with_suffix(".png"))
-    print(f"wrote {out} and {out.with_suffix('.png')}")
+    write_results(args.results, "sample_trajectories", results, plot, indent=None)
     return 0
 
 

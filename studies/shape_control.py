@@ -31,7 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).parent / "results"
+sys.path.insert(0, str(Path(__file__).parent))
+from common import RESULTS, command, write_results  # noqa: E402
+
 CONTROLLERS = {  # name: (projection, Q preset)
     "not projected, weighted Q": (False, "weighted"),
     "projected, Q = 20 I": (True, "identity"),
@@ -176,6 +178,7 @@ def main(argv=None) -> int:
         items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
                  for n in segments for c in CONTROLLERS if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
+    if not args.plot_only and items:
         t0 = time.perf_counter()
         ctx = mp.get_context("spawn")
         with ctx.Pool(args.workers) as pool, log.open("a") as fh:
@@ -188,14 +191,15 @@ def main(argv=None) -> int:
                           f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: "
                           f"reduction {r['reduction']:.3g}", flush=True)
     runs = list(done.values())  # every run in the log: robots may have different target counts
-    command = " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:]))
-    results = {"command": command, "log": str(log),
+    previous = folder / "shape_control.json"
+    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
+    if not args.plot_only and command(argv) not in commands:
+        commands.append(command(argv))  # the runs in the log come from all of these
+    results = {"commands": commands, "log": str(log),
                "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
                "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
                "steps": args.steps, "table": summarize(runs)}
-    out = folder / "shape_control.json"
-    out.write_text(json.dumps(results, indent=1))
-    plot(results, out.with_suffix(".png"))
+    write_results(folder, "shape_control", results, plot)
     for robot, rows in results["table"].items():
         for c, row in rows.items():
             print(f"{robot:12s} {c:28s} runs {row['runs']:3d}  initial "
@@ -204,7 +208,6 @@ def main(argv=None) -> int:
                   f"reduction {row['median_reduction']:8.3g}  ≥100×: "
                   f"{row['fraction_reduced_100x']:.2f}  solve {row['solve_ms_median']:.2f}/"
                   f"{row['solve_ms_p99']:.2f} ms")
-    print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
 
 

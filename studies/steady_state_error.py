@@ -14,7 +14,6 @@ Writes studies/results/steady_state_error_<robot>.json and .png.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -26,7 +25,8 @@ from rodocp.dataset import TrajectoryDataset
 from rodocp.koopman import KoopmanModel, Lifting
 
 sys.path.insert(0, str(Path(__file__).parent))
-from koopman_accuracy import RESULTS, VARIANTS, label  # noqa: E402
+from common import RESULTS, command, write_results  # noqa: E402
+from koopman_accuracy import VARIANTS, label  # noqa: E402
 
 
 def drift(model: KoopmanModel, rest: Measurement, steps: int) -> np.ndarray:
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     train = TrajectoryDataset(args.train, robot)
     pps = train.settings["points_per_segment"]
     rest = Measurement.from_shape(rodocp.solve_statics(robot, np.zeros(robot.num_tendons)), pps)
-    results = {"command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+    results = {"command": command(argv),
                "robot": robot.name, "train": str(train.path), "steps": args.steps,
                "alpha": args.alpha, "variants": {}}
     for inp, proj in VARIANTS:
@@ -67,12 +67,7 @@ def main(argv=None) -> int:
         print(f"{label(inp, proj):>24}: ‖ΔP‖ after 50 steps {d[min(49, d.size - 1)]:.3e} m, "
               f"after {args.steps}: {d[-1]:.3e} m (ρ(A) = {model.spectral_radius():.4f})",
               flush=True)
-    folder = Path(args.results)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = folder / f"steady_state_error_{robot.name}.json"
-    out.write_text(json.dumps(results, indent=1))
-    plot(results, out.with_suffix(".png"))
-    print(f"wrote {out} and {out.with_suffix('.png')}")
+    write_results(args.results, f"steady_state_error_{robot.name}", results, plot)
     return 0
 
 
