@@ -19,6 +19,9 @@ def add_parser(sub) -> None:
     target.add_argument("--target-seed", type=int, default=0,
                         help="random static target: tensions U(0, u_max) from this seed")
     target.add_argument("--target-tensions", help="static target at these tensions (N)")
+    target.add_argument("--target-curve",
+                        help="a drawn curve from the base (.csv/.npy, columns x,z or x,y,z, or "
+                             "letter:R / letter:S): the target is the closest reachable shape")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--horizon", type=int, default=60, help="prediction horizon in steps")
     p.add_argument("--blocks", default="auto",
@@ -89,7 +92,22 @@ def cmd_control(args: argparse.Namespace) -> int:
             raise UserError(str(err)) from None
         points_per_segment = lif.points_per_segment
         name = "Koopman MPC"
-    if args.target_tensions:
+    curve = None
+    if args.target_curve:
+        from rodocp.control.curves import curve_target, letter, load_curve
+
+        try:
+            pts = (letter(args.target_curve.split(":", 1)[1])
+                   if args.target_curve.startswith("letter:") else load_curve(args.target_curve))
+            curve = curve_target(robot, pts, points_per_segment=points_per_segment,
+                                 u_max=args.u_max)
+        except ValueError as err:
+            raise UserError(f"--target-curve: {err}") from None
+        target = curve.target
+        print(f"closest reachable shape to {args.target_curve}: RMS distance "
+              f"{curve.residual_rms * 1e3:.1f} mm at tensions "
+              f"{np.round(target.tensions, 2).tolist()} N")
+    elif args.target_tensions:
         target = target_from_shape(solve_statics(robot, parse_tensions(args.target_tensions,
                                                                        robot)),
                                    points_per_segment)
@@ -104,6 +122,10 @@ def cmd_control(args: argparse.Namespace) -> int:
           f"{s['reduction']:.3g}×, lowest {s['min_mse']:.3e}) in {res.tensions.shape[0]} steps; "
           f"{name} solve median {s['solve_ms_median']:.2f} ms, p99 {s['solve_ms_p99']:.2f} ms; "
           f"{s['failed_solves']} failed solves; {s['real_time_factor']:.2f}× real time")
+    if curve is not None:
+        final = np.sqrt(np.mean(np.sum((res.points[-1] - curve.curve_points) ** 2, axis=1)))
+        print(f"final RMS distance to the curve {final * 1e3:.1f} mm, to the reachable shape "
+              f"{np.sqrt(s['final_mse']) * 1e3:.1f} mm")
     if res.error:
         print(f"simulation stopped early: {res.error}")
     if plot:

@@ -46,6 +46,12 @@ CASES = [
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--save", "{tmp}/r.txt"], ".rrd"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--target-tensions", "nan,1,1"],
      "finite"),
+    (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve",
+      "{tmp}/missing.csv"], "not found"),
+    (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve",
+      "{tmp}/bad.toml"], "--target-curve"),
+    (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve", "letter:Q"],
+     "letter"),
     (["demo", "--trajectories", "1"], "--trajectories"),
 ]
 

@@ -168,3 +168,22 @@ def test_quasi_static_controller_closes_the_loop():
     assert res.failed_solves == 0 and res.error is None
     assert res.mse[-1] < 0.1 * res.mse[0]
     assert np.all(res.tensions >= 0) and np.all(res.tensions <= 8.0)
+
+
+def test_curve_target_recovers_known_shape_and_flags_letters(tmp_path):
+    from rodocp.control import curve_target, letter, load_curve
+
+    robot = rodocp.load_robot("tendon_1seg")
+    for tau, columns in (([3.0, 0.0, 0.0], [0, 2]), ([3.0, 0.5, 0.0], [0, 1, 2])):
+        shape = rodocp.solve_statics(robot, tau)  # [3, 0, 0] bends in the x–z plane
+        path = tmp_path / "curve.csv"
+        np.savetxt(path, shape.positions[:, columns], delimiter=",")  # (x, z) or (x, y, z)
+        ct = curve_target(robot, load_curve(path))
+        np.testing.assert_allclose(ct.target.tensions, tau, atol=1e-3)
+        assert ct.residual_rms < 1e-4
+    r = letter("R")
+    assert r.shape[1] == 3 and abs(np.sum(np.linalg.norm(np.diff(r, axis=0), axis=1)) - 4) < 1e-4
+    far = curve_target(robot, r, fit_length=True)  # sharp corners: not reachable
+    assert far.residual_rms > 0.05
+    with pytest.raises(ValueError, match="start at the robot's base"):
+        curve_target(robot, r + 1.0)
