@@ -32,6 +32,9 @@ def add_parser(sub) -> None:
                                             "quasistatic)")
     p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
     p.add_argument("--du-max", type=float, help="bound on |Δu| per step in N")
+    p.add_argument("--offset-free", type=float, metavar="GAIN", nargs="?", const=0.02,
+                   help="offset-free Koopman MPC: input-disturbance observer gain in (0, 1] "
+                        "(default when given without a value: 0.02)")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="figure of the MSE over time and final shape (.png)")
     p.set_defaults(func=cmd_control)
@@ -87,11 +90,12 @@ def cmd_control(args: argparse.Namespace) -> int:
         try:
             controller = LinearMPC(model, horizon=args.horizon, q=args.q,
                                    r=300.0 if args.r is None else args.r, u_max=args.u_max,
-                                   du_max=args.du_max, blocks=_blocks(args.blocks))
+                                   du_max=args.du_max, blocks=_blocks(args.blocks),
+                                   offset_free=args.offset_free)
         except ValueError as err:
             raise UserError(str(err)) from None
         points_per_segment = lif.points_per_segment
-        name = "Koopman MPC"
+        name = "offset-free Koopman MPC" if args.offset_free else "Koopman MPC"
     curve = None
     if args.target_curve:
         from rodocp.control.curves import curve_target, letter, load_curve

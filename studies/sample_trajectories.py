@@ -43,11 +43,11 @@ def main(argv=None) -> int:
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else data / "rrd"
     segments = [int(s) for s in args.segments.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
-    projection, q = CONTROLLERS[CONTROLLER]
+    projection, q, extra = CONTROLLERS[CONTROLLER]
     runs = []
     for n in segments:
         robot = rodocp.load_robot(f"tendon_{n}seg")
-        mpc = LinearMPC(ensure_model(data, n, projection), q=q, **MPC_SETTINGS)
+        mpc = LinearMPC(ensure_model(data, n, projection), q=q, **MPC_SETTINGS, **extra)
         sim = rodocp.Simulator(robot, dt=0.01)
         for seed in seeds:
             rrd = rrd_dir / f"sample_{robot.name}_seed{seed}.rrd"

@@ -34,11 +34,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, command, write_results  # noqa: E402
 
-CONTROLLERS = {  # name: (projection, Q preset)
-    "not projected, weighted Q": (False, "weighted"),
-    "projected, Q = 20 I": (True, "identity"),
-    "projected, weighted Q": (True, "weighted"),
+CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
+    "not projected, weighted Q": (False, "weighted", {}),
+    "projected, Q = 20 I": (True, "identity", {}),
+    "projected, weighted Q": (True, "weighted", {}),
+    # beyond the paper (issue #8): the input-disturbance observer, gain chosen on seeds 1000+
+    "projected, Q = 20 I, offset-free": (True, "identity", {"offset_free": 0.02}),
 }
+PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
 """Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
 2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
@@ -79,9 +82,9 @@ def _run(item: tuple[str, int, str, int, int]) -> dict:
         _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
     key = ("mpc", segments, controller)
     if key not in _CACHE:
-        projection, q = CONTROLLERS[controller]
+        projection, q, extra = CONTROLLERS[controller]
         model = KoopmanModel.load(model_path(data, segments, projection))
-        _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS)
+        _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS, **extra)
     target = random_target(robot, seed)
     res = run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
@@ -129,8 +132,10 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    fig, axes = plt.subplots(1, len(CONTROLLERS), figsize=(15, 4.2), sharey=True)
-    for ax, controller in zip(axes, CONTROLLERS, strict=True):
+    names = [c for c in CONTROLLERS if any(c in rows for rows in table.values())]
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4.2), sharey=True,
+                             squeeze=False)
+    for ax, controller in zip(axes[0], names, strict=True):
         for robot, rows in table.items():
             if controller not in rows:
                 continue
@@ -144,7 +149,7 @@ def plot(results: dict, path: Path) -> None:
         ax.set_xlabel("time step")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-    axes[0].set_ylabel("world-frame shape MSE [m²]")
+    axes[0, 0].set_ylabel("world-frame shape MSE [m²]")
     fig.suptitle("Koopman MPC shape control: mean and ±0.25 std over seeded targets")
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
@@ -156,6 +161,8 @@ def main(argv=None) -> int:
     parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=200)
+    parser.add_argument("--controllers", default="paper",
+                        help="'paper' (the paper's three), 'all', or names separated by ';'")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--results", default=str(RESULTS))
@@ -165,6 +172,11 @@ def main(argv=None) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     log = data / "shape_control_runs.jsonl"
     segments = [int(s) for s in args.segments.split(",")]
+    controllers = {"paper": PAPER_CONTROLLERS, "all": list(CONTROLLERS)}.get(
+        args.controllers, args.controllers.split(";"))
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
     done = {}
     if log.is_file():
         for line in log.read_text().splitlines():
@@ -176,7 +188,7 @@ def main(argv=None) -> int:
             for projection in (False, True):
                 ensure_model(data, n, projection)
         items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
-                 for n in segments for c in CONTROLLERS if (n, c, s) not in done]
+                 for n in segments for c in controllers if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
     if not args.plot_only and items:
         t0 = time.perf_counter()

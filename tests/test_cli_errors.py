@@ -52,6 +52,8 @@ CASES = [
       "{tmp}/bad.toml"], "--target-curve"),
     (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve", "letter:Q"],
      "letter"),
+    (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--offset-free", "2"],
+     "offset_free"),
     (["demo", "--trajectories", "1"], "--trajectories"),
 ]
 

@@ -100,7 +100,7 @@ def test_q_presets_and_bad_settings(rng):
 
 
 class _FailingSolve(LinearMPC):
-    def solve(self, z0, u_prev, reference):
+    def solve(self, z0, u_prev, reference, disturbance=None):
         return np.full(len(self.blocks) * self.num_inputs, np.nan), False, "solver failed"
 
 
@@ -187,3 +187,34 @@ def test_curve_target_recovers_known_shape_and_flags_letters(tmp_path):
     assert far.residual_rms > 0.05
     with pytest.raises(ValueError, match="start at the robot's base"):
         curve_target(robot, r + 1.0)
+
+
+def _linear_plant_loop(model, mpc, offset, x_target, steps=300):
+    """Closed loop on the linear plant x+ = A₁ z + B₁ (u + offset) (the model without offset)."""
+    n = model.lifting.state_dim
+    def measure(x):
+        return Measurement(x.reshape(-1, 3), np.zeros((1, 3)), np.eye(3)[None])
+    z = np.zeros(model.lifting.lifted_dim)
+    mpc.reset(measure(z[:n]), Target(measure(x_target)))
+    for _ in range(steps):
+        u = mpc.control(measure(z[:n])).tensions
+        x_next = model.A[:n] @ z + model.B[:n] @ (u + offset)
+        z = np.concatenate([x_next, z[:-n]])
+    return np.max(np.abs(z[:n] - x_target))
+
+
+def test_offset_free_mpc_removes_a_constant_input_offset(rng):
+    lifting = Lifting(num_segments=1, points_per_segment=2, projection=False, delays=1,
+                      input="u")
+    K = np.hstack([0.15 * rng.normal(size=(6, 12)), rng.normal(size=(6, 3))])
+    model = KoopmanModel.from_coefficients(lifting, K)  # delay rows are exact shifts
+    assert model.spectral_radius() < 1
+    u_star = np.array([3.0, 2.0, 4.0])
+    x_star = model.steady_state(u_star)  # the target: the model's steady state at u*
+    offset = np.array([0.5, -0.3, 0.2])  # unknown to the controller
+    settings = dict(horizon=20, blocks=None, q="identity", r=0.1, u_max=100.0)
+    plain = _linear_plant_loop(model, LinearMPC(model, **settings), offset, x_star)
+    free = _linear_plant_loop(model, LinearMPC(model, offset_free=0.5, **settings), offset,
+                              x_star)
+    assert plain > 1e-3
+    assert free < 1e-6, (plain, free)

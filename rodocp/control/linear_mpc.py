@@ -16,6 +16,13 @@ Move blocking keeps long horizons cheap: with ``blocks = (b_1, …, b_J)`` (Σ b
 Δu is constant within each block, so u is piecewise linear (like the ramps the model was trained
 on), the QP has J·m variables, and the bounds 0 ≤ u ≤ u_max need checking only at block ends.
 
+Offset-free option (``offset_free=β``, beyond the paper): the model gets a constant input
+disturbance d, z_{k+1} = A z_k + B (v_k + d), estimated every step by an integrating observer
+from the one-step prediction error of the measured state, d ← d + β B₁⁺ (x_k − x̂_k) with B₁
+the fitted rows of B. At a steady state the estimate makes the model's one-step prediction
+exact, so the controller stops chasing the model's drift (the paper's dip-then-rise) and,
+for a plant whose mismatch is an input offset, the steady-state error goes to zero.
+
 Q acts on the backbone points of x (for projected models: on the points in each segment's own
 base frame, with the target projected the same way); the relative base rotations carried in the
 projected state get zero weight.
@@ -103,6 +110,8 @@ class LinearMPC:
         robots' first bending mode, r = 300) were chosen on tuning targets of the 1- and
         2-segment robots: H = 10 without blocking let the controller chase the rod's fast
         response and the inputs chattered between the bounds.
+    offset_free
+        Gain β in (0, 1] of the input-disturbance observer; None: the paper's controller.
     solver
         CasADi conic plugin (``"osqp"`` by default; e.g. ``"qpoases"`` to cross-check).
     tol
@@ -113,7 +122,7 @@ class LinearMPC:
                  q: str | np.ndarray = "weighted", r: float | np.ndarray = 300.0,
                  u_max: float = 8.0, du_max: float | None = None,
                  blocks: tuple[int, ...] | str | None = "auto",
-                 solver: str = "osqp", tol: float = 1e-6):
+                 offset_free: float | None = None, solver: str = "osqp", tol: float = 1e-6):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         if not (np.isfinite(u_max) and u_max > 0):
@@ -131,6 +140,9 @@ class LinearMPC:
             raise ValueError(f"blocks must be positive lengths summing to horizon "
                              f"{self.horizon}, got {blocks}")
         self.blocks = blocks
+        if offset_free is not None and not 0 < offset_free <= 1:
+            raise ValueError(f"offset_free must be a gain in (0, 1], got {offset_free!r}")
+        self.offset_free = offset_free
         m, P = model.num_inputs, self.lifting.num_points
         self.num_inputs = m
         self.q = q_weights(q, P)
@@ -140,6 +152,7 @@ class LinearMPC:
         self.r = r
         self._condense()
         self._build(solver, tol)
+        self._b_pinv = np.linalg.pinv(model.B[:self.lifting.state_dim])
         self._history: np.ndarray | None = None
         self._D = np.zeros(len(self.blocks) * m)
         self._lam = np.zeros(self._num_constraints)
@@ -177,6 +190,7 @@ class LinearMPC:
         self.g_z = 2 * MQ @ Phi
         self.g_u = 2 * MQ @ (Gam @ E)
         self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
+        self.g_d = 2 * MQ @ (Gam @ np.kron(np.ones((H, 1)), np.eye(m)))  # constant input offset
         ends = np.cumsum(self.blocks) - 1
         self.expand = Bm
         self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
@@ -189,7 +203,9 @@ class LinearMPC:
         opti = ca.Opti("conic")
         D = opti.variable(J * m)
         z0, u_prev, ref = opti.parameter(L), opti.parameter(m), opti.parameter(ny)
-        g = ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
+        d = opti.parameter(m)
+        g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
+             + ca.DM(self.g_d) @ d)
         opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
         u = ca.repmat(u_prev, J, 1) + ca.DM(self.cumulative) @ D
         opti.subject_to(opti.bounded(0, u, self.u_max))
@@ -202,7 +218,7 @@ class LinearMPC:
         else:
             opts = {"printLevel": "none"} if solver == "qpoases" else {}
         opti.solver(solver, dict(opts, error_on_fail=False))
-        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, D, opti.lam_g],
+        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, d, D, opti.lam_g],
                                        [D, opti.lam_g])
         self._num_constraints = opti.lam_g.numel()
 
@@ -220,13 +236,15 @@ class LinearMPC:
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
         self._D = np.zeros(len(self.blocks) * m)
         self._lam = np.zeros(self._num_constraints)
+        self.disturbance = np.zeros(m)
+        self._one_step: np.ndarray | None = None  # the model's prediction of the next x
 
-
-    def solve(self, z0: np.ndarray, u_prev: np.ndarray,
-              reference: np.ndarray) -> tuple[np.ndarray, bool, str]:
+    def solve(self, z0: np.ndarray, u_prev: np.ndarray, reference: np.ndarray,
+              disturbance: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
         """The optimal block moves D (J·m,) from lifted state ``z0``; also whether they are
         valid (finite and within the tension bounds)."""
-        D, lam = self._solve(z0, u_prev, reference, self._D, self._lam)
+        d = np.zeros(self.num_inputs) if disturbance is None else disturbance
+        D, lam = self._solve(z0, u_prev, reference, d, self._D, self._lam)
         D, lam = D.full().ravel(), lam.full().ravel()
         u = np.tile(u_prev, len(self.blocks)) + self.cumulative @ D
         tol = 1e-3 * max(self.u_max, 1.0)
@@ -245,7 +263,11 @@ class LinearMPC:
         x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
         self._history = np.concatenate([x[None, :], self._history[:-1]])
         t0 = time.perf_counter()
-        D, ok, status = self.solve(self._history.reshape(-1), self.u_prev, self.reference)
+        if self.offset_free is not None and self._one_step is not None:
+            self.disturbance = self.disturbance + self.offset_free * (
+                self._b_pinv @ (x - self._one_step))
+        z0 = self._history.reshape(-1)
+        D, ok, status = self.solve(z0, self.u_prev, self.reference, self.disturbance)
         seconds = time.perf_counter() - t0
         if ok:
             u = np.clip(self.u_prev + D[:self.num_inputs], 0.0, self.u_max)
@@ -253,6 +275,10 @@ class LinearMPC:
                 self._D = np.concatenate([D[self.num_inputs:], np.zeros(self.num_inputs)])
         else:
             u = self.u_prev.copy()
+        if self.offset_free is not None:
+            n = lif.state_dim
+            v = u - self.u_prev if lif.input == "delta" else u
+            self._one_step = self.model.A[:n] @ z0 + self.model.B[:n] @ (v + self.disturbance)
         self.u_prev = u
         return ControlStep(u, seconds, ok, status)
 
@@ -260,9 +286,12 @@ class LinearMPC:
         """Tensions u_0 … u_{H−1} of block moves D, (H, m)."""
         return u_prev + (self.cumulative_full @ D).reshape(self.horizon, -1)
 
-    def predicted_points(self, z0: np.ndarray, u_prev: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Point coordinates of x_{1..H} the condensed model predicts for block moves D,
-        (H, 3P)."""
+    def predicted_points(self, z0: np.ndarray, u_prev: np.ndarray, D: np.ndarray,
+                         disturbance: np.ndarray | None = None) -> np.ndarray:
+        """Point coordinates of x_{1..H} the condensed model predicts for block moves D (and a
+        constant input disturbance), (H, 3P)."""
         Phi, Gam, S, E = self.prediction
-        y = Phi @ z0 + Gam @ (S @ self.expand @ D + E @ u_prev)
+        d = np.zeros(self.num_inputs) if disturbance is None else disturbance
+        v = S @ self.expand @ D + E @ u_prev + np.tile(d, self.horizon)
+        y = Phi @ z0 + Gam @ v
         return y.reshape(self.horizon, -1)
