@@ -1,0 +1,48 @@
+"""Benchmark: Koopman linear-MPC solve time per step (CasADi Opti('conic') + OSQP, warm-started).
+
+For each robot with a fitted model (``<data>/models/koopman_<N>seg_on.npz``, written by
+studies/shape_control.py), runs a closed loop of ``--steps`` steps to one seeded target and
+prints the median and p99 of the controller's solve time, the QP size, and the closed-loop
+real-time factor. Target (issue #6): 5 segments median ≤ 1 ms, p99 ≤ 5 ms; closed loop ≥ 2×
+real time.
+
+    python benchmarks/mpc.py --data /work/data [--segments 1,2,3,4,5] [--steps 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import rodocp
+from rodocp.control import LinearMPC, random_target, run_closed_loop
+from rodocp.koopman import KoopmanModel
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--solver", default="osqp")
+    args = parser.parse_args()
+    print(f"{'robot':12s} {'QP vars':>7s} {'median':>9s} {'p99':>9s} {'closed loop':>12s}")
+    for n in (int(s) for s in args.segments.split(",")):
+        path = Path(args.data) / "models" / f"koopman_{n}seg_on.npz"
+        if not path.is_file():
+            print(f"tendon_{n}seg: no model at {path}, skipped")
+            continue
+        robot = rodocp.load_robot(f"tendon_{n}seg")
+        mpc = LinearMPC(KoopmanModel.load(path), q="identity", solver=args.solver)
+        res = run_closed_loop(robot, mpc, random_target(robot, 1000), args.steps)
+        t = res.solve_seconds[1:] * 1e3  # the first call includes one-time set-up
+        print(f"tendon_{n}seg  {len(mpc.blocks) * mpc.num_inputs:7d} {np.median(t):7.2f}ms "
+              f"{np.percentile(t, 99):7.2f}ms {res.real_time_factor:10.2f}×")
+    print("target (5 segments): median ≤ 1 ms, p99 ≤ 5 ms; closed loop ≥ 2× real time")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,117 @@
+"""Study: the 4-segment robot driven to the letters "R" and "S" (the paper's title figure).
+
+Each letter stroke (rodocp/models/letters/*.csv, 4 m) is turned into the closest reachable
+static shape by arclength-matched inverse statics (IPOPT); the robot is then driven there from
+rest by the Koopman MPC (projected, Q = 20 I), its offset-free variant, and the quasi-static
+controller. Records the RMS distance to the reachable shape and to the letter over time, and
+writes one ``.rrd`` per run.
+
+    python studies/letters.py --data /work/data [--steps 200] [--rrd-dir /work/data/rrd]
+
+Writes studies/results/letters.json and .png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import rodocp
+from rodocp.control import LinearMPC, QuasiStaticController, curve_target, letter, run_closed_loop
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import RESULTS, command, write_results  # noqa: E402
+from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
+
+ROBOT = "tendon_4seg"
+
+
+def controllers(data: Path, robot):
+    for name in ("projected, Q = 20 I", "projected, Q = 20 I, offset-free"):
+        projection, q, extra = CONTROLLERS[name]
+        yield (f"Koopman MPC ({name})",
+               LinearMPC(ensure_model(data, robot.num_segments, projection), q=q,
+                         **MPC_SETTINGS, **extra))
+    yield "quasi-static (IPOPT)", QuasiStaticController(robot)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data")
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--rrd-dir")
+    parser.add_argument("--results", default=str(RESULTS))
+    args = parser.parse_args(argv)
+    data = Path(args.data)
+    rrd_dir = Path(args.rrd_dir) if args.rrd_dir else data / "rrd"
+    robot = rodocp.load_robot(ROBOT)
+    sim = rodocp.Simulator(robot, dt=0.01)
+    results = {"command": command(argv), "robot": ROBOT, "mpc_settings": MPC_SETTINGS,
+               "letters": {}}
+    for name in ("R", "S"):
+        ct = curve_target(robot, letter(name))
+        entry = {"tensions": ct.target.tensions.tolist(), "reachable_rms_to_letter":
+                 ct.residual_rms, "letter_points": ct.curve_points.tolist(),
+                 "reachable_points": ct.target.points.tolist(), "runs": {}}
+        print(f"{name}: closest reachable shape {ct.residual_rms * 1e3:.1f} mm RMS from the "
+              f"letter", flush=True)
+        for label, ctrl in controllers(data, robot):
+            rrd = rrd_dir / f"letter_{name}_{label.split(' ')[0].lower()}.rrd"
+            res = run_closed_loop(robot, ctrl, ct.target, args.steps, simulator=sim, rrd=rrd)
+            to_shape = np.sqrt(res.mse)
+            to_letter = np.sqrt(np.mean(np.sum((res.points - ct.curve_points) ** 2, -1), -1))
+            entry["runs"][label] = {
+                "rms_to_reachable": to_shape.tolist(), "rms_to_letter": to_letter.tolist(),
+                "final_points": res.points[-1].tolist(), "rrd": str(rrd),
+                **{k: v for k, v in res.summary().items()}}
+            print(f"   {label}: final RMS to the reachable shape {to_shape[-1] * 1e3:.1f} mm "
+                  f"(lowest {to_shape.min() * 1e3:.1f}), to the letter {to_letter[-1] * 1e3:.1f}"
+                  f" mm; solve median {res.summary()['solve_ms_median']:.2f} ms", flush=True)
+        results["letters"][name] = entry
+    write_results(args.results, "letters", results, plot)
+    return 0
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    letters = results["letters"]
+    fig, axes = plt.subplots(2, len(letters), figsize=(5.5 * len(letters), 8),
+                             gridspec_kw={"height_ratios": [2, 1]}, squeeze=False)
+    for j, (name, e) in enumerate(letters.items()):
+        ax = axes[0, j]
+        base = np.zeros((1, 3))
+        lp = np.vstack([base, e["letter_points"]])
+        rp = np.vstack([base, e["reachable_points"]])
+        ax.plot(lp[:, 0], lp[:, 2], "k:", lw=2, label=f"letter {name}")
+        ax.plot(rp[:, 0], rp[:, 2], "k--", lw=1.2, label="closest reachable shape")
+        for label, r in e["runs"].items():
+            fp = np.vstack([base, r["final_points"]])
+            ax.plot(fp[:, 0], fp[:, 2], lw=1.2, label=f"{label}, final")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("z [m]")
+        ax.legend(fontsize=7)
+        ax.set_title(f"{name}: reachable shape {e['reachable_rms_to_letter'] * 1e3:.0f} mm RMS "
+                     "from the letter", fontsize=9)
+        ax = axes[1, j]
+        for label, r in e["runs"].items():
+            ax.semilogy(r["rms_to_reachable"], label=label)
+        ax.set_xlabel("time step")
+        ax.set_ylabel("RMS distance to reachable shape [m]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{results['robot']} driven to letter strokes")
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
