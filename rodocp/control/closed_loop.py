@@ -24,9 +24,11 @@ class Controller(Protocol):
     num_inputs: int
 
     def reset(self, measurement: Measurement, target: Target,
-              tensions: np.ndarray | None = None) -> None: ...
+              tensions: np.ndarray | None = None) -> None:
+        """Start a run from ``measurement`` (the robot at rest) towards ``target``."""
 
-    def control(self, measurement: Measurement) -> ControlStep: ...
+    def control(self, measurement: Measurement) -> ControlStep:
+        """Tensions for the next step from the latest measurement."""
 
 
 @dataclass
@@ -53,10 +55,12 @@ class ClosedLoopResult:
 
     @property
     def initial_mse(self) -> float:
+        """MSE at the start (the robot at rest), m²."""
         return float(self.mse[0])
 
     @property
     def final_mse(self) -> float:
+        """MSE after the last step, m²."""
         return float(self.mse[-1])
 
     @property

@@ -169,11 +169,13 @@ class QuasiStaticController:
     # -- controller interface ---------------------------------------------------------------------
     def reset(self, measurement: Measurement, target: Target,
               tensions: np.ndarray | None = None) -> None:
+        """Start a run towards ``target`` from ``tensions`` (default 0)."""
         self.target = np.asarray(target.points, dtype=float)
         m = self.num_inputs
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
 
     def control(self, measurement: Measurement) -> ControlStep:
+        """Solve the inverse statics problem (warm-started) and return its tensions."""
         if self.target is None:
             raise RuntimeError("call reset(measurement, target) before control()")
         t0 = time.perf_counter()
