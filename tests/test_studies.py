@@ -5,10 +5,29 @@ import runpy
 import sys
 from pathlib import Path
 
+import pytest
+
 import rodocp
 from rodocp.collect import CollectionSettings, collect
 
 STUDIES = Path(__file__).parent.parent / "studies"
+
+
+def run_study(name: str, argv: list[str], monkeypatch) -> None:
+    monkeypatch.setattr(sys, "argv", [name, *argv])
+    try:
+        runpy.run_path(str(STUDIES / name), run_name="__main__")
+    except SystemExit as exit_:
+        assert exit_.code == 0
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    """A tiny 1-segment training set named as the control studies expect (<N>seg.zarr)."""
+    path = tmp_path_factory.mktemp("data")
+    collect(rodocp.load_robot("tendon_1seg"), path / "1seg.zarr",
+            CollectionSettings(trajectories=6, steps=60, seed=0), progress=False)
+    return path
 
 
 def test_koopman_accuracy_study_runs(tmp_path, monkeypatch):
@@ -29,3 +48,28 @@ def test_koopman_accuracy_study_runs(tmp_path, monkeypatch):
     for v in out["variants"].values():
         assert len(v["mse_mean"]) == 30 and v["mse_mean"][0] < 1e-2
     assert (tmp_path / "results" / "koopman_accuracy_tendon_1seg.png").stat().st_size > 1000
+
+
+def test_steady_state_error_study_runs(data_dir, tmp_path, monkeypatch):
+    run_study("steady_state_error.py", ["--robot", "tendon_1seg", "--train",
+              str(data_dir / "1seg.zarr"), "--steps", "20", "--results", str(tmp_path)],
+              monkeypatch)
+    out = json.loads((tmp_path / "steady_state_error_tendon_1seg.json").read_text())
+    assert len(out["variants"]) == 4
+    assert all(len(v["deviation_norm"]) == 20 for v in out["variants"].values())
+
+
+def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
+    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "5",
+            "--workers", "1", "--results", str(tmp_path)]
+    run_study("shape_control.py", argv, monkeypatch)
+    out = json.loads((tmp_path / "shape_control.json").read_text())
+    rows = out["table"]["tendon_1seg"]
+    assert set(rows) == {"not projected, weighted Q", "projected, Q = 20 I",
+                         "projected, weighted Q"}
+    assert all(r["runs"] == 1 and len(r["mse_mean"]) == 6 for r in rows.values())
+    log = data_dir / "shape_control_runs.jsonl"
+    lines = log.read_text().splitlines()
+    run_study("shape_control.py", argv, monkeypatch)  # nothing left to do: resumes, adds none
+    assert log.read_text().splitlines() == lines
+    assert (tmp_path / "shape_control.png").stat().st_size > 1000
