@@ -34,7 +34,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
                           points_per_segment=data.settings["points_per_segment"],
                           projection=args.projection == "on", delays=args.delays,
                           input=args.input)
-        model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge)
+        model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge,
+                                 progress=True)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
     model.save(args.out)

@@ -59,7 +59,7 @@ SOLVERS = ("highs", "osqp")
 
 
 def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: float = 1e-10,
-               max_iter: int = 200_000) -> np.ndarray:
+               max_iter: int = 200_000, progress: bool = False) -> np.ndarray:
     """LASSO rows (scaled features; α relative to the number of snapshots) via CasADi + OSQP.
 
     Parameters
@@ -72,6 +72,8 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
         CasADi conic plugin: ``"highs"`` or ``"osqp"``.
     tol
         OSQP tolerance (HiGHS solves to its own optimality tolerances).
+    progress
+        Show a progress bar over the rows (one QP each).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -99,7 +101,12 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
     uba = np.concatenate([np.zeros(d), np.full(d, np.inf)])
     K = np.zeros_like(Cs)
     x0 = np.zeros(2 * d)
-    for i in range(Cs.shape[0]):
+    rows = range(Cs.shape[0])
+    if progress:
+        from tqdm import tqdm
+
+        rows = tqdm(rows, desc=f"LASSO rows (alpha={alpha:.3g})", unit="row", leave=False)
+    for i in rows:
         g = np.concatenate([-2 * Cs[i], np.full(d, alpha)])
         sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, x0=x0)
         if not qp.stats()["success"]:  # never accept a failed solve silently
@@ -114,8 +121,8 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
 
 
 def fit_koopman(gram: GramData, *, alpha: float | None = 0.0, ridge: float = 0.0,
-                validation: GramData | None = None,
-                alphas: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+                validation: GramData | None = None, alphas: np.ndarray | None = None,
+                progress: bool = False) -> tuple[np.ndarray, dict]:
     """Fit K = [A₁ B₁] by least squares (α = 0) or LASSO; choose α on ``validation`` if None.
 
     Returns
@@ -130,11 +137,12 @@ def fit_koopman(gram: GramData, *, alpha: float | None = 0.0, ridge: float = 0.0
         grid = np.logspace(-8, -4, 3) if alphas is None else np.asarray(alphas, float)
         scores = []
         for a in grid:
-            K = lasso_rows(gram, float(a))
+            K = lasso_rows(gram, float(a), progress=progress)
             scores.append(validation.residual(K))
         alpha = float(grid[int(np.argmin(scores))])
         info["candidates"] = {f"{a:.3g}": s for a, s in zip(grid, scores, strict=True)}
-    K = least_squares_rows(gram, ridge) if alpha == 0 else lasso_rows(gram, alpha)
+    K = (least_squares_rows(gram, ridge) if alpha == 0
+         else lasso_rows(gram, alpha, progress=progress))
     info.update(alpha=float(alpha), ridge=float(ridge), train_mse=gram.residual(K))
     if validation is not None:
         info["validation_mse"] = validation.residual(K)

@@ -134,7 +134,7 @@ class KoopmanModel:
 
     @classmethod
     def fit(cls, dataset, lifting: Lifting, *, alpha: float | None = 0.0, ridge: float = 0.0,
-            validation_fraction: float = 0.1, robot=None) -> KoopmanModel:
+            validation_fraction: float = 0.1, robot=None, progress: bool = False) -> KoopmanModel:
         """Fit to a TrajectoryDataset (α = None: choose α on the last trajectories)."""
         t0 = time.perf_counter()
         if robot is not None:
@@ -148,12 +148,16 @@ class KoopmanModel:
         for part in (train_idx, val_idx):
             gram = GramData(lifting.lifted_dim + dataset.group["tensions"].shape[-1],
                             lifting.state_dim)
+            if progress:
+                from tqdm import tqdm
+
+                part = tqdm(part, desc="Gram matrices", unit="traj", leave=False)
             for i in part:
                 x, u = dataset_states(dataset, lifting, [i])
                 theta, v, y = lifting.snapshot_pairs(x[0], u[0])
                 gram.add(np.hstack([theta, v]), y)
             grams.append(gram)
-        K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge,
+        K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge, progress=progress,
                               validation=grams[1] if n_val else None)
         info.update(dataset=str(dataset.path), dataset_robot_hash=dataset.robot_hash,
                     robot=dataset.attrs["robot"]["name"], trajectories=int(train_idx.size),
