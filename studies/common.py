@@ -25,3 +25,21 @@ def write_results(folder: str | Path, name: str, results: dict,
     plot(results, out.with_suffix(".png"))
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return out
+
+
+def rollout_parser(doc: str):
+    """Argument parser of the closed-loop studies: --data, --steps, --rrd-dir, --results."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=doc,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data", help="folder with datasets and models")
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--rrd-dir", help="where the .rrd rollouts go (default <data>/rrd)")
+    parser.add_argument("--results", default=str(RESULTS))
+    return parser
+
+
+def rrd_folder(args) -> Path:
+    """The folder for a study's .rrd files (outside git: several MB each)."""
+    return Path(args.rrd_dir) if args.rrd_dir else Path(args.data) / "rrd"

@@ -13,7 +13,6 @@ Writes studies/results/letters.json and .png.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import rodocp
 from rodocp.control import LinearMPC, QuasiStaticController, curve_target, letter, run_closed_loop
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, write_results  # noqa: E402
+from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
 from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
 
 ROBOT = "tendon_4seg"
@@ -39,15 +38,10 @@ def controllers(data: Path, robot):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data")
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--rrd-dir")
-    parser.add_argument("--results", default=str(RESULTS))
+    parser = rollout_parser(__doc__)
     args = parser.parse_args(argv)
     data = Path(args.data)
-    rrd_dir = Path(args.rrd_dir) if args.rrd_dir else data / "rrd"
+    rrd_dir = rrd_folder(args)
     robot = rodocp.load_robot(ROBOT)
     sim = rodocp.Simulator(robot, dt=0.01)
     results = {"command": command(argv), "robot": ROBOT, "mpc_settings": MPC_SETTINGS,

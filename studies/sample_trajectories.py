@@ -13,7 +13,6 @@ studies/results/sample_trajectories.json and .png; the ``.rrd`` files (several M
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -23,24 +22,19 @@ import rodocp
 from rodocp.control import LinearMPC, random_target, run_closed_loop
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, write_results  # noqa: E402
+from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
 from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data")
+    parser = rollout_parser(__doc__)
     parser.add_argument("--segments", default="3,4,5")
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--rrd-dir")
-    parser.add_argument("--results", default=str(RESULTS))
     args = parser.parse_args(argv)
     data = Path(args.data)
-    rrd_dir = Path(args.rrd_dir) if args.rrd_dir else data / "rrd"
+    rrd_dir = rrd_folder(args)
     segments = [int(s) for s in args.segments.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
     projection, q, extra = CONTROLLERS[CONTROLLER]
