@@ -90,6 +90,8 @@ def plot(results: dict, path: Path) -> None:
         ax = axes[1, j]
         mse = np.array(r["mse"])
         ax.semilogy(mse)
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_title(f"MSE {mse[0]:.2g} → {mse[-1]:.2g} m²", fontsize=8)
         ax.axvspan(mse.size // 2, mse.size - 1, color="tab:pink", alpha=0.15)
         for k in steps:
             ax.axvline(k, color="tab:pink", ls="--", lw=0.6)
