@@ -101,11 +101,13 @@ def summarize(runs: list[dict]) -> dict:
             rs = [r for r in runs if r["segments"] == segments and r["controller"] == controller]
             if not rs:
                 continue
-            length = min(len(r["mse"]) for r in rs)
-            mse = np.array([r["mse"][:length] for r in rs])
+            length = max(len(r["mse"]) for r in rs)
+            # a run stopped by a simulation error ends early: NaN after its last good step
+            mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
             red = np.array([r["reduction"] for r in rs])
             solve = np.concatenate([r["solve_seconds"] for r in rs]) * 1e3
-            final, minimum = mse[:, -1], mse.min(axis=1)
+            final = np.array([r["mse"][-1] for r in rs])
+            minimum = np.nanmin(mse, axis=1)
             table.setdefault(f"tendon_{segments}seg", {})[controller] = {
                 "runs": len(rs),
                 "median_initial_mse": float(np.median(mse[:, 0])),
@@ -119,7 +121,8 @@ def summarize(runs: list[dict]) -> dict:
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),
                 "simulation_errors": int(sum(1 for r in rs if r["error"])),
                 "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
-                "mse_mean": mse.mean(axis=0).tolist(), "mse_std": mse.std(axis=0).tolist(),
+                "mse_mean": np.nanmean(mse, axis=0).tolist(),
+                "mse_std": np.nanstd(mse, axis=0).tolist(),
             }
     return table
 
@@ -143,7 +146,8 @@ def plot(results: dict, path: Path) -> None:
             mean, std = np.array(row["mse_mean"]), np.array(row["mse_std"])
             k = np.arange(mean.size)
             line, = ax.semilogy(k, mean, label=f"{robot.split('_')[1]} ({row['runs']} runs)")
-            ax.fill_between(k, np.maximum(mean - 0.25 * std, 1e-9), mean + 0.25 * std,
+            # the MSE is heavy-tailed: where mean − std/4 < 0 the band is cut at mean/100
+            ax.fill_between(k, np.maximum(mean - 0.25 * std, 1e-2 * mean), mean + 0.25 * std,
                             color=line.get_color(), alpha=0.2)
         ax.set_title(controller)
         ax.set_xlabel("time step")
