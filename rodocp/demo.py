@@ -34,23 +34,6 @@ def _stage(text: str) -> float:
     return time.perf_counter()
 
 
-def _accuracy(model, test, horizon: int) -> np.ndarray:
-    """World-frame MSE vs horizon of open-loop predictions from the start of each held-out
-    trajectory (mean over trajectories)."""
-    from rodocp.koopman.model import dataset_states
-
-    lif = model.lifting
-    x, u = dataset_states(test, lif)
-    points = test.array("points")
-    d = lif.delays
-    err = []
-    for i in range(x.shape[0]):
-        pred = model.predict(x[i, d::-1][:d + 1], u[i, d + 1:d + 1 + horizon],
-                             previous_tension=u[i, d])
-        err.append(np.mean(np.sum((pred - points[i, d + 1:d + 1 + horizon]) ** 2, -1), -1))
-    return np.mean(err, axis=0)
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
     import matplotlib
 
@@ -63,6 +46,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from rodocp.control import LinearMPC, random_target, run_closed_loop
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
+    from rodocp.koopman.evaluation import prediction_errors
     from rodocp.viz.figures import plot_closed_loop
 
     if args.trajectories < 4 or args.targets < 1 or args.steps < 1:
@@ -107,7 +91,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         name = "projected" if projection else "not projected"
         models[name] = model
         model.save(out / f"koopman_{name.replace(' ', '_')}.npz")
-        accuracy[name] = _accuracy(model, data["test"], 150)
+        accuracy[name] = prediction_errors(model, data["test"], 150)[0].mean(axis=0)
         print(f"   {name:>13}: lifted dimension {lif.lifted_dim}, one-step validation MSE "
               f"{model.provenance.get('validation_mse', float('nan')):.2e}; open-loop MSE "
               f"at 10 / 50 steps {accuracy[name][9]:.2e} / {accuracy[name][49]:.2e} m²")

@@ -25,7 +25,7 @@ import numpy as np
 import rodocp
 from rodocp.dataset import TrajectoryDataset
 from rodocp.koopman import KoopmanModel, Lifting
-from rodocp.koopman.model import dataset_states
+from rodocp.koopman.evaluation import prediction_errors
 
 VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
 sys.path.insert(0, str(Path(__file__).parent))
@@ -34,33 +34,6 @@ from common import RESULTS, command, write_results  # noqa: E402
 
 def label(inp: str, projection: bool) -> str:
     return f"{'Δu' if inp == 'delta' else 'u'}, {'projected' if projection else 'not projected'}"
-
-
-def prediction_errors(model: KoopmanModel, test: TrajectoryDataset,
-                      horizon: int) -> tuple[np.ndarray, np.ndarray | None]:
-    """World-frame MSE (n_traj, horizon) of predictions from step ``delays`` of every test
-    trajectory, with the recorded tensions: rebuilt from the model's own state, and (projected
-    models only) with the measured segment base frames instead of the predicted ones."""
-    lif = model.lifting
-    x, u = dataset_states(test, lif)
-    points = test.array("points")
-    base_p, base_R = test.array("base_positions"), test.array("base_rotations")
-    d, S, M = lif.delays, lif.num_segments, lif.points_per_segment
-    own = np.empty((x.shape[0], horizon))
-    measured = np.empty_like(own) if lif.projection else None
-    for i in range(x.shape[0]):
-        hist = x[i, d::-1][: d + 1]
-        pred = model.predict(hist, u[i, d + 1:d + 1 + horizon], previous_tension=u[i, d],
-                             world=False)
-        steps = slice(d + 1, d + 1 + horizon)
-        truth = points[i, steps]
-        own[i] = np.mean(np.sum((lif.world_points(pred) - truth) ** 2, axis=-1), axis=-1)
-        if measured is not None:
-            local = pred[:, :3 * lif.num_points].reshape(-1, S, M, 3)
-            world = base_p[i, steps, :, None, :] + np.einsum("tsij,tsmj->tsmi",
-                                                             base_R[i, steps], local)
-            measured[i] = np.mean(np.sum((world.reshape(truth.shape) - truth) ** 2, -1), -1)
-    return own, measured
 
 
 def table(folder: Path) -> dict:
