@@ -149,22 +149,25 @@ class QuasiStaticController:
         self.target: np.ndarray | None = None
 
     def solve(self, target_points: np.ndarray, u_prev: np.ndarray,
-              u0: np.ndarray | None = None) -> tuple[np.ndarray, bool, str, float]:
-        """Tensions minimizing the static shape error (plus the Δu penalty); also success,
-        IPOPT's status and the mean squared point error of the result."""
+              u0: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
+        """Tensions minimizing the static shape error (plus the Δu penalty); also success and
+        IPOPT's status."""
         u0 = np.asarray(u_prev if u0 is None else u0, dtype=float)
         try:
             sol = self._nlp(x0=u0, p=np.concatenate([target_points.ravel(), u_prev]),
                             lbx=0.0, ubx=self.u_max)
         except (StaticsError, RuntimeError) as err:
-            return u_prev.copy(), False, f"statics failed: {err}", float("nan")
+            return u_prev.copy(), False, f"statics failed: {err}"
         stats = self._nlp.stats()
         u = np.clip(sol["x"].full().ravel(), 0.0, self.u_max)
-        err = float(np.mean(np.sum((self._points.points(u) - target_points.ravel()).reshape(
-            -1, 3) ** 2, axis=1)))
         status = stats["return_status"]
         ok = bool(stats["success"]) or status == "Maximum_Iterations_Exceeded"
-        return u, ok and np.all(np.isfinite(u)), status, err
+        return u, ok and np.all(np.isfinite(u)), status
+
+    def static_error(self, u: np.ndarray, target_points: np.ndarray) -> float:
+        """Mean squared distance (m²) between the static shape at ``u`` and the target."""
+        diff = self._points.points(u) - np.asarray(target_points).ravel()
+        return float(np.mean(np.sum(diff.reshape(-1, 3) ** 2, axis=1)))
 
     # -- controller interface ---------------------------------------------------------------------
     def reset(self, measurement: Measurement, target: Target,
@@ -179,7 +182,7 @@ class QuasiStaticController:
         if self.target is None:
             raise RuntimeError("call reset(measurement, target) before control()")
         t0 = time.perf_counter()
-        u, ok, status, _ = self.solve(self.target, self.u_prev)
+        u, ok, status = self.solve(self.target, self.u_prev)
         seconds = time.perf_counter() - t0
         if not ok:
             u = self.u_prev.copy()
@@ -198,5 +201,6 @@ def inverse_statics(robot: Robot, target_points: np.ndarray, *, u_max: float = 8
     ctrl = QuasiStaticController(robot, r=regularization, u_max=u_max,
                                  points_per_segment=points_per_segment, max_iter=max_iter)
     zero = np.zeros(robot.num_tendons)
-    u, _, _, err = ctrl.solve(np.asarray(target_points, float), zero, u0=zero)
-    return u, err
+    target = np.asarray(target_points, float)
+    u, _, _ = ctrl.solve(target, zero, u0=zero)
+    return u, ctrl.static_error(u, target)
