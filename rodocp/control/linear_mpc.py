@@ -187,15 +187,16 @@ class LinearMPC:
         M = Gam @ S @ Bm
         MQ = M.T * np.tile(self.q, H)
         self.hessian = 2 * (MQ @ M + Bm.T @ (np.tile(self.r, H)[:, None] * Bm))
+        GE = Gam @ E  # response to u_prev
+        Gd = Gam @ ones  # response to a constant input offset d
         self.g_z = 2 * MQ @ Phi
-        self.g_u = 2 * MQ @ (Gam @ E)
+        self.g_u = 2 * MQ @ GE
         self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
-        self.g_d = 2 * MQ @ (Gam @ np.kron(np.ones((H, 1)), np.eye(m)))  # constant input offset
+        self.g_d = 2 * MQ @ Gd
         ends = np.cumsum(self.blocks) - 1
-        self.expand = Bm
         self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
         self.cumulative_full = T @ Bm
-        self.prediction = (Phi, Gam, S, E)
+        self.prediction = (Phi, M, GE, Gd)  # Y = Φ z0 + M D + GE u_prev + Gd d
 
     def _build(self, solver: str, tol: float) -> None:
         m, L, ny = self.num_inputs, self.model.A.shape[0], self.g_r.shape[1]
@@ -290,8 +291,7 @@ class LinearMPC:
                          disturbance: np.ndarray | None = None) -> np.ndarray:
         """Point coordinates of x_{1..H} the condensed model predicts for block moves D (and a
         constant input disturbance), (H, 3P)."""
-        Phi, Gam, S, E = self.prediction
+        Phi, M, GE, Gd = self.prediction
         d = np.zeros(self.num_inputs) if disturbance is None else disturbance
-        v = S @ self.expand @ D + E @ u_prev + np.tile(d, self.horizon)
-        y = Phi @ z0 + Gam @ v
+        y = Phi @ z0 + M @ D + GE @ u_prev + Gd @ d
         return y.reshape(self.horizon, -1)
