@@ -11,9 +11,11 @@ def add_parser(sub) -> None:
     """Register the ``control`` sub-command."""
     p = sub.add_parser("control", help="closed-loop shape control of a simulated robot")
     p.add_argument("model", help="shipped model name (e.g. tendon_3seg) or path to a .toml file")
-    p.add_argument("--controller", choices=("koopman", "quasistatic"), default="koopman",
-                   help="Koopman linear MPC (needs --koopman) or the quasi-static baseline "
-                        "(inverse statics by IPOPT each step)")
+    p.add_argument("--controller", choices=("koopman", "nmpc", "quasistatic"),
+                   default="koopman",
+                   help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
+                        "of the rod dynamics, or the quasi-static baseline (inverse statics by "
+                        "IPOPT each step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
@@ -23,13 +25,19 @@ def add_parser(sub) -> None:
                         help="a drawn curve from the base (.csv/.npy, columns x,z or x,y,z, or "
                              "letter:R / letter:S): the target is the closest reachable shape")
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--horizon", type=int, default=60, help="prediction horizon in steps")
+    p.add_argument("--horizon", type=int,
+                   help="prediction horizon in steps (default 60 for koopman, 10 for nmpc)")
     p.add_argument("--blocks", default="auto",
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
-                        "'auto' or 'none'")
+                        "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, none for nmpc)")
+    p.add_argument("--nmpc-nodes", type=int, default=10,
+                   help="nmpc: spatial steps per segment of the prediction model")
+    p.add_argument("--nmpc-dt", type=float, default=0.05,
+                   help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
+    p.add_argument("--max-iter", type=int, default=15, help="nmpc: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
-    p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 1e-4 for "
-                                            "quasistatic)")
+    p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
+                                            "nmpc, 1e-4 for quasistatic)")
     p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
     p.add_argument("--du-max", type=float, help="bound on |Δu| per step in N")
     p.add_argument("--offset-free", type=float, metavar="GAIN", nargs="?", const=0.02,
@@ -72,6 +80,20 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
+    elif args.controller == "nmpc":
+        from rodocp.control.nmpc import NonlinearMPC
+
+        blocks = _blocks(args.blocks)
+        try:
+            controller = NonlinearMPC(
+                robot, nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
+                horizon=10 if args.horizon is None else args.horizon,
+                blocks=None if blocks == "auto" else blocks, q=args.q,
+                r=30.0 if args.r is None else args.r, u_max=args.u_max, du_max=args.du_max,
+                max_iter=args.max_iter)
+        except ValueError as err:
+            raise UserError(str(err)) from None
+        name = f"NMPC ({args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
     else:
         if not args.koopman:
             raise UserError("--koopman is required with --controller koopman")
@@ -88,7 +110,8 @@ def cmd_control(args: argparse.Namespace) -> int:
         if fitted_for and fitted_for != robot.name:
             print(f"note: {args.koopman} was fitted on data of {fitted_for!r}")
         try:
-            controller = LinearMPC(model, horizon=args.horizon, q=args.q,
+            controller = LinearMPC(model, horizon=60 if args.horizon is None else args.horizon,
+                                   q=args.q,
                                    r=300.0 if args.r is None else args.r, u_max=args.u_max,
                                    du_max=args.du_max, blocks=_blocks(args.blocks),
                                    offset_free=args.offset_free)

@@ -61,12 +61,21 @@ class Shape:
     def subsample(self, per_segment: int) -> np.ndarray:
         """``per_segment`` equally spaced backbone points per segment, excluding each segment's
         base and including its tip, (S·per_segment, 3)."""
-        pts = []
-        for a, b in zip(self.segment_index[:-1], self.segment_index[1:], strict=True):
-            s_seg = np.linspace(self.s[a], self.s[b], per_segment + 1)[1:]
-            pts.append(np.stack([np.interp(s_seg, self.s[a:b + 1], self.positions[a:b + 1, i])
-                                 for i in range(3)], axis=1))
-        return np.concatenate(pts)
+        return subsample_matrix(self.s, self.segment_index, per_segment) @ self.positions
+
+
+def subsample_matrix(s: np.ndarray, segment_index: np.ndarray, per_segment: int) -> np.ndarray:
+    """The linear map (S·per_segment, N) from node values to :meth:`Shape.subsample`'s points:
+    linear interpolation in arclength at ``per_segment`` equally spaced points per segment."""
+    W = np.zeros((len(segment_index[:-1]) * per_segment, s.size))
+    row = 0
+    for a, b in zip(segment_index[:-1], segment_index[1:], strict=True):
+        for s_pt in np.linspace(s[a], s[b], per_segment + 1)[1:]:
+            j = min(int(np.searchsorted(s[a:b + 1], s_pt, side="right")) - 1 + a, b - 1)
+            w = (s_pt - s[j]) / (s[j + 1] - s[j])
+            W[row, j], W[row, j + 1] = 1.0 - w, w
+            row += 1
+    return W
 
 
 def shape_from_nodes(nodes: np.ndarray, curvature: np.ndarray, s: np.ndarray,

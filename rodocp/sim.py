@@ -140,6 +140,17 @@ class Simulator:
             raise RuntimeError("call Simulator.reset() before stepping")
         return self._state
 
+    def save_state(self) -> dict[str, Any]:
+        """An opaque copy of the simulator's state (solution, history, time) for
+        :meth:`restore_state`: branch rollouts from one state, e.g. in a predictive controller."""
+        return dict(self._require())
+
+    def restore_state(self, state: dict[str, Any]) -> None:
+        """Continue from a state saved by :meth:`save_state` (of this simulator)."""
+        if state.get("x") is None or np.shape(state["x"]) != (self.problem.num_unknowns,):
+            raise ValueError("state was not saved by this simulator")
+        self._state = dict(state)
+
     def _dynamic_unknowns(self, x_static: np.ndarray) -> np.ndarray:
         """Append zero velocities to every interval start of a static solution."""
         parts = [x_static[0:6]]

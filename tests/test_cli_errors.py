@@ -54,6 +54,9 @@ CASES = [
      "letter"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--offset-free", "2"],
      "offset_free"),
+    (["control", "tendon_1seg", "--controller", "nmpc", "--nmpc-dt", "0.015"], "multiple"),
+    (["control", "tendon_1seg", "--controller", "nmpc", "--nmpc-nodes", "0"], "nodes"),
+    (["control", "tendon_1seg", "--controller", "nmpc", "--max-iter", "0"], "max_iter"),
     (["demo", "--trajectories", "1"], "--trajectories"),
 ]
 

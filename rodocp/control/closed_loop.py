@@ -74,13 +74,22 @@ class ClosedLoopResult:
         wall = float(np.sum(self.solve_seconds) + np.sum(self.sim_seconds))
         return self.dt * self.tensions.shape[0] / max(wall, 1e-12)
 
+    @property
+    def solves(self) -> np.ndarray:
+        """Wall times of the steps at which the controller solved (not the steps at which a
+        multi-rate controller held its input, status ``"hold"``), s."""
+        held = np.array([s == "hold" for s in self.statuses], dtype=bool)
+        return self.solve_seconds[~held] if held.size == self.solve_seconds.size \
+            else self.solve_seconds
+
     def summary(self) -> dict:
         """JSON-able numbers of the run."""
+        solves = self.solves if self.solves.size else np.zeros(1)
         return {"initial_mse": self.initial_mse, "final_mse": self.final_mse,
                 "min_mse": float(np.min(self.mse)), "reduction": self.reduction,
                 "failed_solves": self.failed_solves,
-                "solve_ms_median": 1e3 * float(np.median(self.solve_seconds)),
-                "solve_ms_p99": 1e3 * float(np.percentile(self.solve_seconds, 99)),
+                "solve_ms_median": 1e3 * float(np.median(solves)),
+                "solve_ms_p99": 1e3 * float(np.percentile(solves, 99)),
                 "real_time_factor": self.real_time_factor, "error": self.error}
 
 

@@ -1,0 +1,431 @@
+"""Nonlinear MPC on the rod physics: a coarse copy of the robot's BDF-α dynamics as prediction.
+
+The prediction model is the same symbolic rod (:mod:`rodocp.rod`) at a coarser resolution
+(``nodes_per_segment``) and a longer time step (``dt``). Each solve minimizes the linear MPC's
+cost (:class:`~rodocp.control.LinearMPC`: Q-weighted point errors over the horizon plus
+R-weighted input moves) over the input blocks, subject to 0 ≤ u ≤ u_max (and optionally
+|Δu| ≤ Δu_max), with CasADi ``Opti`` + IPOPT.
+
+Transcription: single shooting over the inputs. Every prediction step is the model's BDF-α
+boundary-value problem, solved by the compiled Newton of :class:`~rodocp.Simulator`; the exact
+sensitivities of the predicted points to the inputs follow from the implicit function theorem
+through the step's residual and the BDF-α history (forward AD of the residual and of the
+history quantities, generated and compiled once). IPOPT gets these as the Jacobian of a
+:class:`casadi.Callback` whose second derivative is declared zero, i.e. a Gauss–Newton Hessian.
+A multiple-shooting transcription with the BDF-α history as NLP variables was built and
+measured first (a 10-node, 10-step horizon: 8 220 variables, 5·10⁵ Jacobian non-zeros, 190 s per
+solve with the exact Hessian): the history of a rod is a field along the arclength, which makes
+the sparse NLP large; the single-shooting problem has only m × blocks variables.
+
+State estimation: the controller runs its model alongside the plant, driven by the inputs it
+applied (it starts from the static equilibrium at the initial tensions, as the plant does), and
+adds the measured difference between the plant's points and the model's (an output disturbance,
+held constant over the horizon) to the prediction: the coarse model's static error is removed.
+The controller re-plans every ``dt`` (a multiple of the plant's time step) and holds the input
+in between.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from rodocp.compile import compiled_functions
+from rodocp.control.linear_mpc import ControlStep, q_weights
+from rodocp.control.targets import Measurement, Target
+from rodocp.robot import Robot
+from rodocp.rod.model import AUX
+from rodocp.shape import subsample_matrix
+from rodocp.sim import SimulationError, Simulator
+
+__all__ = ["NonlinearMPC", "RodPrediction", "coarse_robot"]
+
+CUT_SHORT = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded",
+             "Maximum_CpuTime_Exceeded")
+
+
+def coarse_robot(robot: Robot, nodes_per_segment: int) -> Robot:
+    """``robot`` with every segment discretized by ``nodes_per_segment`` spatial steps."""
+    if isinstance(nodes_per_segment, bool) or int(nodes_per_segment) < 1:
+        raise ValueError(f"nodes_per_segment must be an integer >= 1, got {nodes_per_segment!r}")
+    segments = tuple(replace(s, nodes=int(nodes_per_segment)) for s in robot.segments)
+    return robot.with_changes(segments=segments)
+
+
+class RodPrediction:
+    """Rollouts of a (coarse) rod model from a saved state, with exact input sensitivities.
+
+    Parameters
+    ----------
+    robot
+        The prediction model (e.g. :func:`coarse_robot` of the plant).
+    dt
+        Prediction time step, s.
+    block_of_step
+        For each prediction step, the index of the input block it uses; the sensitivities are
+        taken with respect to the block values (m per block).
+    points_per_segment
+        Measured points per segment (as in :class:`~rodocp.control.Measurement`).
+    intervals_per_segment
+        Shooting intervals per segment of the model's boundary-value problem.
+    """
+
+    def __init__(self, robot: Robot, dt: float, block_of_step: list[int], *,
+                 points_per_segment: int = 10, intervals_per_segment: int = 1):
+        self.robot, self.dt = robot, float(dt)
+        # tight Newton: IPOPT needs the rollout's gradient consistent with its value
+        self.sim = Simulator(robot, dt=dt, intervals_per_segment=intervals_per_segment,
+                             tol=1e-11)
+        self.block_of_step = list(block_of_step)
+        self.horizon = len(self.block_of_step)
+        self.num_blocks = max(self.block_of_step) + 1
+        self.m = robot.num_tendons
+        self.nv = self.m * self.num_blocks
+        problem = self.sim.problem
+        s = problem.node_arclength()
+        self.W = subsample_matrix(s, robot.segment_node_index, points_per_segment)
+        self.ny = 3 * self.W.shape[0]
+        key = {"robot": robot.describe(), "kind": "nmpc_sensitivity",
+               "intervals_per_segment": intervals_per_segment,
+               "points_per_segment": points_per_segment, "directions": self.nv}
+        funcs, self.compile_info = compiled_functions(
+            key, lambda: {"sensitivity": self._build_sensitivity()},
+            label=f"nmpc_sensitivity_{robot.name}")
+        self._sens = funcs["sensitivity"]
+        self.steps_failed = 0
+
+    def _build_sensitivity(self) -> ca.Function:
+        """(x, τ, vec hist, c0, ∂τ/∂v, ∂hist/∂v) ↦ (points, aux, ∂aux/∂v, ∂points/∂v) at a
+        converged step: ∂x/∂v = −F_x⁻¹ (F_τ ∂τ/∂v + F_hist ∂hist/∂v)."""
+        problem = self.sim.problem
+        fn = problem.build()
+        nx, nh, m, nv = problem.num_unknowns, problem.num_hist, self.m, self.nv
+        x, tau = ca.MX.sym("x", nx), ca.MX.sym("tau", m)
+        hv, c0 = ca.MX.sym("hist", AUX * nh), ca.MX.sym("c0")
+        Eu, Sh = ca.MX.sym("dtau", m, nv), ca.MX.sym("dhist", AUX * nh, nv)
+        hist = ca.reshape(hv, AUX, nh)
+        F, J = fn["residual_jacobian"](x, tau, hist, c0)
+        F_dot = ca.jtimes(fn["residual"](x, tau, hist, c0), ca.vertcat(tau, hv),
+                          ca.vertcat(Eu, Sh))
+        Sx = -ca.solve(J, F_dot)
+        nodes, aux = fn["profile"](x, tau, hist, c0)
+        pos = nodes[0:3, :][:, problem.shape_columns()]
+        y = ca.vec(ca.mtimes(pos, ca.DM(self.W.T)))  # points (P, 3) flattened row by row
+        args, seeds = ca.vertcat(x, tau, hv), ca.vertcat(Sx, Eu, Sh)
+        Sa = ca.jtimes(ca.vec(aux), args, seeds)
+        Sy = ca.jtimes(y, args, seeds)
+        return ca.Function("sensitivity", [x, tau, hv, c0, Eu, Sh], [y, aux, Sa, Sy],
+                           ["x", "tau", "hist", "c0", "dtau", "dhist"],
+                           ["points", "aux", "daux", "dpoints"])
+
+    def points(self) -> np.ndarray:
+        """Measured points of the model's current state, flattened (3P,)."""
+        return (self.W @ self.sim.shape.positions).ravel()
+
+    def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
+        (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails."""
+        bdf, sim, m = self.sim.bdf, self.sim, self.m
+        # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
+        V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
+        sim.restore_state(state)
+        Y = np.full((self.horizon, self.ny), np.nan)
+        S = np.full((self.horizon, self.ny, self.nv), np.nan) if sensitivities else None
+        Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
+        Sa_prev = np.zeros_like(Sh)
+        try:
+            for k, b in enumerate(self.block_of_step):
+                hist = sim.save_state()["hist"]
+                sim.step(V[b])
+                if not sensitivities:
+                    Y[k] = self.points()
+                    continue
+                Eu = np.zeros((m, self.nv))
+                Eu[:, b * m:(b + 1) * m] = np.eye(m)
+                y, _, Sa, Sy = self._sens(sim.save_state()["x"], V[b], ca.vec(hist), bdf.c0,
+                                          Eu, Sh)
+                Y[k], S[k] = y.full().ravel(), Sy.full()
+                Sa = Sa.full()
+                Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
+                Sa_prev = Sa
+        except SimulationError:
+            self.steps_failed += 1
+        sim.restore_state(state)
+        return Y.ravel(), (None if S is None else S.reshape(-1, self.nv))
+
+
+class _Points(ca.Callback):
+    """Block tensions ↦ predicted points over the horizon; Jacobian from the sensitivities and
+    a zero second derivative (so IPOPT's exact-Hessian mode becomes Gauss–Newton)."""
+
+    def __init__(self, prediction: RodPrediction):
+        ca.Callback.__init__(self)
+        self.prediction = prediction
+        self.state: dict | None = None
+        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self._refs: list = []  # CasADi keeps only weak references to derivative callbacks
+        self.rollouts = 0
+        self.construct("nmpc_points", {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.prediction.nv, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.prediction.horizon * self.prediction.ny, 1)
+
+    def evaluate(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = np.asarray(v, float).tobytes()
+        if self._cache is None or self._cache[0] != key:
+            Y, S = self.prediction.rollout(self.state, v)
+            self.rollouts += 1
+            self._cache = (key, Y, S)
+        return self._cache[1], self._cache[2]
+
+    def forget(self) -> None:
+        """Drop the cached rollout (the start state changed)."""
+        self._cache = None
+
+    def eval(self, arg):
+        return [ca.DM(self.evaluate(np.asarray(arg[0]).ravel())[0])]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        jac = _Jacobian(self, name, opts)
+        self._refs.append(jac)
+        return jac
+
+
+class _Jacobian(ca.Callback):
+    def __init__(self, points: _Points, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.points = points
+        self.nv = points.prediction.nv
+        self.ny = points.prediction.horizon * points.prediction.ny
+        self._zero: ca.Function | None = None
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nv if i == 0 else self.ny, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.ny, self.nv)
+
+    def eval(self, arg):
+        return [ca.DM(self.points.evaluate(np.asarray(arg[0]).ravel())[1])]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        v, y = ca.MX.sym("v", self.nv), ca.MX.sym("y", self.ny)
+        jac = ca.MX.sym("jac", self.ny, self.nv)
+        n = self.ny * self.nv
+        self._zero = ca.Function(name, [v, y, jac], [ca.MX(n, self.nv), ca.MX(n, self.ny)],
+                                 inames, onames, opts)
+        return self._zero
+
+
+class NonlinearMPC:
+    """NMPC on a coarse copy of the rod dynamics (Opti + IPOPT, Gauss–Newton Hessian), with the
+    interface of :class:`~rodocp.control.LinearMPC`.
+
+    Parameters
+    ----------
+    robot
+        The plant's robot; the prediction model is :func:`coarse_robot` of it.
+    nodes_per_segment
+        Spatial steps per segment of the prediction model.
+    dt
+        Prediction (and re-planning) time step, s: a multiple of ``plant_dt``.
+    plant_dt
+        The closed loop's time step, s.
+    horizon
+        Prediction steps H (the horizon is H·dt seconds).
+    blocks
+        Move-blocking lengths (prediction steps per input block) summing to ``horizon``;
+        None: every step free.
+    q, r, u_max, du_max
+        As in :class:`~rodocp.control.LinearMPC` (Q preset or diagonal, R = r I per
+        prediction step, tension bound, optional |Δu| bound per prediction step).
+    max_iter, max_seconds
+        IPOPT's iteration and wall-time caps per solve; a solve cut short by them still applies
+        its last iterate (within the bounds) and is counted in :attr:`cut_short`.
+    intervals_per_segment
+        Shooting intervals per segment of the model's boundary-value problem.
+    disturbance_gain
+        Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
+        latest difference).
+    """
+
+    def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.05,
+                 plant_dt: float = 0.01, horizon: int = 10,
+                 blocks: tuple[int, ...] | None = None, q: str | np.ndarray = "weighted",
+                 r: float = 300.0, u_max: float = 8.0, du_max: float | None = None,
+                 points_per_segment: int = 10, max_iter: int = 15,
+                 max_seconds: float | None = None, intervals_per_segment: int = 1,
+                 disturbance_gain: float = 1.0, tol: float = 1e-5):
+        ratio = dt / plant_dt
+        if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(f"dt ({dt!r}) must be a positive multiple of plant_dt ({plant_dt!r})")
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        if isinstance(max_iter, bool) or int(max_iter) < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        if not 0 < disturbance_gain <= 1:
+            raise ValueError(f"disturbance_gain must be in (0, 1], got {disturbance_gain!r}")
+        self.disturbance_gain = float(disturbance_gain)
+        if not (np.isfinite(u_max) and u_max > 0):
+            raise ValueError(f"u_max must be a positive number, got {u_max!r}")
+        if not (np.isfinite(r) and r >= 0):
+            raise ValueError(f"r must be a finite number >= 0, got {r!r}")
+        blocks = (1,) * int(horizon) if blocks is None else tuple(int(b) for b in blocks)
+        if min(blocks) < 1 or sum(blocks) != int(horizon):
+            raise ValueError(f"blocks must be positive lengths summing to horizon {horizon}, "
+                             f"got {blocks}")
+        self.robot, self.model_robot = robot, coarse_robot(robot, nodes_per_segment)
+        self.dt, self.plant_dt, self.substeps = float(dt), float(plant_dt), int(round(ratio))
+        self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
+        self.num_inputs = m = robot.num_tendons
+        block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
+        self.prediction = RodPrediction(self.model_robot, dt, block_of_step,
+                                        points_per_segment=points_per_segment,
+                                        intervals_per_segment=intervals_per_segment)
+        P = self.prediction.ny // 3
+        self.q = q_weights(q, P)
+        self._points = _Points(self.prediction)
+        nb = len(blocks)
+        opti = ca.Opti()
+        V = opti.variable(m * nb)
+        u_prev, ref, dist = opti.parameter(m), opti.parameter(3 * P), opti.parameter(3 * P)
+        Y = ca.reshape(self._points(V), 3 * P, self.horizon)
+        E = Y + ca.repmat(dist - ref, 1, self.horizon)
+        U = ca.horzcat(*[V[b * m:(b + 1) * m] for b in block_of_step])
+        dU = U - ca.horzcat(u_prev, U[:, :-1])
+        # weights per plant step, as in LinearMPC: one prediction step stands for `substeps`
+        # plant steps (Q·n), and a move spread over them costs r·Δu²/n
+        n = self.substeps
+        opti.minimize(n * ca.sum1(ca.sum2(ca.DM(self.q) * E ** 2)) + r / n * ca.sumsqr(dU))
+        opti.subject_to(opti.bounded(0.0, V, self.u_max))
+        if du_max is not None:
+            if not (np.isfinite(du_max) and du_max > 0):
+                raise ValueError(f"du_max must be a positive number, got {du_max!r}")
+            opti.subject_to(opti.bounded(-du_max, ca.vec(dU), du_max))
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(max_iter), "tol": tol,
+                 "acceptable_tol": 100 * tol, "acceptable_iter": 2,
+                 "mu_strategy": "adaptive", "warm_start_init_point": "yes"}
+        if max_seconds is not None:
+            ipopt["max_wall_time"] = float(max_seconds)
+        opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False}, ipopt)
+        self._opti, self._V, self._par = opti, V, (u_prev, ref, dist)
+        self.cut_short = self.failed = 0
+        self.solve_seconds: list[float] = []
+        self.reference: np.ndarray | None = None
+
+    # -- controller interface ---------------------------------------------------------------------
+    def reset(self, measurement: Measurement, target: Target,
+              tensions: np.ndarray | None = None) -> None:
+        """Start a run: the plant at rest in the static equilibrium of ``tensions`` (default 0)."""
+        m = self.num_inputs
+        self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
+        self.prediction.sim.reset(self.u_prev)
+        self.reference = np.asarray(target.points, float).ravel()
+        self._V0 = np.tile(self.u_prev, len(self.blocks))
+        self._lam: np.ndarray | None = None
+        self._calls = 0
+        self.cut_short = self.failed = 0
+        self.solve_seconds = []
+        self.last_plan: np.ndarray | None = None
+        self.disturbance: np.ndarray | None = None
+
+    def solve(self, state: dict, u_prev: np.ndarray, disturbance: np.ndarray
+              ) -> tuple[np.ndarray, bool, str]:
+        """Optimal block tensions (num_blocks·m,) from a model state; also whether to use them
+        and IPOPT's status."""
+        opti, (p_u, p_ref, p_d) = self._opti, self._par
+        self._points.state = state
+        self._points.forget()
+        opti.set_value(p_u, u_prev)
+        opti.set_value(p_ref, self.reference)
+        opti.set_value(p_d, disturbance)
+        opti.set_initial(self._V, self._V0)
+        if self._lam is not None:
+            opti.set_initial(opti.lam_g, self._lam)
+        try:
+            opti.solve()
+            status = opti.stats()["return_status"]
+        except RuntimeError:
+            status = opti.stats()["return_status"]
+        self.last_stats = {"status": status, "iterations": opti.stats()["iter_count"]}
+        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level", *CUT_SHORT):
+            return u_prev.copy(), False, status
+        V = np.asarray(opti.debug.value(self._V), float).ravel()
+        if not np.all(np.isfinite(V)):
+            return u_prev.copy(), False, "solver returned NaN"
+        self._lam = np.asarray(opti.debug.value(opti.lam_g), float).ravel()
+        if status in CUT_SHORT:
+            self.cut_short += 1
+        return np.clip(V, 0.0, self.u_max), True, status
+
+    def control(self, measurement: Measurement) -> ControlStep:
+        """Re-plan every ``dt`` (advancing the model with the input applied since), else hold."""
+        if self.reference is None:
+            raise RuntimeError("call reset(measurement, target) before control()")
+        t0 = time.perf_counter()
+        k, self._calls = self._calls, self._calls + 1
+        if k % self.substeps:
+            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
+        model = self.prediction.sim
+        try:
+            if k > 0:
+                model.step(self.u_prev)
+        except SimulationError as err:
+            self.failed += 1
+            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, False,
+                               f"prediction model failed: {err}")
+        offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
+        if self.disturbance is None:
+            self.disturbance = offset
+        self.disturbance += self.disturbance_gain * (offset - self.disturbance)
+        V, ok, status = self.solve(model.save_state(), self.u_prev, self.disturbance)
+        m = self.num_inputs
+        if ok:
+            u = V[:m].copy()
+            self.last_plan = V
+            self._V0 = np.concatenate([V[m:], V[-m:]]) if self.blocks[0] == 1 else V
+        else:
+            self.failed += 1
+            u = self.u_prev.copy()
+        self.u_prev = u
+        seconds = time.perf_counter() - t0
+        self.solve_seconds.append(seconds)
+        return ControlStep(u, seconds, ok, status)
+
+    def planned_tensions(self, V: np.ndarray) -> np.ndarray:
+        """Tensions of the prediction steps for block tensions V, (H, m)."""
+        V = np.asarray(V, float).reshape(len(self.blocks), self.num_inputs)
+        return V[self.prediction.block_of_step]
+
+    def predicted_points(self, V: np.ndarray) -> np.ndarray:
+        """The model's points over the horizon for block tensions V from its current state
+        (without the output disturbance), (H, P, 3)."""
+        Y, _ = self.prediction.rollout(self.prediction.sim.save_state(), V,
+                                       sensitivities=False)
+        return Y.reshape(self.horizon, -1, 3)

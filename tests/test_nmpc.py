@@ -1,0 +1,59 @@
+"""Nonlinear MPC on the rod dynamics: exact sensitivities, prediction = plant, closed loop."""
+
+import numpy as np
+
+from rodocp.control import Measurement, random_target, run_closed_loop, target_from_shape
+from rodocp.control.nmpc import NonlinearMPC, coarse_robot
+from rodocp.robot import load_robot
+from rodocp.rod.statics import solve_statics
+from rodocp.sim import Simulator
+
+
+def test_sensitivities_match_finite_differences():
+    robot = coarse_robot(load_robot("tendon_2seg"), 4)
+    ctrl = NonlinearMPC(robot, nodes_per_segment=4, dt=0.05, horizon=4, blocks=(1, 3))
+    pred = ctrl.prediction
+    pred.sim.reset(np.full(6, 0.5))
+    state = pred.sim.save_state()
+    V = np.random.default_rng(3).uniform(0.5, 3.0, pred.nv)
+    _, S = pred.rollout(state, V)
+    S_fd = np.empty_like(S)
+    eps = 1e-5
+    for j in range(pred.nv):
+        dv = np.zeros(pred.nv)
+        dv[j] = eps
+        yp, _ = pred.rollout(state, V + dv, sensitivities=False)
+        ym, _ = pred.rollout(state, V - dv, sensitivities=False)
+        S_fd[:, j] = (yp - ym) / (2 * eps)
+    np.testing.assert_allclose(S, S_fd, atol=1e-6 * np.abs(S).max())
+
+
+def test_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
+    plant = coarse_robot(load_robot("tendon_1seg"), 10)
+    ctrl = NonlinearMPC(plant, nodes_per_segment=10, dt=0.01, plant_dt=0.01, horizon=6,
+                        intervals_per_segment=2, r=1.0)
+    start = np.array([2.0, 2.0, 2.0])  # away from the bounds: no constraint active
+    target = target_from_shape(solve_statics(plant, [3.0, 1.5, 2.5]), 10)
+    sim = Simulator(plant, dt=0.01, intervals_per_segment=2)
+    meas = Measurement.from_shape(sim.reset(start), 10)
+    ctrl.reset(meas, target, tensions=start)
+    step = ctrl.control(meas)
+    assert step.success
+    V = ctrl.last_plan
+    assert 0.05 < V.min() and V.max() < ctrl.u_max - 0.05
+    predicted = ctrl.predicted_points(V)
+    for k, u in enumerate(ctrl.planned_tensions(V)):
+        points = sim.step(u).subsample(10)
+        np.testing.assert_allclose(predicted[k], points, atol=1e-6)
+    assert np.max(np.abs(predicted[-1] - predicted[0])) > 1e-3  # the rod really moved
+
+
+def test_nmpc_closed_loop_reduces_the_error_100x():
+    robot = load_robot("tendon_1seg")
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5, dt=0.05, horizon=10)
+    res = run_closed_loop(robot, ctrl, random_target(robot, 0), 200)
+    assert res.error is None and res.failed_solves == 0
+    assert res.reduction >= 100, res.summary()
+    assert np.all((res.tensions >= 0) & (res.tensions <= 8.0))
+    held = sum(s == "hold" for s in res.statuses)
+    assert held == 200 - 200 // 5  # re-plans every 0.05 s
