@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
                    help="nmpc: spatial steps per segment of the prediction model")
     p.add_argument("--nmpc-dt", type=float, default=0.05,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
-    p.add_argument("--max-iter", type=int, default=15, help="nmpc: IPOPT iterations per solve")
+    p.add_argument("--max-iter", type=int, default=10, help="nmpc: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")

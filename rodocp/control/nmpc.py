@@ -88,9 +88,11 @@ class RodPrediction:
         s = problem.node_arclength()
         self.W = subsample_matrix(s, robot.segment_node_index, points_per_segment)
         self.ny = 3 * self.W.shape[0]
+        # sensitivities are propagated m directions (one input block) per call: the compiled
+        # code then does not depend on the horizon (its size grows with the directions)
         key = {"robot": robot.describe(), "kind": "nmpc_sensitivity",
                "intervals_per_segment": intervals_per_segment,
-               "points_per_segment": points_per_segment, "directions": self.nv}
+               "points_per_segment": points_per_segment, "directions": self.m}
         funcs, self.compile_info = compiled_functions(
             key, lambda: {"sensitivity": self._build_sensitivity()},
             label=f"nmpc_sensitivity_{robot.name}")
@@ -102,7 +104,8 @@ class RodPrediction:
         converged step: ∂x/∂v = −F_x⁻¹ (F_τ ∂τ/∂v + F_hist ∂hist/∂v)."""
         problem = self.sim.problem
         fn = problem.build()
-        nx, nh, m, nv = problem.num_unknowns, problem.num_hist, self.m, self.nv
+        nx, nh, m = problem.num_unknowns, problem.num_hist, self.m
+        nv = m
         x, tau = ca.MX.sym("x", nx), ca.MX.sym("tau", m)
         hv, c0 = ca.MX.sym("hist", AUX * nh), ca.MX.sym("c0")
         Eu, Sh = ca.MX.sym("dtau", m, nv), ca.MX.sym("dhist", AUX * nh, nv)
@@ -134,7 +137,7 @@ class RodPrediction:
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
         sim.restore_state(state)
         Y = np.full((self.horizon, self.ny), np.nan)
-        S = np.full((self.horizon, self.ny, self.nv), np.nan) if sensitivities else None
+        S = np.zeros((self.horizon, self.ny, self.nv)) if sensitivities else None
         Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
         Sa_prev = np.zeros_like(Sh)
         try:
@@ -144,16 +147,18 @@ class RodPrediction:
                 if not sensitivities:
                     Y[k] = self.points()
                     continue
-                Eu = np.zeros((m, self.nv))
-                Eu[:, b * m:(b + 1) * m] = np.eye(m)
-                y, _, Sa, Sy = self._sens(sim.save_state()["x"], V[b], ca.vec(hist), bdf.c0,
-                                          Eu, Sh)
-                Y[k], S[k] = y.full().ravel(), Sy.full()
-                Sa = Sa.full()
+                x, h = sim.save_state()["x"], ca.vec(hist)
+                Sa = np.zeros_like(Sh)
+                for c in range(0, (b + 1) * m, m):  # later blocks: no effect yet (causal)
+                    Eu = np.eye(m) if c == b * m else np.zeros((m, m))
+                    y, _, sa, sy = self._sens(x, V[b], h, bdf.c0, Eu, Sh[:, c:c + m])
+                    Sa[:, c:c + m], S[k][:, c:c + m] = sa.full(), sy.full()
+                Y[k] = y.full().ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
                 Sa_prev = Sa
         except SimulationError:
             self.steps_failed += 1
+            Y[:] = np.nan
         sim.restore_state(state)
         return Y.ravel(), (None if S is None else S.reshape(-1, self.nv))
 
@@ -263,13 +268,17 @@ class NonlinearMPC:
         Move-blocking lengths (prediction steps per input block) summing to ``horizon``;
         None: every step free.
     q, r, u_max, du_max
-        As in :class:`~rodocp.control.LinearMPC` (Q preset or diagonal, R = r I per
-        prediction step, tension bound, optional |Δu| bound per prediction step).
+        As in :class:`~rodocp.control.LinearMPC` (Q preset or diagonal, R = r I, tension bound,
+        optional |Δu| bound per prediction step), with Q and R per plant step.
+        r = 30 (not the linear MPC's 300): on target seed 0 of the 1-segment robot
+        r = 300 reached a 1.7e3× reduction in 200 steps, r = 30 5.2e3×.
     max_iter, max_seconds
         IPOPT's iteration and wall-time caps per solve; a solve cut short by them still applies
         its last iterate (within the bounds) and is counted in :attr:`cut_short`.
     intervals_per_segment
-        Shooting intervals per segment of the model's boundary-value problem.
+        Shooting intervals per segment of the model's boundary-value problem. With one, the
+        coarse 2-segment model's Newton failed in 5 of 6 random input walks (±2 N per 0.05 s);
+        with two (as the plant) in none.
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
@@ -278,9 +287,9 @@ class NonlinearMPC:
     def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.05,
                  plant_dt: float = 0.01, horizon: int = 10,
                  blocks: tuple[int, ...] | None = None, q: str | np.ndarray = "weighted",
-                 r: float = 300.0, u_max: float = 8.0, du_max: float | None = None,
-                 points_per_segment: int = 10, max_iter: int = 15,
-                 max_seconds: float | None = None, intervals_per_segment: int = 1,
+                 r: float = 30.0, u_max: float = 8.0, du_max: float | None = None,
+                 points_per_segment: int = 10, max_iter: int = 10,
+                 max_seconds: float | None = None, intervals_per_segment: int = 2,
                  disturbance_gain: float = 1.0, tol: float = 1e-5):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):

@@ -342,6 +342,8 @@ class ShootingProblem:
         Newton inside its basin. Exact in the absence of world-frame loads.
         """
         x = np.array(x, dtype=float)
+        if not np.all(np.isfinite(F)):
+            return x  # nothing to align to; Newton (and its fallbacks) will judge the guess
         nx = self.nx
         C_R, C_p, C_origin = np.eye(3), np.zeros(3), np.zeros(3)
         for i in range(1, len(self.intervals)):

@@ -1,0 +1,246 @@
+"""Study: Koopman linear MPC vs nonlinear MPC on the rod physics vs the quasi-static baseline.
+
+On the same seeded static targets as ``shape_control`` (seeds 0 … targets−1, tensions
+U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
+
+- the best projected Koopman MPC of ``shape_control`` for the robot (weighted Q for one
+  segment, Q = 20 I for more),
+- NMPC at two resolutions of its prediction model (10 and 5 spatial steps per segment; both
+  with prediction step 0.05 s, horizon 10 = 0.5 s, re-planning every 0.05 s),
+- the quasi-static controller (inverse statics by IPOPT every step).
+
+Recorded per run: the MSE over time, final and lowest MSE, the time to reach 10× and 100× error
+reduction, solve times (per solve: a multi-rate controller's held steps are not solves) and the
+real-time factor. Runs go to a resumable JSON-lines log ``<data>/koopman_vs_nmpc_runs.jsonl``:
+
+    python studies/koopman_vs_nmpc.py --data /work/data --targets 20 --workers 2
+    python studies/koopman_vs_nmpc.py --data /work/data --plot-only
+
+Writes studies/results/koopman_vs_nmpc.json and .png (median MSE over time per robot, and final
+MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
+(``<data>/models/koopman_<N>seg_on.npz``).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import command, rollout_parser, write_results  # noqa: E402
+from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
+
+NMPC_SETTINGS = {"dt": 0.05, "horizon": 10, "r": 30.0, "q": "weighted", "max_iter": 10}
+"""r = 30 rather than 300: on target seed 0 of the 1-segment robot r = 300 reached 1.7e3× and
+r = 30 5.2e3× (weights per plant step, as LinearMPC's; see NonlinearMPC)."""
+CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment",
+               "quasi-static")
+
+
+def koopman_q(segments: int) -> str:
+    """The projected controller with the best median reduction in shape_control."""
+    return "weighted" if segments == 1 else "identity"
+
+
+def make_controller(data: Path, segments: int, name: str, robot):
+    from rodocp.control import LinearMPC, QuasiStaticController
+    from rodocp.control.nmpc import NonlinearMPC
+    from rodocp.koopman import KoopmanModel
+
+    if name == "Koopman MPC":
+        model = KoopmanModel.load(model_path(data, segments, True))
+        return LinearMPC(model, q=koopman_q(segments), **MPC_SETTINGS)
+    if name.startswith("NMPC"):
+        nodes = int(name.split(",")[1].split()[0])
+        return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)
+    return QuasiStaticController(robot)
+
+
+def time_to(mse: np.ndarray, factor: float, dt: float) -> float | None:
+    """First time (s) at which the MSE is `factor` below its initial value (None: never)."""
+    hit = np.flatnonzero(mse <= mse[0] / factor)
+    return float(hit[0] * dt) if hit.size else None
+
+
+_CACHE: dict = {}
+
+
+def _run(item: tuple[str, int, str, int, int]) -> dict:
+    """One closed loop (worker process; simulators and controllers cached per process)."""
+    import rodocp
+    from rodocp.control import random_target, run_closed_loop
+
+    data, segments, name, seed, steps = item
+    robot = rodocp.load_robot(f"tendon_{segments}seg")
+    if ("sim", segments) not in _CACHE:
+        _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
+    if (segments, name) not in _CACHE:
+        _CACHE[segments, name] = make_controller(Path(data), segments, name, robot)
+    ctrl = _CACHE[segments, name]
+    res = run_closed_loop(robot, ctrl, random_target(robot, seed), steps,
+                          simulator=_CACHE["sim", segments])
+    return {"segments": segments, "controller": name, "seed": seed, **res.summary(),
+            "mse": res.mse.tolist(), "solves_seconds": res.solves.tolist(),
+            "time_to_10x": time_to(res.mse, 10, res.dt),
+            "time_to_100x": time_to(res.mse, 100, res.dt),
+            "cut_short": int(getattr(ctrl, "cut_short", 0)),
+            "sim_seconds": float(np.sum(res.sim_seconds))}
+
+
+def summarize(runs: list[dict]) -> dict:
+    table = {}
+    for segments in sorted({r["segments"] for r in runs}):
+        for name in CONTROLLERS:
+            rs = sorted((r for r in runs if r["segments"] == segments and r["controller"] == name),
+                        key=lambda r: r["seed"])
+            if not rs:
+                continue
+            length = max(len(r["mse"]) for r in rs)
+            mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
+            solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
+            final = np.array([r["mse"][-1] for r in rs])
+
+            def reached(key, rs=rs):
+                t = [r[key] for r in rs if r[key] is not None]
+                return {"fraction": len(t) / len(rs),
+                        "median_s": float(np.median(t)) if t else None}
+
+            table.setdefault(f"tendon_{segments}seg", {})[name] = {
+                "runs": len(rs), "seeds": [r["seed"] for r in rs],
+                "median_initial_mse": float(np.median(mse[:, 0])),
+                "median_final_mse": float(np.median(final)),
+                "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
+                "median_reduction": float(np.median([r["reduction"] for r in rs])),
+                "fraction_reduced_100x": float(np.mean([r["reduction"] >= 100 for r in rs])),
+                "reach_10x": reached("time_to_10x"), "reach_100x": reached("time_to_100x"),
+                "solve_ms_median": float(np.median(solves)),
+                "solve_ms_p99": float(np.percentile(solves, 99)),
+                "failed_solves": int(sum(r["failed_solves"] for r in rs)),
+                "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
+                "simulation_errors": int(sum(1 for r in rs if r["error"])),
+                "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
+                "final_mse": final.tolist(),
+                "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"]))
+                                            for r in rs],
+                "mse_median": np.nanmedian(mse, axis=0).tolist(),
+            }
+        rows = table.get(f"tendon_{segments}seg", {})
+        if "Koopman MPC" in rows:
+            base = rows["Koopman MPC"]
+            for row in rows.values():
+                row["final_mse_ratio_to_koopman"] = (row["median_final_mse"]
+                                                     / base["median_final_mse"])
+                row["solve_time_ratio_to_koopman"] = (row["solve_ms_median"]
+                                                      / base["solve_ms_median"])
+    return table
+
+
+def plot(results: dict, path: Path) -> None:
+    """Median MSE over time (one panel per robot) and final MSE vs solve time (log–log)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = results["table"]
+    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C2"], strict=True))
+    markers = dict(zip(sorted(table), "os^D", strict=False))
+    fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.6 * (len(table) + 1), 4.2),
+                             squeeze=False)
+    for ax, (robot, rows) in zip(axes[0], table.items(), strict=False):
+        for name, row in rows.items():
+            med = np.array(row["mse_median"])
+            t = np.arange(med.size) * results["dt"]
+            ax.semilogy(t, med, color=colors[name], label=f"{name} ({row['runs']})")
+        ax.set_title(f"{robot}: median over targets")
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel("world-frame shape MSE [m²]")
+    ax = axes[0, -1]
+    for robot, rows in table.items():
+        for name, row in rows.items():
+            ax.loglog(row["solve_ms_median_per_run"], row["final_mse"], markers[robot],
+                      color=colors[name], alpha=0.5, ms=4, ls="none")
+    for name, c in colors.items():
+        ax.plot([], [], "s", color=c, label=name)
+    for robot, mk in markers.items():
+        ax.plot([], [], mk, color="k", label=robot, ms=4)
+    ax.set_xlabel("median solve time per run [ms]")
+    ax.set_ylabel("final MSE [m²]")
+    ax.set_title("final error vs solve time (one point per run)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = rollout_parser(__doc__)
+    parser.add_argument("--segments", default="1,2,3")
+    parser.add_argument("--targets", type=int, default=20)
+    parser.add_argument("--controllers", default=";".join(CONTROLLERS),
+                        help="names separated by ';'")
+    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    args = parser.parse_args(argv)
+    data, folder = Path(args.data), Path(args.results)
+    log = data / "koopman_vs_nmpc_runs.jsonl"
+    segments = [int(s) for s in args.segments.split(",")]
+    controllers = args.controllers.split(";")
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
+    done = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[r["segments"], r["controller"], r["seed"]] = r
+    items = []
+    if not args.plot_only:
+        for n in segments:
+            ensure_model(data, n, True)
+        # interleaved (seed-major) so a partial run covers every robot and controller
+        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
+                 for n in segments for c in controllers if (n, c, s) not in done]
+        print(f"{len(done)} runs done, {len(items)} to go", flush=True)
+    if items:
+        t0 = time.perf_counter()
+        with mp.get_context("spawn").Pool(args.workers) as pool, log.open("a") as fh:
+            for i, r in enumerate(pool.imap_unordered(_run, items)):
+                fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                done[r["segments"], r["controller"], r["seed"]] = r
+                print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
+                      f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
+                      f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms",
+                      flush=True)
+    previous = folder / "koopman_vs_nmpc.json"
+    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
+    if not args.plot_only and command(argv) not in commands:
+        commands.append(command(argv))
+    results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
+               "koopman": {"settings": MPC_SETTINGS, "q": {"1 segment": "weighted",
+                                                           "2+ segments": "identity"},
+                           "models": "projected Δu, 2 delays (shape_control's)"},
+               "nmpc": NMPC_SETTINGS, "table": summarize(list(done.values()))}
+    write_results(folder, "koopman_vs_nmpc", results, plot)
+    for robot, rows in results["table"].items():
+        for name, row in rows.items():
+            print(f"{robot:12s} {name:24s} runs {row['runs']:3d}  final "
+                  f"{row['median_final_mse']:.2e}  reduction {row['median_reduction']:8.3g}  "
+                  f"≥100×: {row['fraction_reduced_100x']:.2f}  solve "
+                  f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms  "
+                  f"RT {row['median_real_time_factor']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
