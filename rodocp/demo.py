@@ -2,7 +2,8 @@
 
 compile → collect a reduced ramp-and-hold data set → fit the projected Δu Koopman model (and
 the non-projected one for comparison) → check its prediction accuracy on held-out
-trajectories → drive the simulated robot to seeded random targets with the linear MPC → write
+trajectories → drive the simulated robot to seeded random targets with the linear MPC → drive
+it to the first target with the nonlinear MPC on the rod physics, for comparison → write
 ``report.md`` with figures, a results table and the Rerun ``.rrd`` rollouts.
 """
 
@@ -26,6 +27,9 @@ def add_parser(sub) -> None:
     p.add_argument("--steps", type=int, default=200, help="closed-loop steps per target")
     p.add_argument("--workers", type=int, default=2, help="collection worker processes")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--nmpc-nodes", type=int, default=5,
+                   help="spatial steps per segment of the NMPC's prediction model (0: no NMPC "
+                        "comparison)")
     p.set_defaults(func=cmd_demo)
 
 
@@ -49,22 +53,23 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from rodocp.koopman.evaluation import prediction_errors
     from rodocp.viz.figures import plot_closed_loop
 
-    if args.trajectories < 4 or args.targets < 1 or args.steps < 1:
-        raise UserError("--trajectories must be >= 4, --targets and --steps >= 1")
+    if args.trajectories < 4 or args.targets < 1 or args.steps < 1 or args.nmpc_nodes < 0:
+        raise UserError("--trajectories must be >= 4, --targets and --steps >= 1, "
+                        "--nmpc-nodes >= 0")
     t_start = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     robot = rodocp.load_robot(args.model)
     timings: dict[str, float] = {}
 
-    t0 = _stage(f"1/5 compile {robot.name} ({robot.num_segments} segments, "
+    t0 = _stage(f"1/6 compile {robot.name} ({robot.num_segments} segments, "
                 f"{robot.num_tendons} tendons; cached after the first run)")
     sim = rodocp.Simulator(robot, dt=0.01)
     rodocp.solve_statics(robot, np.zeros(robot.num_tendons))
     timings["compile"] = time.perf_counter() - t0
     print(f"   ready in {timings['compile']:.1f} s")
 
-    t0 = _stage(f"2/5 collect {args.trajectories} training + {max(4, args.trajectories // 6)} "
+    t0 = _stage(f"2/6 collect {args.trajectories} training + {max(4, args.trajectories // 6)} "
                 f"held-out ramp-and-hold trajectories (250 steps of 10 ms)")
     data = {}
     for name, n, seed in (("train", args.trajectories, args.seed),
@@ -83,7 +88,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     timings["collect"] = time.perf_counter() - t0
     print(f"   collected in {timings['collect']:.1f} s")
 
-    t0 = _stage("3/5 fit Koopman models (Δu input, 2 delays, least squares)")
+    t0 = _stage("3/6 fit Koopman models (Δu input, 2 delays, least squares)")
     models, accuracy = {}, {}
     for projection in (True, False):
         lif = Lifting(robot.num_segments, 10, projection=projection, delays=2, input="delta")
@@ -97,7 +102,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
               f"at 10 / 50 steps {accuracy[name][9]:.2e} / {accuracy[name][49]:.2e} m²")
     timings["fit"] = time.perf_counter() - t0
 
-    t0 = _stage(f"4/5 linear MPC (projected model, Q = 20 I) to {args.targets} random targets, "
+    t0 = _stage(f"4/6 linear MPC (projected model, Q = 20 I) to {args.targets} random targets, "
                 f"{args.steps} steps each")
     mpc = LinearMPC(models["projected"], q="identity")
     runs = []
@@ -116,15 +121,38 @@ def cmd_demo(args: argparse.Namespace) -> int:
         runs[-1]["mse"] = res.mse.tolist()
     timings["control"] = time.perf_counter() - t0
 
-    _stage("5/5 report")
+    nmpc_run = None
+    if args.nmpc_nodes:
+        from rodocp.control.nmpc import NonlinearMPC
+
+        t0 = _stage(f"5/6 nonlinear MPC on the rod physics ({args.nmpc_nodes} nodes per segment, "
+                    f"0.05 s steps, 0.5 s horizon) to target seed {args.seed}")
+        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes)
+        target = random_target(robot, args.seed)
+        res = run_closed_loop(robot, nmpc, target, args.steps, simulator=sim,
+                              rrd=out / "nmpc_target_0.rrd", progress=True)
+        plot_closed_loop(res, out / "nmpc_target_0.png",
+                         title=f"{robot.name}, NMPC, target seed {args.seed}")
+        s = res.summary()
+        nmpc_run = {"seed": args.seed, "nodes_per_segment": args.nmpc_nodes,
+                    "cut_short_solves": nmpc.cut_short, **s, "mse": res.mse.tolist()}
+        print(f"   NMPC: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
+              f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); solve median "
+              f"{s['solve_ms_median']:.0f} ms ({len(res.solves)} solves, {nmpc.cut_short} cut "
+              f"short by the iteration cap); {s['real_time_factor']:.2f}× real time")
+        timings["nmpc"] = time.perf_counter() - t0
+
+    _stage("6/6 report")
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     for name, acc in accuracy.items():
         axes[0].semilogy(np.arange(1, acc.size + 1), acc, label=name)
     axes[0].set(xlabel="prediction horizon [steps]", ylabel="world-frame MSE [m²]",
                 title="Koopman open-loop accuracy (held-out)")
     for r in runs:
-        axes[1].semilogy(r["mse"], label=f"target seed {r['seed']}")
-    axes[1].set(xlabel="time step", ylabel="shape MSE [m²]", title="linear MPC closed loop")
+        axes[1].semilogy(r["mse"], label=f"Koopman MPC, target seed {r['seed']}")
+    if nmpc_run is not None:
+        axes[1].semilogy(nmpc_run["mse"], "k--", label=f"NMPC, target seed {nmpc_run['seed']}")
+    axes[1].set(xlabel="time step", ylabel="shape MSE [m²]", title="closed loop")
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
@@ -134,7 +162,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     results = {"robot": robot.name, "trajectories": args.trajectories, "timings_s": timings,
                "accuracy_mse_at": {k: {h: float(v[h - 1]) for h in (1, 10, 50, 150)}
                                    for k, v in accuracy.items()},
-               "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs]}
+               "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs],
+               "nmpc": None if nmpc_run is None else {k: v for k, v in nmpc_run.items()
+                                                      if k != "mse"}}
     (out / "results.json").write_text(json.dumps(results, indent=1))
     (out / "report.md").write_text(_report(results, runs))
     print(f"\nreport: {out / 'report.md'} (figures, table, results.json)")
@@ -150,7 +180,8 @@ def _report(results: dict, runs: list[dict]) -> str:
         "",
         f"Pipeline in {t['total']:.0f} s: compile {t['compile']:.1f} s, collect "
         f"{t['collect']:.1f} s ({results['trajectories']} training trajectories), fit "
-        f"{t['fit']:.1f} s, closed loop {t['control']:.1f} s.",
+        f"{t['fit']:.1f} s, closed loop {t['control']:.1f} s"
+        + (f", NMPC {t['nmpc']:.1f} s." if "nmpc" in t else "."),
         "",
         "![summary](summary.png)",
         "",
@@ -172,7 +203,23 @@ def _report(results: dict, runs: list[dict]) -> str:
                      f"{r['solve_ms_p99']:.2f} | {r['real_time_factor']:.2f} | "
                      f"[target_{i}.rrd](target_{i}.rrd) |")
     lines += [""] + [f"![target {i}](target_{i}.png)" for i in range(len(runs))]
-    lines += ["", "Open a rollout in the Rerun viewer: `rerun target_0.rrd`.",
-              "Nonlinear MPC on the physics model is not part of rodocp yet (issue #7), so "
-              "this demo has no NMPC comparison.", ""]
+    n = results["nmpc"]
+    if n is not None:
+        koop = runs[0]
+        lines += ["", f"## Koopman MPC vs nonlinear MPC (target seed {n['seed']})", "",
+                  "The NMPC predicts with the rod dynamics themselves (a copy of the robot with "
+                  f"{n['nodes_per_segment']} spatial steps per segment, 0.05 s steps, 0.5 s "
+                  "horizon; IPOPT, Gauss–Newton) and re-plans every 0.05 s.", "",
+                  "| controller | final MSE | reduction | lowest MSE | solve median [ms] | "
+                  "solve p99 [ms] | real-time factor | rollout |",
+                  "|---|---|---|---|---|---|---|---|",
+                  f"| Koopman MPC | {koop['final_mse']:.2e} | {koop['reduction']:.3g}× | "
+                  f"{koop['min_mse']:.2e} | {koop['solve_ms_median']:.2f} | "
+                  f"{koop['solve_ms_p99']:.2f} | {koop['real_time_factor']:.2f} | "
+                  "[target_0.rrd](target_0.rrd) |",
+                  f"| NMPC | {n['final_mse']:.2e} | {n['reduction']:.3g}× | {n['min_mse']:.2e} | "
+                  f"{n['solve_ms_median']:.0f} | {n['solve_ms_p99']:.0f} | "
+                  f"{n['real_time_factor']:.2f} | [nmpc_target_0.rrd](nmpc_target_0.rrd) |",
+                  "", "![NMPC](nmpc_target_0.png)"]
+    lines += ["", "Open a rollout in the Rerun viewer: `rerun target_0.rrd`.", ""]
     return "\n".join(lines)

@@ -10,8 +10,8 @@ from rodocp.sim import Simulator
 
 
 def test_sensitivities_match_finite_differences():
-    robot = coarse_robot(load_robot("tendon_2seg"), 4)
-    ctrl = NonlinearMPC(robot, nodes_per_segment=4, dt=0.05, horizon=4, blocks=(1, 3))
+    robot = load_robot("tendon_2seg")  # the demo's NMPC model: its compiled code is shared
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5, dt=0.05, horizon=4, blocks=(1, 3))
     pred = ctrl.prediction
     pred.sim.reset(np.full(6, 0.5))
     state = pred.sim.save_state()

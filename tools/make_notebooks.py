@@ -116,16 +116,18 @@ from IPython.display import Image; Image(str(work / "run.png"))''',
 ]
 
 COMPARE = [
-    md("# Koopman MPC vs a physics-based baseline\n\nThe Koopman linear MPC against the "
-       "quasi-static controller, which solves the inverse statics problem (IPOPT on the rod's "
-       "statics model) at every step. Nonlinear MPC on the rod dynamics is not part of rodocp "
-       "yet (issue #7); this notebook will gain it."),
+    md("# Koopman MPC vs nonlinear MPC on the rod physics\n\nThe Koopman linear MPC against "
+       "two controllers that use the physics model: the nonlinear MPC, whose prediction is a "
+       "coarse copy of the rod dynamics (here 5 spatial steps instead of 100, 0.05 s time "
+       "steps, a 0.5 s horizon; IPOPT with a Gauss–Newton Hessian from exact sensitivities), "
+       "and the quasi-static controller, which solves the inverse statics problem at every "
+       "step and ignores the dynamics."),
     '''import matplotlib.pyplot as plt, tempfile, pathlib
 import rodocp
 from rodocp.collect import CollectionSettings, collect
 from rodocp.dataset import TrajectoryDataset
 from rodocp.koopman import KoopmanModel, Lifting
-from rodocp.control import LinearMPC, QuasiStaticController, run_closed_loop, target_from_shape
+from rodocp.control import LinearMPC, NonlinearMPC, QuasiStaticController, run_closed_loop, target_from_shape
 robot = rodocp.load_robot("tendon_1seg")
 work = pathlib.Path(tempfile.mkdtemp())
 collect(robot, work / "train.zarr", CollectionSettings(trajectories=30, steps=250, seed=0), workers=2, progress=False)
@@ -133,6 +135,7 @@ model = KoopmanModel.fit(TrajectoryDataset(work / "train.zarr", robot), Lifting(
     '''target = target_from_shape(rodocp.solve_statics(robot, [3.0, 0.5, 0.0]), 10)
 results = {}
 for name, controller in (("Koopman MPC", LinearMPC(model, q="weighted")),
+                         ("NMPC (5 nodes)", NonlinearMPC(robot, nodes_per_segment=5)),
                          ("quasi-static (IPOPT)", QuasiStaticController(robot))):
     results[name] = run_closed_loop(robot, controller, target, 100)
     s = results[name].summary()
@@ -140,15 +143,17 @@ for name, controller in (("Koopman MPC", LinearMPC(model, q="weighted")),
 for name, r in results.items():
     plt.semilogy(r.mse, label=name)
 plt.xlabel("time step"); plt.ylabel("shape MSE [m²]"); plt.legend();''',
-    md("The quasi-static controller reaches the static solution's tensions quickly but "
-       "ignores the dynamics, so the lightly damped rod keeps oscillating about the target; "
-       "the MPC uses its (approximate) dynamic model to damp that motion, at a fraction of "
-       "the solve time."),
+    md("The NMPC knows the physics, so its error falls furthest, at a solve time of a "
+       "tenth of a second (it re-plans every 0.05 s: the other steps hold the input). The "
+       "quasi-static controller reaches the static solution's tensions quickly but ignores the "
+       "dynamics, so the lightly damped rod keeps oscillating about the target. The Koopman "
+       "MPC solves in a fraction of a millisecond; `studies/koopman_vs_nmpc.py` compares the "
+       "three on 20 targets per robot."),
 ]
 
 if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     for name, cells in (("01_define_a_robot", ROBOT), ("02_koopman_mpc", MPC),
-                        ("03_koopman_vs_quasistatic", COMPARE)):
+                        ("03_koopman_vs_nmpc", COMPARE)):
         nbf.write(notebook(cells), HERE / f"{name}.ipynb")
         print("wrote", HERE / f"{name}.ipynb")

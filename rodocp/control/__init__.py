@@ -3,6 +3,7 @@
 from rodocp.control.closed_loop import ClosedLoopResult, Controller, run_closed_loop
 from rodocp.control.curves import CurveTarget, curve_target, letter, load_curve
 from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
+from rodocp.control.nmpc import NonlinearMPC
 from rodocp.control.quasi_static import QuasiStaticController, inverse_statics
 from rodocp.control.targets import (
     Measurement,
@@ -14,7 +15,7 @@ from rodocp.control.targets import (
 
 __all__ = [
     "ClosedLoopResult", "ControlStep", "Controller", "CurveTarget", "LinearMPC", "Measurement",
-    "curve_target", "letter", "load_curve",
+    "NonlinearMPC", "curve_target", "letter", "load_curve",
     "QuasiStaticController", "Target", "inverse_statics", "q_weights", "random_target",
     "run_closed_loop", "shape_mse", "target_from_shape",
 ]
