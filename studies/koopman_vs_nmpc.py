@@ -9,9 +9,11 @@ U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
   with prediction step 0.05 s, horizon 10 = 0.5 s, re-planning every 0.05 s),
 - the quasi-static controller (inverse statics by IPOPT every step).
 
-Recorded per run: the MSE over time, final and lowest MSE, the time to reach 10× and 100× error
-reduction, solve times (per solve: a multi-rate controller's held steps are not solves) and the
-real-time factor. Runs go to a resumable JSON-lines log ``<data>/koopman_vs_nmpc_runs.jsonl``:
+Recorded per run: the MSE over time, final and lowest MSE (and the mean over the last 0.5 s:
+the lightly damped rod still oscillates, so the final value depends on the phase), the time to
+reach 10× and 100× error reduction, solve times (per solve: a multi-rate controller's held
+steps are not solves) and the real-time factor. Runs go to a resumable JSON-lines log
+``<data>/koopman_vs_nmpc_runs.jsonl``:
 
     python studies/koopman_vs_nmpc.py --data /work/data --targets 20 --workers 2
     python studies/koopman_vs_nmpc.py --data /work/data --plot-only
@@ -116,6 +118,9 @@ def summarize(runs: list[dict]) -> dict:
                 "median_initial_mse": float(np.median(mse[:, 0])),
                 "median_final_mse": float(np.median(final)),
                 "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
+                # the lightly damped rod still oscillates at the end: the final value depends
+                # on the phase, the mean over the last 0.5 s does not
+                "median_last_50_steps_mse": float(np.median(np.nanmean(mse[:, -50:], axis=1))),
                 "median_reduction": float(np.median([r["reduction"] for r in rs])),
                 "fraction_reduced_100x": float(np.mean([r["reduction"] >= 100 for r in rs])),
                 "reach_10x": reached("time_to_10x"), "reach_100x": reached("time_to_100x"),
@@ -136,6 +141,8 @@ def summarize(runs: list[dict]) -> dict:
             for row in rows.values():
                 row["final_mse_ratio_to_koopman"] = (row["median_final_mse"]
                                                      / base["median_final_mse"])
+                row["last_50_steps_mse_ratio_to_koopman"] = (
+                    row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
                 row["solve_time_ratio_to_koopman"] = (row["solve_ms_median"]
                                                       / base["solve_ms_median"])
     return table
@@ -235,7 +242,9 @@ def main(argv=None) -> int:
     for robot, rows in results["table"].items():
         for name, row in rows.items():
             print(f"{robot:12s} {name:24s} runs {row['runs']:3d}  final "
-                  f"{row['median_final_mse']:.2e}  reduction {row['median_reduction']:8.3g}  "
+                  f"{row['median_final_mse']:.2e}  last 0.5 s "
+                  f"{row['median_last_50_steps_mse']:.2e}  reduction "
+                  f"{row['median_reduction']:8.3g}  "
                   f"≥100×: {row['fraction_reduced_100x']:.2f}  solve "
                   f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms  "
                   f"RT {row['median_real_time_factor']:.2f}")
