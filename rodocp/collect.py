@@ -11,9 +11,7 @@ trajectories).
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import multiprocessing
-import os
 import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
@@ -202,27 +200,6 @@ def _record_failure(group, index: int, message: str) -> None:
     group["status"][index] = -1
 
 
-_BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Spawn workers with single-threaded BLAS: one simulation per core. Multi-threaded BLAS
-    in every worker oversubscribed the cores (measured, 1-segment, 10 trajectories: 2 workers
-    ran at 0.75× the speed of 1 worker with it, at 1.65× without)."""
-    saved = {k: os.environ.get(k) for k in _BLAS_THREADS}
-    for k in _BLAS_THREADS:
-        os.environ.setdefault(k, "1")
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 class _LocalPool:
     """Process-pool executor (spawned workers, each caching its simulator)."""
 
@@ -235,8 +212,8 @@ class _LocalPool:
                 yield simulate_trajectory(robot, settings, i)
             return
         ctx = multiprocessing.get_context("spawn")
-        with _single_threaded_children(), cf.ProcessPoolExecutor(self.workers,
-                                                                  mp_context=ctx) as pool:
+        # workers import rodocp, which limits BLAS to one thread (see rodocp/__init__.py)
+        with cf.ProcessPoolExecutor(self.workers, mp_context=ctx) as pool:
             futures = [pool.submit(simulate_trajectory, robot, settings, i) for i in indices]
             try:
                 for fut in cf.as_completed(futures):
@@ -260,9 +237,8 @@ class _DaskPool:
                                "pip install 'dask[distributed]'") from None
         cluster = None
         if self.scheduler == "local":
-            with _single_threaded_children():
-                cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
             client = Client(cluster)
         else:
             client = Client(self.scheduler, timeout=30)
