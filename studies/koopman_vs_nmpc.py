@@ -196,6 +196,9 @@ def main(argv=None) -> int:
                         help="names separated by ';'")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    parser.add_argument("--interrupted", action="append", default=[], metavar="COMMAND",
+                        help="with --plot-only: record a run of this script that was stopped "
+                             "before it wrote the summary (its finished runs are in the log)")
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     log = data / "koopman_vs_nmpc_runs.jsonl"
@@ -233,6 +236,8 @@ def main(argv=None) -> int:
     commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
     if not args.plot_only and command(argv) not in commands:
         commands.append(command(argv))
+    commands += [f"{c} (stopped early)" for c in args.interrupted
+                 if f"{c} (stopped early)" not in commands]
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
                "koopman": {"settings": MPC_SETTINGS, "q": {"1 segment": "weighted",
                                                            "2+ segments": "identity"},
