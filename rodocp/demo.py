@@ -127,7 +127,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         t0 = _stage(f"5/6 nonlinear MPC on the rod physics ({args.nmpc_nodes} nodes per segment, "
                     f"0.05 s steps, 0.5 s horizon) to target seed {args.seed}")
-        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes)
+        # IPOPT capped at 1 s per re-plan: the demo's time budget, not the controller's best
+        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=1.0)
         target = random_target(robot, args.seed)
         res = run_closed_loop(robot, nmpc, target, args.steps, simulator=sim,
                               rrd=out / "nmpc_target_0.rrd", progress=True)
@@ -139,7 +140,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"   NMPC: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
               f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); solve median "
               f"{s['solve_ms_median']:.0f} ms ({len(res.solves)} solves, {nmpc.cut_short} cut "
-              f"short by the iteration cap); {s['real_time_factor']:.2f}× real time")
+              f"short by the caps); {s['real_time_factor']:.2f}× real time")
         timings["nmpc"] = time.perf_counter() - t0
 
     _stage("6/6 report")
@@ -209,7 +210,8 @@ def _report(results: dict, runs: list[dict]) -> str:
         lines += ["", f"## Koopman MPC vs nonlinear MPC (target seed {n['seed']})", "",
                   "The NMPC predicts with the rod dynamics themselves (a copy of the robot with "
                   f"{n['nodes_per_segment']} spatial steps per segment, 0.05 s steps, 0.5 s "
-                  "horizon; IPOPT, Gauss–Newton) and re-plans every 0.05 s.", "",
+                  "horizon; IPOPT, Gauss–Newton, capped at 1 s per solve) and re-plans every "
+                  "0.05 s.", "",
                   "| controller | final MSE | reduction | lowest MSE | solve median [ms] | "
                   "solve p99 [ms] | real-time factor | rollout |",
                   "|---|---|---|---|---|---|---|---|",

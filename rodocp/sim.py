@@ -90,6 +90,9 @@ class Simulator:
         Newton iterations per step before the step is declared failed.
     reuse_jacobian
         Reuse the Jacobian across Newton iterations and steps (fallback: full Newton).
+    substep_fallback
+        When both Newton attempts fail, try 2, 4, 8 backward-Euler sub-steps before raising
+        (off: fail fast, e.g. inside an optimizer that can shorten its step instead).
 
     Examples
     --------
@@ -99,7 +102,8 @@ class Simulator:
     """
 
     def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int = 2,
-                 tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True):
+                 tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True,
+                 substep_fallback: bool = True):
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
         self.robot, self.dt = robot, float(dt)
@@ -113,6 +117,7 @@ class Simulator:
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)
         self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian)
+        self.substep_fallback = substep_fallback
         self._cols = self.problem.shape_columns()
         self._aux_cols = self.problem.aux_node_columns()
         self._node_s = self.problem.node_arclength()
@@ -226,7 +231,7 @@ class Simulator:
             self.newton.forget_jacobian()
             result = self.newton.solve(st["x"], residual, residual_jacobian)
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
-        if not result.converged:
+        if not result.converged and self.substep_fallback:
             result, used, substeps = self._substep_fallback(st, tau)
         if not result.converged:
             self.newton.forget_jacobian()

@@ -77,8 +77,9 @@ class RodPrediction:
                  points_per_segment: int = 10, intervals_per_segment: int = 1):
         self.robot, self.dt = robot, float(dt)
         # tight Newton: IPOPT needs the rollout's gradient consistent with its value
+        # (no sub-step fallback: a failed step makes the rollout NaN and IPOPT backtracks)
         self.sim = Simulator(robot, dt=dt, intervals_per_segment=intervals_per_segment,
-                             tol=1e-11)
+                             tol=1e-11, substep_fallback=False)
         self.block_of_step = list(block_of_step)
         self.horizon = len(self.block_of_step)
         self.num_blocks = max(self.block_of_step) + 1
