@@ -428,6 +428,12 @@ class NonlinearMPC:
         self.solve_seconds.append(seconds)
         return ControlStep(u, seconds, ok, status)
 
+    @property
+    def rollouts(self) -> int:
+        """Prediction rollouts (with sensitivities) since construction: IPOPT's function
+        evaluations."""
+        return self._points.rollouts
+
     def planned_tensions(self, V: np.ndarray) -> np.ndarray:
         """Tensions of the prediction steps for block tensions V, (H, m)."""
         V = np.asarray(V, float).reshape(len(self.blocks), self.num_inputs)
