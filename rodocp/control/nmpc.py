@@ -278,8 +278,8 @@ class NonlinearMPC:
         its last iterate (within the bounds) and is counted in :attr:`cut_short`.
     intervals_per_segment
         Shooting intervals per segment of the model's boundary-value problem. With one, the
-        coarse 2-segment model's Newton failed in 5 of 6 random input walks (±2 N per 0.05 s);
-        with two (as the plant) in none.
+        coarse 2-segment model's Newton failed in 6, 2 and 5 of 6 random input walks (±2 N per
+        0.05 s step) at 5, 10 and 20 nodes per segment; with two (as the plant) in none.
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
