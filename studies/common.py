@@ -27,6 +27,17 @@ def write_results(folder: str | Path, name: str, results: dict,
     return out
 
 
+def read_run_log(path: Path) -> dict[tuple, dict]:
+    """The runs in a study's JSON-lines log, by (segments, controller, seed); {} if none yet."""
+    done = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[r["segments"], r["controller"], r["seed"]] = r
+    return done
+
+
 def rollout_parser(doc: str):
     """Argument parser of the closed-loop studies: --data, --steps, --rrd-dir, --results."""
     import argparse

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, rollout_parser, write_results  # noqa: E402
+from common import command, read_run_log, rollout_parser, write_results  # noqa: E402
 from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
 
 NMPC_SETTINGS = {"dt": 0.05, "horizon": 10, "r": 30.0, "q": "weighted", "max_iter": 10}
@@ -207,12 +207,7 @@ def main(argv=None) -> int:
     unknown = [c for c in controllers if c not in CONTROLLERS]
     if unknown:
         parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
-    done = {}
-    if log.is_file():
-        for line in log.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done[r["segments"], r["controller"], r["seed"]] = r
+    done = read_run_log(log)
     items = []
     if not args.plot_only:
         for n in segments:

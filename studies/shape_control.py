@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, write_results  # noqa: E402
+from common import RESULTS, command, read_run_log, write_results  # noqa: E402
 
 CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "not projected, weighted Q": (False, "weighted", {}),
@@ -181,12 +181,7 @@ def main(argv=None) -> int:
     unknown = [c for c in controllers if c not in CONTROLLERS]
     if unknown:
         parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
-    done = {}
-    if log.is_file():
-        for line in log.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done[r["segments"], r["controller"], r["seed"]] = r
+    done = read_run_log(log)
     if not args.plot_only:
         for n in segments:
             for projection in (False, True):
