@@ -26,20 +26,22 @@ def add_parser(sub) -> None:
                              "letter:R / letter:S): the target is the closest reachable shape")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--horizon", type=int,
-                   help="prediction horizon in steps (default 60 for koopman, 10 for nmpc)")
+                   help="prediction horizon in steps (default 60 for koopman, 25 for nmpc)")
     p.add_argument("--blocks", default="auto",
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
-                        "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, none for nmpc)")
+                        "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, five 1s then 5s "
+                        "for nmpc)")
     p.add_argument("--nmpc-nodes", type=int, default=10,
                    help="nmpc: spatial steps per segment of the prediction model")
-    p.add_argument("--nmpc-dt", type=float, default=0.05,
+    p.add_argument("--nmpc-dt", type=float, default=0.02,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
     p.add_argument("--max-iter", type=int, default=10, help="nmpc: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")
     p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
-    p.add_argument("--du-max", type=float, help="bound on |Δu| per step in N")
+    p.add_argument("--du-max", type=float,
+                   help="bound on |Δu| per step in N (default: none for koopman, 1 for nmpc)")
     p.add_argument("--offset-free", type=float, metavar="GAIN", nargs="?", const=0.02,
                    help="offset-free Koopman MPC: input-disturbance observer gain in (0, 1] "
                         "(default when given without a value: 0.02)")
@@ -87,9 +89,9 @@ def cmd_control(args: argparse.Namespace) -> int:
         try:
             controller = NonlinearMPC(
                 robot, nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
-                horizon=10 if args.horizon is None else args.horizon,
-                blocks=None if blocks == "auto" else blocks, q=args.q,
-                r=30.0 if args.r is None else args.r, u_max=args.u_max, du_max=args.du_max,
+                horizon=25 if args.horizon is None else args.horizon, blocks=blocks, q=args.q,
+                r=30.0 if args.r is None else args.r, u_max=args.u_max,
+                du_max=1.0 if args.du_max is None else args.du_max,
                 max_iter=args.max_iter)
         except ValueError as err:
             raise UserError(str(err)) from None

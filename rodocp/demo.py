@@ -126,7 +126,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from rodocp.control.nmpc import NonlinearMPC
 
         t0 = _stage(f"5/6 nonlinear MPC on the rod physics ({args.nmpc_nodes} nodes per segment, "
-                    f"0.05 s steps, 0.5 s horizon) to target seed {args.seed}")
+                    f"0.02 s steps, 0.5 s horizon) to target seed {args.seed}")
         # IPOPT capped at 1 s per re-plan: the demo's time budget, not the controller's best
         nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=1.0)
         target = random_target(robot, args.seed)
@@ -209,9 +209,9 @@ def _report(results: dict, runs: list[dict]) -> str:
         koop = runs[0]
         lines += ["", f"## Koopman MPC vs nonlinear MPC (target seed {n['seed']})", "",
                   "The NMPC predicts with the rod dynamics themselves (a copy of the robot with "
-                  f"{n['nodes_per_segment']} spatial steps per segment, 0.05 s steps, 0.5 s "
+                  f"{n['nodes_per_segment']} spatial steps per segment, 0.02 s steps, 0.5 s "
                   "horizon; IPOPT, Gauss–Newton, capped at 1 s per solve) and re-plans every "
-                  "0.05 s.", "",
+                  "0.02 s.", "",
                   "| controller | final MSE | reduction | lowest MSE | solve median [ms] | "
                   "solve p99 [ms] | real-time factor | rollout |",
                   "|---|---|---|---|---|---|---|---|",

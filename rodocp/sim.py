@@ -71,6 +71,8 @@ class StepStats:
     seconds: float
     substeps: int = 0
     """Backward-Euler sub-steps used by the fallback (0: a normal BDF-α step)."""
+    continuation: int = 0
+    """Tension-continuation stages used to reach this (exact BDF-α) step (0: none needed)."""
 
 
 class Simulator:
@@ -91,8 +93,13 @@ class Simulator:
     reuse_jacobian
         Reuse the Jacobian across Newton iterations and steps (fallback: full Newton).
     substep_fallback
-        When both Newton attempts fail, try 2, 4, 8 backward-Euler sub-steps before raising
-        (off: fail fast, e.g. inside an optimizer that can shorten its step instead).
+        When Newton and tension continuation fail, try 2, 4, 8 backward-Euler sub-steps before
+        raising (off: fail fast, e.g. inside an optimizer that can shorten its step instead).
+
+    A step whose Newton fails from the predicted start and from the last solution is retried
+    by continuation in the tensions: the same BDF-α step (same history and c0) is solved for
+    tensions moved 1/n, 2/n, … of the way (n = 2, 4, 8), each from the solution before. Only
+    the start changes, so the accepted solution is the exact BDF-α step.
 
     Examples
     --------
@@ -231,6 +238,9 @@ class Simulator:
             self.newton.forget_jacobian()
             result = self.newton.solve(st["x"], residual, residual_jacobian)
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
+        stages = 0
+        if not result.converged:
+            result, stages = self._tension_continuation(st, tau, hist, c0)
         if not result.converged and self.substep_fallback:
             result, used, substeps = self._substep_fallback(st, tau)
         if not result.converged:
@@ -248,8 +258,36 @@ class Simulator:
             "hist": self.bdf.next_history(aux, st["aux"], hist), "shape": shape,
         }
         self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
-                                    result.residual, time.perf_counter() - t0, substeps)
+                                    result.residual, time.perf_counter() - t0, substeps,
+                                    stages)
         return shape
+
+    def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0):
+        """Solve this BDF-α step for tensions moved towards ``tau`` in 2, 4, 8 stages, each
+        from the solution before (a better start, the same discrete step)."""
+        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
+        result = None
+        for n in (2, 4, 8):
+            x = st["x"]
+            for j in range(n):
+                tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
+
+                def residual(z, tau_j=tau_j):
+                    return f_res(z, tau_j, hist, c0).full().ravel()
+
+                def residual_jacobian(z, tau_j=tau_j):
+                    F, J = f_jac(z, tau_j, hist, c0)
+                    return F.full().ravel(), J.full()
+
+                self.newton.forget_jacobian()
+                result = self.newton.solve(x, residual, residual_jacobian)
+                if not result.converged:
+                    break
+                x = result.x
+            if result.converged:
+                self.newton.forget_jacobian()
+                return result, n
+        return result, 0
 
     def _substep_fallback(self, st: dict[str, Any], tau: np.ndarray):
         """Reach t + dt by 2, 4, … backward-Euler sub-steps when the BDF-α step fails.

@@ -38,9 +38,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import command, read_run_log, rollout_parser, write_results  # noqa: E402
 from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
 
-NMPC_SETTINGS = {"dt": 0.05, "horizon": 10, "r": 30.0, "q": "weighted", "max_iter": 10}
-"""r = 30 rather than 300: on target seed 0 of the 1-segment robot r = 300 reached 1.7e3× and
-r = 30 5.2e3× (weights per plant step, as LinearMPC's; see NonlinearMPC)."""
+NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
+                 "q": "weighted", "max_iter": 10}
+"""NonlinearMPC's defaults, written out so the results record them: 0.5 s horizon of 0.02 s
+steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, |Δu| ≤ 1 N per step (simple bounds IPOPT keeps at
+its trial points), r = 30 (see NonlinearMPC for the measurements behind each choice)."""
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment",
                "quasi-static")
 
@@ -92,6 +94,7 @@ def _run(item: tuple[str, int, str, int, int]) -> dict:
             "time_to_10x": time_to(res.mse, 10, res.dt),
             "time_to_100x": time_to(res.mse, 100, res.dt),
             "cut_short": int(getattr(ctrl, "cut_short", 0)),
+            "model_resets": int(getattr(ctrl, "model_resets", 0)),
             "sim_seconds": float(np.sum(res.sim_seconds))}
 
 
@@ -128,6 +131,7 @@ def summarize(runs: list[dict]) -> dict:
                 "solve_ms_p99": float(np.percentile(solves, 99)),
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),
                 "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
+                "model_resets": int(sum(r.get("model_resets", 0) for r in rs)),
                 "simulation_errors": int(sum(1 for r in rs if r["error"])),
                 "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
                 "final_mse": final.tolist(),

@@ -1,12 +1,13 @@
 """Nonlinear MPC on the rod dynamics: exact sensitivities, prediction = plant, closed loop."""
 
 import numpy as np
+import pytest
 
 from rodocp.control import Measurement, random_target, run_closed_loop, target_from_shape
 from rodocp.control.nmpc import NonlinearMPC, coarse_robot
 from rodocp.robot import load_robot
 from rodocp.rod.statics import solve_statics
-from rodocp.sim import Simulator
+from rodocp.sim import SimulationError, Simulator
 
 
 def test_sensitivities_match_finite_differences():
@@ -57,3 +58,41 @@ def test_nmpc_closed_loop_reduces_the_error_100x():
     assert np.all((res.tensions >= 0) & (res.tensions <= 8.0))
     held = sum(s == "hold" for s in res.statuses)
     assert held == 200 - 200 // 5  # re-plans every 0.05 s
+    moves = np.abs(np.diff(res.tensions[::5], axis=0))
+    assert moves.max() <= ctrl.du_max + 1e-6  # the move bounds hold
+
+
+def test_a_failed_model_step_restarts_the_model_instead_of_stalling(monkeypatch):
+    robot = load_robot("tendon_1seg")
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5, dt=0.05, horizon=4, blocks=(1, 3))
+    target = random_target(robot, 0)
+    sim = Simulator(robot)
+    meas = Measurement.from_shape(sim.reset(), 10)
+    ctrl.reset(meas, target)
+    assert ctrl.control(meas).success
+    model = ctrl.prediction.sim
+    real_step = model.step
+
+    def failing_step(tensions):  # fails once: the model's own step, not the rollouts
+        monkeypatch.setattr(model, "step", real_step)
+        raise SimulationError("forced")
+
+    for _ in range(4):  # hold steps do not touch the model
+        assert ctrl.control(meas).status == "hold"
+    applied = ctrl.u_prev.copy()
+    monkeypatch.setattr(model, "step", failing_step)
+    step = ctrl.control(meas)  # the re-plan: the model cannot follow the applied input
+    assert ctrl.model_resets == 1 and step.success and step.status != "hold"
+    # restarted at rest in the static equilibrium of the applied input, and planned from it
+    assert model.time == 0.0
+    np.testing.assert_allclose(model.shape.tensions, applied)
+
+
+@pytest.mark.slow
+def test_nmpc_on_two_segments_reduces_the_error_100x():
+    # the default settings (0.02 s steps, 0.5 s horizon, |Δu| <= 1 N per step), coarse model
+    robot = load_robot("tendon_2seg")
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5)
+    res = run_closed_loop(robot, ctrl, random_target(robot, 1000), 200)
+    assert res.error is None and res.failed_solves == 0 and ctrl.model_resets == 0
+    assert res.reduction >= 100, res.summary()

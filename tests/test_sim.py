@@ -124,7 +124,7 @@ def test_ramp_and_hold_many_seeds(n):
             sim.step(schedule.tension(k))
 
 
-def test_substep_fallback_matches_the_bdf_step_and_rescues_a_hard_trajectory():
+def test_substep_fallback_matches_the_bdf_step_and_a_hard_trajectory_is_rescued():
     robot = rodocp.load_robot("tendon_1seg")
     sim = Simulator(robot)
     sim.reset()
@@ -137,17 +137,18 @@ def test_substep_fallback_matches_the_bdf_step_and_rescues_a_hard_trajectory():
     tip = sim._profile(result.x, np.array([2.2, 0.0, 0.0]), *used)[0][0:3, -1]
     step = np.linalg.norm(bdf.tip_position - state["shape"].tip_position)
     assert np.linalg.norm(tip - bdf.tip_position) < 0.05 * step  # a first-order step
-    # trajectory 257 of seed 0 on the 3-segment robot has a step where BDF-α Newton fails
+    # trajectory 257 of seed 0 on the 3-segment robot has a step where BDF-α Newton fails;
+    # tension continuation (the exact step; before it existed: sub-steps) rescues it
     from rodocp.collect import CollectionSettings
     robot3 = rodocp.load_robot("tendon_3seg")
     sim3 = Simulator(robot3)
     schedule = CollectionSettings().schedule(robot3.num_tendons, 257)
     sim3.reset()
-    used_substeps = 0
+    rescued = 0
     for k in range(160):
         sim3.step(schedule.tension(k))
-        used_substeps += sim3.last_stats.substeps > 0
-    assert used_substeps >= 1 and sim3.step_count == 160
+        rescued += sim3.last_stats.continuation > 0 or sim3.last_stats.substeps > 0
+    assert rescued >= 1 and sim3.step_count == 160
 
 
 def test_failed_step_raises_and_keeps_last_good_state():
@@ -170,3 +171,19 @@ def test_simulator_input_errors():
     sim.reset()
     with pytest.raises(ValueError, match="tendons can only pull"):
         sim.step([-1.0])
+
+
+def test_tension_continuation_rescues_a_step_and_solves_the_same_bdf_step():
+    from rodocp.control.nmpc import coarse_robot
+
+    robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
+    reference = Simulator(robot)
+    reference.reset()
+    expected = reference.step([2.0, 0.0, 0.0])
+    assert reference.last_stats.iterations > 5 and reference.last_stats.continuation == 0
+    # 5 Newton iterations are not enough for this jump from rest, but are for 1/8 of it
+    sim = Simulator(robot, max_iter=5, substep_fallback=False)
+    sim.reset()
+    shape = sim.step([2.0, 0.0, 0.0])
+    assert sim.last_stats.continuation > 0 and sim.last_stats.substeps == 0
+    np.testing.assert_allclose(shape.positions, expected.positions, atol=1e-9)

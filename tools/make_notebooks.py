@@ -118,7 +118,7 @@ from IPython.display import Image; Image(str(work / "run.png"))''',
 COMPARE = [
     md("# Koopman MPC vs nonlinear MPC on the rod physics\n\nThe Koopman linear MPC against "
        "two controllers that use the physics model: the nonlinear MPC, whose prediction is a "
-       "coarse copy of the rod dynamics (here 5 spatial steps instead of 100, 0.05 s time "
+       "coarse copy of the rod dynamics (here 5 spatial steps instead of 100, 0.02 s time "
        "steps, a 0.5 s horizon; IPOPT with a Gauss–Newton Hessian from exact sensitivities), "
        "and the quasi-static controller, which solves the inverse statics problem at every "
        "step and ignores the dynamics."),
@@ -144,7 +144,7 @@ for name, r in results.items():
     plt.semilogy(r.mse, label=name)
 plt.xlabel("time step"); plt.ylabel("shape MSE [m²]"); plt.legend();''',
     md("The NMPC knows the physics, so its error falls furthest, at a solve time of a "
-       "tenth of a second (it re-plans every 0.05 s: the other steps hold the input). The "
+       "few tenths of a second (it re-plans every 0.02 s: in between it holds the input). The "
        "quasi-static controller reaches the static solution's tensions quickly but ignores the "
        "dynamics, so the lightly damped rod keeps oscillating about the target. The Koopman "
        "MPC solves in a fraction of a millisecond; `studies/koopman_vs_nmpc.py` compares the "

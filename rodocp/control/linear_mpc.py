@@ -122,7 +122,8 @@ class LinearMPC:
                  q: str | np.ndarray = "weighted", r: float | np.ndarray = 300.0,
                  u_max: float = 8.0, du_max: float | None = None,
                  blocks: tuple[int, ...] | str | None = "auto",
-                 offset_free: float | None = None, solver: str = "osqp", tol: float = 1e-6):
+                 offset_free: float | None = None, input_target_weight: float | None = None,
+                 solver: str = "osqp", tol: float = 1e-6):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         if not (np.isfinite(u_max) and u_max > 0):
@@ -143,6 +144,11 @@ class LinearMPC:
         if offset_free is not None and not 0 < offset_free <= 1:
             raise ValueError(f"offset_free must be a gain in (0, 1], got {offset_free!r}")
         self.offset_free = offset_free
+        if input_target_weight is not None and not (
+                np.isfinite(input_target_weight) and input_target_weight > 0):
+            raise ValueError(f"input_target_weight must be a positive number, "
+                             f"got {input_target_weight!r}")
+        self.input_target_weight = input_target_weight
         m, P = model.num_inputs, self.lifting.num_points
         self.num_inputs = m
         self.q = q_weights(q, P)
@@ -154,6 +160,7 @@ class LinearMPC:
         self._build(solver, tol)
         self._b_pinv = np.linalg.pinv(model.B[:self.lifting.state_dim])
         self._history: np.ndarray | None = None
+        self.input_target: np.ndarray | None = None
         self._D = np.zeros(len(self.blocks) * m)
         self._lam = np.zeros(self._num_constraints)
 
@@ -187,15 +194,20 @@ class LinearMPC:
         M = Gam @ S @ Bm
         MQ = M.T * np.tile(self.q, H)
         self.hessian = 2 * (MQ @ M + Bm.T @ (np.tile(self.r, H)[:, None] * Bm))
+        Cu = T @ Bm  # u_{0..H-1} − u_prev from the block moves
+        w = self.input_target_weight or 0.0
+        self.hessian += 2 * w * Cu.T @ Cu
         GE = Gam @ E  # response to u_prev
         Gd = Gam @ ones  # response to a constant input offset d
         self.g_z = 2 * MQ @ Phi
         self.g_u = 2 * MQ @ GE
         self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
         self.g_d = 2 * MQ @ Gd
+        self.g_u += 2 * w * Cu.T @ ones
+        self.g_s = -2 * w * Cu.T @ ones  # linear term of the input target u_s
         ends = np.cumsum(self.blocks) - 1
         self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
-        self.cumulative_full = T @ Bm
+        self.cumulative_full = Cu
         self.prediction = (Phi, M, GE, Gd)  # Y = Φ z0 + M D + GE u_prev + Gd d
 
     def _build(self, solver: str, tol: float) -> None:
@@ -204,9 +216,9 @@ class LinearMPC:
         opti = ca.Opti("conic")
         D = opti.variable(J * m)
         z0, u_prev, ref = opti.parameter(L), opti.parameter(m), opti.parameter(ny)
-        d = opti.parameter(m)
+        d, u_s = opti.parameter(m), opti.parameter(m)
         g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
-             + ca.DM(self.g_d) @ d)
+             + ca.DM(self.g_d) @ d + ca.DM(self.g_s) @ u_s)
         opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
         u = ca.repmat(u_prev, J, 1) + ca.DM(self.cumulative) @ D
         opti.subject_to(opti.bounded(0, u, self.u_max))
@@ -219,7 +231,7 @@ class LinearMPC:
         else:
             opts = {"printLevel": "none"} if solver == "qpoases" else {}
         opti.solver(solver, dict(opts, error_on_fail=False))
-        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, d, D, opti.lam_g],
+        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, d, u_s, D, opti.lam_g],
                                        [D, opti.lam_g])
         self._num_constraints = opti.lam_g.numel()
 
@@ -245,7 +257,8 @@ class LinearMPC:
         """The optimal block moves D (J·m,) from lifted state ``z0``; also whether they are
         valid (finite and within the tension bounds)."""
         d = np.zeros(self.num_inputs) if disturbance is None else disturbance
-        D, lam = self._solve(z0, u_prev, reference, d, self._D, self._lam)
+        u_s = self.input_target if self.input_target is not None else np.zeros(self.num_inputs)
+        D, lam = self._solve(z0, u_prev, reference, d, u_s, self._D, self._lam)
         D, lam = D.full().ravel(), lam.full().ravel()
         u = np.tile(u_prev, len(self.blocks)) + self.cumulative @ D
         tol = 1e-3 * max(self.u_max, 1.0)

@@ -41,10 +41,18 @@ from rodocp.rod.model import AUX
 from rodocp.shape import subsample_matrix
 from rodocp.sim import SimulationError, Simulator
 
-__all__ = ["NonlinearMPC", "RodPrediction", "coarse_robot"]
+__all__ = ["NonlinearMPC", "RodPrediction", "coarse_robot", "nmpc_blocks"]
 
 CUT_SHORT = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded",
              "Maximum_CpuTime_Exceeded")
+
+
+def nmpc_blocks(horizon: int) -> tuple[int, ...]:
+    """Default move blocks: the first 5 prediction steps free, then blocks of 5 (the last one
+    shortened), e.g. 1, 1, 1, 1, 1, 5, 5, 5, 5 for H = 25."""
+    free = min(5, horizon)
+    rest = [5] * ((horizon - free) // 5) + ([(horizon - free) % 5] if (horizon - free) % 5 else [])
+    return (1,) * free + tuple(rest)
 
 
 def coarse_robot(robot: Robot, nodes_per_segment: int) -> Robot:
@@ -137,6 +145,7 @@ class RodPrediction:
         # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
         sim.restore_state(state)
+        sim.newton.forget_jacobian()  # a rollout is a function of (state, blocks) alone
         Y = np.full((self.horizon, self.ny), np.nan)
         S = np.zeros((self.horizon, self.ny, self.nv)) if sensitivities else None
         Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
@@ -260,19 +269,26 @@ class NonlinearMPC:
     nodes_per_segment
         Spatial steps per segment of the prediction model.
     dt
-        Prediction (and re-planning) time step, s: a multiple of ``plant_dt``.
+        Prediction (and re-planning) time step, s: a multiple of ``plant_dt``. 0.02 s, not
+        0.05: at 0.05 s the coarse 2-segment model's Newton fails on fast motions (a ramp to
+        tensions at the bounds failed after 0.55 s; at 0.02 s it ran through 1.5 s, with ~7
+        instead of ~12 Newton iterations per step).
     plant_dt
         The closed loop's time step, s.
     horizon
-        Prediction steps H (the horizon is H·dt seconds).
+        Prediction steps H (the horizon is H·dt seconds; default 25 × 0.02 = 0.5 s).
     blocks
         Move-blocking lengths (prediction steps per input block) summing to ``horizon``;
-        None: every step free.
+        ``"auto"``: :func:`nmpc_blocks` (5 free steps, then blocks of 5); None: every step free.
     q, r, u_max, du_max
         As in :class:`~rodocp.control.LinearMPC` (Q preset or diagonal, R = r I, tension bound,
-        optional |Δu| bound per prediction step), with Q and R per plant step.
+        |Δu| bound per block change), with Q and R per plant step.
         r = 30 (not the linear MPC's 300): on target seed 0 of the 1-segment robot
-        r = 300 reached a 1.7e3× reduction in 200 steps, r = 30 5.2e3×.
+        r = 300 reached a 1.7e3× reduction in 200 steps, r = 30 5.2e3×. The moves are IPOPT's
+        variables and du_max (default 1 N per prediction step) their simple bounds, which IPOPT
+        keeps at every trial point: without it most trial points of the 2-segment problem
+        asked the model for jumps its Newton could not follow (NaN rollouts; IPOPT then
+        backtracked 130–150 rollouts per solve instead of ~10).
     max_iter, max_seconds
         IPOPT's iteration and wall-time caps per solve; a solve cut short by them still applies
         its last iterate (within the bounds) and is counted in :attr:`cut_short`.
@@ -285,10 +301,11 @@ class NonlinearMPC:
         latest difference).
     """
 
-    def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.05,
-                 plant_dt: float = 0.01, horizon: int = 10,
-                 blocks: tuple[int, ...] | None = None, q: str | np.ndarray = "weighted",
-                 r: float = 30.0, u_max: float = 8.0, du_max: float | None = None,
+    def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.02,
+                 plant_dt: float = 0.01, horizon: int = 25,
+                 blocks: tuple[int, ...] | str | None = "auto",
+                 q: str | np.ndarray = "weighted", r: float = 30.0, u_max: float = 8.0,
+                 du_max: float | None = 1.0,
                  points_per_segment: int = 10, max_iter: int = 10,
                  max_seconds: float | None = None, intervals_per_segment: int = 2,
                  disturbance_gain: float = 1.0, tol: float = 1e-5):
@@ -306,6 +323,10 @@ class NonlinearMPC:
             raise ValueError(f"u_max must be a positive number, got {u_max!r}")
         if not (np.isfinite(r) and r >= 0):
             raise ValueError(f"r must be a finite number >= 0, got {r!r}")
+        if isinstance(blocks, str):
+            if blocks != "auto":
+                raise ValueError(f"blocks must be 'auto', None or lengths, got {blocks!r}")
+            blocks = nmpc_blocks(int(horizon))
         blocks = (1,) * int(horizon) if blocks is None else tuple(int(b) for b in blocks)
         if min(blocks) < 1 or sum(blocks) != int(horizon):
             raise ValueError(f"blocks must be positive lengths summing to horizon {horizon}, "
@@ -322,9 +343,15 @@ class NonlinearMPC:
         self.q = q_weights(q, P)
         self._points = _Points(self.prediction)
         nb = len(blocks)
+        self.du_max = None if du_max is None else float(du_max)
+        if self.du_max is not None and not (np.isfinite(self.du_max) and self.du_max > 0):
+            raise ValueError(f"du_max must be a positive number, got {du_max!r}")
         opti = ca.Opti()
-        V = opti.variable(m * nb)
+        # decision variables: the block moves; IPOPT keeps every trial point inside their
+        # (simple) bounds, so no trial asks the model for a larger jump than du_max
+        dV = opti.variable(m * nb)
         u_prev, ref, dist = opti.parameter(m), opti.parameter(3 * P), opti.parameter(3 * P)
+        V = ca.repmat(u_prev, nb, 1) + ca.DM(np.kron(np.tril(np.ones((nb, nb))), np.eye(m))) @ dV
         Y = ca.reshape(self._points(V), 3 * P, self.horizon)
         E = Y + ca.repmat(dist - ref, 1, self.horizon)
         U = ca.horzcat(*[V[b * m:(b + 1) * m] for b in block_of_step])
@@ -334,18 +361,17 @@ class NonlinearMPC:
         n = self.substeps
         opti.minimize(n * ca.sum1(ca.sum2(ca.DM(self.q) * E ** 2)) + r / n * ca.sumsqr(dU))
         opti.subject_to(opti.bounded(0.0, V, self.u_max))
-        if du_max is not None:
-            if not (np.isfinite(du_max) and du_max > 0):
-                raise ValueError(f"du_max must be a positive number, got {du_max!r}")
-            opti.subject_to(opti.bounded(-du_max, ca.vec(dU), du_max))
+        if self.du_max is not None:
+            opti.subject_to(opti.bounded(-self.du_max, dV, self.du_max))
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(max_iter), "tol": tol,
                  "acceptable_tol": 100 * tol, "acceptable_iter": 2,
                  "mu_strategy": "adaptive", "warm_start_init_point": "yes"}
         if max_seconds is not None:
             ipopt["max_wall_time"] = float(max_seconds)
-        opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False}, ipopt)
-        self._opti, self._V, self._par = opti, V, (u_prev, ref, dist)
-        self.cut_short = self.failed = 0
+        opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False,
+                              "detect_simple_bounds": True}, ipopt)
+        self._opti, self._dV, self._V, self._par = opti, dV, V, (u_prev, ref, dist)
+        self.cut_short = self.failed = self.model_resets = 0
         self.solve_seconds: list[float] = []
         self.reference: np.ndarray | None = None
 
@@ -360,7 +386,7 @@ class NonlinearMPC:
         self._V0 = np.tile(self.u_prev, len(self.blocks))
         self._lam: np.ndarray | None = None
         self._calls = 0
-        self.cut_short = self.failed = 0
+        self.cut_short = self.failed = self.model_resets = 0
         self.solve_seconds = []
         self.last_plan: np.ndarray | None = None
         self.disturbance: np.ndarray | None = None
@@ -375,14 +401,15 @@ class NonlinearMPC:
         opti.set_value(p_u, u_prev)
         opti.set_value(p_ref, self.reference)
         opti.set_value(p_d, disturbance)
-        opti.set_initial(self._V, self._V0)
-        if self._lam is not None:
-            opti.set_initial(opti.lam_g, self._lam)
-        try:
-            opti.solve()
-            status = opti.stats()["return_status"]
-        except RuntimeError:
-            status = opti.stats()["return_status"]
+        V0 = np.asarray(self._V0, float).reshape(-1, self.num_inputs)
+        dV0 = np.diff(np.vstack([u_prev, V0]), axis=0).ravel()
+        if self.du_max is not None:
+            dV0 = np.clip(dV0, -self.du_max, self.du_max)
+        status = self._ipopt(dV0, self._lam)
+        if status == "Invalid_Number_Detected":
+            # the model failed on the warm start itself: start again from holding u_prev
+            self._points.forget()
+            status = self._ipopt(np.zeros_like(dV0), None)
         self.last_stats = {"status": status, "iterations": opti.stats()["iter_count"]}
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level", *CUT_SHORT):
             return u_prev.copy(), False, status
@@ -394,6 +421,30 @@ class NonlinearMPC:
             self.cut_short += 1
         return np.clip(V, 0.0, self.u_max), True, status
 
+    def _advance_model(self) -> None:
+        """Step the model with the applied input (no sensitivities needed here, so with the
+        sub-step fallback); if even that fails, restart it at the static equilibrium of the
+        input (counted in :attr:`model_resets`)."""
+        model = self.prediction.sim
+        model.substep_fallback = True
+        try:
+            model.step(self.u_prev)
+        except SimulationError:
+            self.model_resets += 1
+            model.reset(self.u_prev)
+        finally:
+            model.substep_fallback = False
+
+    def _ipopt(self, dV0: np.ndarray, lam: np.ndarray | None) -> str:
+        opti = self._opti
+        opti.set_initial(self._dV, dV0)
+        opti.set_initial(opti.lam_g, 0.0 if lam is None else lam)
+        try:
+            opti.solve()
+        except RuntimeError:
+            pass
+        return opti.stats()["return_status"]
+
     def control(self, measurement: Measurement) -> ControlStep:
         """Re-plan every ``dt`` (advancing the model with the input applied since), else hold."""
         if self.reference is None:
@@ -403,13 +454,8 @@ class NonlinearMPC:
         if k % self.substeps:
             return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
         model = self.prediction.sim
-        try:
-            if k > 0:
-                model.step(self.u_prev)
-        except SimulationError as err:
-            self.failed += 1
-            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, False,
-                               f"prediction model failed: {err}")
+        if k > 0:
+            self._advance_model()
         offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
         if self.disturbance is None:
             self.disturbance = offset
