@@ -54,3 +54,23 @@ def rollout_parser(doc: str):
 def rrd_folder(args) -> Path:
     """The folder for a study's .rrd files (outside git: several MB each)."""
     return Path(args.rrd_dir) if args.rrd_dir else Path(args.data) / "rrd"
+
+
+def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: Path, done: dict,
+               workers: int, describe: Callable[[dict], str], every: int = 1) -> None:
+    """Run ``items`` in a spawn pool, appending every finished run to the JSON-lines ``log``
+    at once (a crash loses nothing; re-running resumes) and to ``done``; prints progress."""
+    import multiprocessing as mp
+    import time
+
+    if not items:
+        return
+    t0 = time.perf_counter()
+    with mp.get_context("spawn").Pool(workers) as pool, log.open("a") as fh:
+        for i, r in enumerate(pool.imap_unordered(run, items)):
+            fh.write(json.dumps(r) + "\n")
+            fh.flush()
+            done[r["segments"], r["controller"], r["seed"]] = r
+            if (i + 1) % every == 0 or i + 1 == len(items):
+                print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
+                      f"{describe(r)}", flush=True)

@@ -26,16 +26,14 @@ MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, read_run_log, rollout_parser, write_results  # noqa: E402
+from common import command, read_run_log, rollout_parser, run_logged, write_results  # noqa: E402,E501
 from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
 
 NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
@@ -220,17 +218,9 @@ def main(argv=None) -> int:
         items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
                  for n in segments for c in controllers if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-    if items:
-        t0 = time.perf_counter()
-        with mp.get_context("spawn").Pool(args.workers) as pool, log.open("a") as fh:
-            for i, r in enumerate(pool.imap_unordered(_run, items)):
-                fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                done[r["segments"], r["controller"], r["seed"]] = r
-                print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
-                      f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
-                      f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms",
-                      flush=True)
+    run_logged(_run, items, log, done, args.workers, describe=lambda r: (
+        f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
+        f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms"))
     previous = folder / "koopman_vs_nmpc.json"
     commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
     if not args.plot_only and command(argv) not in commands:

@@ -23,16 +23,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, read_run_log, write_results  # noqa: E402
+from common import RESULTS, command, read_run_log, run_logged, write_results  # noqa: E402
 
 CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "not projected, weighted Q": (False, "weighted", {}),
@@ -40,6 +38,9 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "projected, weighted Q": (True, "weighted", {}),
     # beyond the paper (issue #8): the input-disturbance observer, gain chosen on seeds 1000+
     "projected, Q = 20 I, offset-free": (True, "identity", {"offset_free": 0.02}),
+    # an oracle pregain: the input reference is the target's own tensions (what a perfect
+    # static map's inverse would give); w = r, not tuned
+    "projected, Q = 20 I, pregain": (True, "identity", {"input_target_weight": 300.0}),
 }
 PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
@@ -86,6 +87,7 @@ def _run(item: tuple[str, int, str, int, int]) -> dict:
         model = KoopmanModel.load(model_path(data, segments, projection))
         _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS, **extra)
     target = random_target(robot, seed)
+    _CACHE[key].input_target = target.tensions
     res = run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
            "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
@@ -189,18 +191,10 @@ def main(argv=None) -> int:
         items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
                  for n in segments for c in controllers if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-    if not args.plot_only and items:
-        t0 = time.perf_counter()
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(args.workers) as pool, log.open("a") as fh:
-            for i, r in enumerate(pool.imap_unordered(_run, items)):
-                fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                done[r["segments"], r["controller"], r["seed"]] = r
-                if (i + 1) % 10 == 0 or i + 1 == len(items):
-                    print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; last: "
-                          f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: "
-                          f"reduction {r['reduction']:.3g}", flush=True)
+    if not args.plot_only:
+        run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
+            f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
+            f"reduction {r['reduction']:.3g}"))
     runs = list(done.values())  # every run in the log: robots may have different target counts
     previous = folder / "shape_control.json"
     commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []

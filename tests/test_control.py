@@ -218,3 +218,17 @@ def test_offset_free_mpc_removes_a_constant_input_offset(rng):
                               x_star)
     assert plain > 1e-3
     assert free < 1e-6, (plain, free)
+
+
+def test_input_target_weight_pulls_the_plan_to_the_input_target(rng):
+    model = random_model(rng)
+    mpc = LinearMPC(model, horizon=6, blocks=None, q=np.zeros(6), r=0.0, u_max=100.0,
+                    input_target_weight=1.0, tol=1e-10)
+    mpc.input_target = np.array([4.0, 1.0, 2.5])
+    u_prev = np.full(3, 3.0)
+    D, ok, _ = mpc.solve(rng.normal(size=12), u_prev, np.zeros(6))
+    assert ok  # with only the input-target cost, the plan jumps to it and stays
+    np.testing.assert_allclose(mpc.planned_tensions(u_prev, D), np.tile(mpc.input_target, (6, 1)),
+                               atol=1e-5)
+    with pytest.raises(ValueError, match="input_target_weight"):
+        LinearMPC(model, input_target_weight=-1.0)

@@ -73,3 +73,16 @@ def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
     run_study("shape_control.py", argv, monkeypatch)  # nothing left to do: resumes, adds none
     assert log.read_text().splitlines() == lines
     assert (tmp_path / "shape_control.png").stat().st_size > 1000
+
+
+def test_offset_free_study_runs_after_shape_control(data_dir, tmp_path, monkeypatch):
+    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "5",
+            "--workers", "1", "--results", str(tmp_path)]
+    run_study("offset_free.py", argv, monkeypatch)  # runs what the shared log lacks
+    out = json.loads((tmp_path / "offset_free.json").read_text())
+    entry = out["table"]["tendon_1seg"]
+    assert entry["seeds"] == [0] and entry["best_paper_controller"] in entry["rows"]
+    assert len(entry["rows"]) == 5
+    for key in ("final_ratio_best_over_offset-free", "final_ratio_best_over_pregain"):
+        assert entry[key] > 0
+    assert (tmp_path / "offset_free.png").stat().st_size > 1000

@@ -112,6 +112,10 @@ class LinearMPC:
         response and the inputs chattered between the bounds.
     offset_free
         Gain β in (0, 1] of the input-disturbance observer; None: the paper's controller.
+    input_target_weight
+        Weight w of an input reference: adds Σ_k w ‖u_k − u_s‖² over the horizon, with u_s set
+        in :attr:`input_target` (e.g. the tensions of a static map's inverse: a pregain).
+        None: no such term.
     solver
         CasADi conic plugin (``"osqp"`` by default; e.g. ``"qpoases"`` to cross-check).
     tol

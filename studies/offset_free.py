@@ -1,0 +1,152 @@
+"""Study (issue #8): can the Koopman MPC hold the lowest error it reaches?
+
+The paper's limitation: its controller's error dips and then rises (Fig. convergence). On the
+shape_control protocol (seeded targets, 200 steps, every robot) this compares the best of the
+paper's three controllers on each robot (the lowest median final MSE; chosen from the runs,
+not fixed) with the two steady-state fixes built in rodocp:
+
+* offset-free: ``LinearMPC(offset_free=0.02)``, an input-disturbance observer;
+* pregain: ``LinearMPC(input_target_weight=300)`` with the target's own tensions as input
+  reference, an oracle for "a static map from inputs to steady shapes used as a pregain"
+  (Haggerty et al. 2023): no learned static map can give better tensions than the true ones.
+
+Runs share shape_control's log (``<data>/shape_control_runs.jsonl``) and are resumable:
+
+    python studies/offset_free.py --data /work/data --targets 20 --workers 2
+
+Writes studies/results/offset_free.json and .png: per robot the median final MSE, median
+lowest MSE along the run, median final / lowest, the ratio of the best paper controller's
+median final MSE to each fix's (target ≥ 10), and the mean MSE curves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import RESULTS, command, read_run_log, run_logged, write_results  # noqa: E402
+from shape_control import PAPER_CONTROLLERS, _run, ensure_model  # noqa: E402
+
+FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
+
+
+def row(runs: list[dict]) -> dict:
+    """Medians over runs of the final MSE, the lowest MSE along the run, and their ratio."""
+    final = np.array([r["mse"][-1] for r in runs])
+    lowest = np.array([np.nanmin(r["mse"]) for r in runs])
+    return {"runs": len(runs), "median_initial_mse": float(np.median([r["mse"][0] for r in runs])),
+            "median_final_mse": float(np.median(final)),
+            "median_min_mse": float(np.median(lowest)),
+            "median_final_over_min": float(np.median(final / np.maximum(lowest, 1e-300))),
+            "median_reduction": float(np.median([r["reduction"] for r in runs])),
+            "mse_mean": np.nanmean([r["mse"] for r in runs if len(r["mse"]) == len(runs[0]["mse"])],
+                                   axis=0).tolist()}
+
+
+def summarize(done: dict, segments: list[int], seeds: int) -> dict:
+    """Per robot: the best paper controller (lowest median final MSE on the common seeds) and
+    the fixes against it."""
+    table = {}
+    for n in segments:
+        names = [*PAPER_CONTROLLERS, *FIXES]
+        common = [s for s in range(seeds) if all((n, c, s) in done for c in names)]
+        if not common:
+            continue
+        rows = {c: row([done[n, c, s] for s in common]) for c in names}
+        best = min(PAPER_CONTROLLERS, key=lambda c: rows[c]["median_final_mse"])
+        entry = {"seeds": common, "best_paper_controller": best, "rows": rows}
+        for fix in FIXES:
+            entry[f"final_ratio_best_over_{fix.split(', ')[-1]}"] = (
+                rows[best]["median_final_mse"] / rows[fix]["median_final_mse"])
+        table[f"tendon_{n}seg"] = entry
+    return table
+
+
+def plot(results: dict, path: Path) -> None:
+    """Mean MSE over time per robot: the best paper controller vs the two fixes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = results["table"]
+    fig, axes = plt.subplots(1, len(table), figsize=(3.6 * len(table), 3.6), sharey=True,
+                             squeeze=False)
+    for ax, (robot, entry) in zip(axes[0], table.items(), strict=True):
+        best = entry["best_paper_controller"]
+        for name, style in ((best, "k-"), (FIXES[0], "C0-"), (FIXES[1], "C3--")):
+            r = entry["rows"][name]
+            label = f"best paper: {best}" if name == best else name.split(", ")[-1]
+            ax.semilogy(r["mse_mean"], style, label=f"{label} (final/min "
+                        f"{r['median_final_over_min']:.3g})")
+        ax.set_title(f"{robot} ({len(entry['seeds'])} targets)")
+        ax.set_xlabel("time step")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=6)
+    axes[0, 0].set_ylabel("mean shape MSE [m²]")
+    fig.suptitle("Steady-state fixes of the Koopman MPC vs the paper's best controller")
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--targets", type=int, default=200)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--results", default=str(RESULTS))
+    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    args = parser.parse_args(argv)
+    data = Path(args.data)
+    log = data / "shape_control_runs.jsonl"
+    segments = [int(s) for s in args.segments.split(",")]
+    done = read_run_log(log)
+    if not args.plot_only:
+        for n in segments:
+            for projection in (False, True):
+                ensure_model(data, n, projection)
+        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
+                 for n in segments for c in (*PAPER_CONTROLLERS, *FIXES)
+                 if (n, c, s) not in done]
+        print(f"{len(items)} runs to go", flush=True)
+        run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
+            f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
+            f"reduction {r['reduction']:.3g}"))
+    previous = Path(args.results) / "offset_free.json"
+    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
+    if not args.plot_only and command(argv) not in commands:
+        commands.append(command(argv))
+    table = summarize(done, segments, args.targets)
+    if not table:
+        print("no robot has runs of every controller yet: nothing to summarize")
+        return 1
+    results = {"commands": commands, "log": str(log), "steps": args.steps,
+               "fixes": {"offset-free": "LinearMPC(offset_free=0.02), Q = 20 I, projected",
+                         "pregain": "LinearMPC(input_target_weight=300), input target = the "
+                                    "target's tensions, Q = 20 I, projected"},
+               "targets": {"final_ratio_best_over_fix": ">= 10", "median_final_over_min": "<= 2"},
+               "table": table}
+    write_results(args.results, "offset_free", results, plot)
+    for robot, e in results["table"].items():
+        print(f"{robot}: best paper controller '{e['best_paper_controller']}' "
+              f"({len(e['seeds'])} targets)")
+        for name, r in e["rows"].items():
+            print(f"   {name:34s} final {r['median_final_mse']:.2e}  min "
+                  f"{r['median_min_mse']:.2e}  final/min {r['median_final_over_min']:7.3g}  "
+                  f"reduction {r['median_reduction']:7.3g}")
+        print("   best/fix final-MSE ratios: " + ", ".join(
+            f"{k.split('_')[-1]} {v:.3g}" for k, v in e.items() if k.startswith("final_ratio")))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
