@@ -21,17 +21,15 @@ median final MSE to each fix's (target ≥ 10), and the mean MSE curves.
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, read_run_log, run_logged, write_results  # noqa: E402
-from shape_control import PAPER_CONTROLLERS, _run, ensure_model  # noqa: E402
+from common import command, read_run_log, run_logged, write_results  # noqa: E402
+from shape_control import PAPER_CONTROLLERS, _run, ensure_model, protocol_parser  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
 
@@ -96,15 +94,7 @@ def plot(results: dict, path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
-    parser.add_argument("--segments", default="1,2,3,4,5")
-    parser.add_argument("--targets", type=int, default=200)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    parser.add_argument("--results", default=str(RESULTS))
-    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    parser = protocol_parser(__doc__)
     args = parser.parse_args(argv)
     data = Path(args.data)
     log = data / "shape_control_runs.jsonl"

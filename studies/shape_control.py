@@ -161,18 +161,24 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
+def protocol_parser(doc: str) -> argparse.ArgumentParser:
+    """Options of the shape_control protocol (shared with offset_free)."""
+    parser = argparse.ArgumentParser(description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=200)
-    parser.add_argument("--controllers", default="paper",
-                        help="'paper' (the paper's three), 'all', or names separated by ';'")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--results", default=str(RESULTS))
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = protocol_parser(__doc__)
+    parser.add_argument("--controllers", default="paper",
+                        help="'paper' (the paper's three), 'all', or names separated by ';'")
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     folder.mkdir(parents=True, exist_ok=True)
