@@ -1,6 +1,6 @@
 """Benchmark: nonlinear MPC solve time per re-plan, and where a rollout's time goes.
 
-For each robot, one closed loop of ``--steps`` plant steps (re-planning every 0.05 s) to a
+For each robot, one closed loop of ``--steps`` plant steps (re-planning every 0.02 s) to a
 tuning target (seed 1000, disjoint from the studies'), with the prediction model at
 ``--nodes`` spatial steps per segment. Prints the median and p99 of the solve time per
 re-plan, IPOPT iterations, rollouts per solve and the closed loop's real-time factor. There is

@@ -6,7 +6,8 @@ U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
 - the best projected Koopman MPC of ``shape_control`` for the robot (weighted Q for one
   segment, Q = 20 I for more),
 - NMPC at two resolutions of its prediction model (10 and 5 spatial steps per segment; both
-  with prediction step 0.05 s, horizon 10 = 0.5 s, re-planning every 0.05 s),
+  with prediction step 0.02 s, horizon 25 = 0.5 s in 9 move blocks, re-planning every
+  0.02 s; ``NMPC_SETTINGS``),
 - the quasi-static controller (inverse statics by IPOPT every step).
 
 Recorded per run: the MSE over time, final and lowest MSE (and the mean over the last 0.5 s:
