@@ -98,11 +98,18 @@ def _run(item: tuple[str, int, str, int, int]) -> dict:
 
 
 def summarize(runs: list[dict]) -> dict:
+    """Per robot, every controller on the seeds that all of them have run (so medians and
+    ratios compare the same targets)."""
     table = {}
+    common = {}
+    for segments in {r["segments"] for r in runs}:
+        seeds = [{r["seed"] for r in runs if r["segments"] == segments and r["controller"] == c}
+                 for c in CONTROLLERS]
+        common[segments] = set.intersection(*[s for s in seeds if s])
     for segments in sorted({r["segments"] for r in runs}):
         for name in CONTROLLERS:
-            rs = sorted((r for r in runs if r["segments"] == segments and r["controller"] == name),
-                        key=lambda r: r["seed"])
+            rs = sorted((r for r in runs if r["segments"] == segments and r["controller"] == name
+                         and r["seed"] in common[segments]), key=lambda r: r["seed"])
             if not rs:
                 continue
             length = max(len(r["mse"]) for r in rs)

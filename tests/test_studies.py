@@ -86,3 +86,17 @@ def test_offset_free_study_runs_after_shape_control(data_dir, tmp_path, monkeypa
     for key in ("final_ratio_best_over_offset-free", "final_ratio_best_over_pregain"):
         assert entry[key] > 0
     assert (tmp_path / "offset_free.png").stat().st_size > 1000
+
+
+def test_koopman_vs_nmpc_study_runs_on_common_seeds(data_dir, tmp_path, monkeypatch):
+    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "10",
+            "--workers", "1", "--results", str(tmp_path),
+            "--controllers", "Koopman MPC;NMPC, 5 nodes/segment"]
+    run_study("koopman_vs_nmpc.py", argv, monkeypatch)
+    out = json.loads((tmp_path / "koopman_vs_nmpc.json").read_text())
+    rows = out["table"]["tendon_1seg"]
+    assert set(rows) == {"Koopman MPC", "NMPC, 5 nodes/segment"}
+    assert all(r["runs"] == 1 for r in rows.values())
+    assert rows["Koopman MPC"]["final_mse_ratio_to_koopman"] == 1.0
+    assert rows["NMPC, 5 nodes/segment"]["solve_ms_median"] > 0
+    assert (tmp_path / "koopman_vs_nmpc.png").stat().st_size > 1000
