@@ -15,7 +15,10 @@ history quantities, generated and compiled once). IPOPT gets these as the Jacobi
 A multiple-shooting transcription with the BDF-α history as NLP variables was built and
 measured first (a 10-node, 10-step horizon: 8 220 variables, 5·10⁵ Jacobian non-zeros, 190 s per
 solve with the exact Hessian): the history of a rod is a field along the arclength, which makes
-the sparse NLP large; the single-shooting problem has only m × blocks variables.
+the sparse NLP large; the single-shooting problem has only m × blocks variables. IPOPT's
+variables are the block *moves* with |Δu| ≤ du_max as simple bounds, which IPOPT keeps at every
+trial point: the coarse model's Newton cannot follow arbitrary tension jumps, and with the
+tensions themselves as variables most trial points of a 2-segment solve made it fail.
 
 State estimation: the controller runs its model alongside the plant, driven by the inputs it
 applied (it starts from the static equilibrium at the initial tensions, as the plant does), and
