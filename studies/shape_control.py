@@ -179,6 +179,12 @@ def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
     parser.add_argument("--controllers", default="paper",
                         help="'paper' (the paper's three), 'all', or names separated by ';'")
+    parser.add_argument("--interrupted", action="append", default=[], metavar="COMMAND",
+                        help="with --plot-only: record a run (of this script or offset_free) "
+                             "that was stopped before it wrote the summary")
+    parser.add_argument("--also-from", action="append", default=[], metavar="COMMAND",
+                        help="with --plot-only: record another command whose runs share the "
+                             "log (e.g. offset_free.py)")
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     folder.mkdir(parents=True, exist_ok=True)
@@ -206,6 +212,9 @@ def main(argv=None) -> int:
     commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
     if not args.plot_only and command(argv) not in commands:
         commands.append(command(argv))  # the runs in the log come from all of these
+    commands += [f"{c} (stopped early)" for c in args.interrupted
+                 if f"{c} (stopped early)" not in commands]
+    commands += [c for c in args.also_from if c not in commands]
     results = {"commands": commands, "log": str(log),
                "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
                "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
