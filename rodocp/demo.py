@@ -127,8 +127,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         t0 = _stage(f"5/6 nonlinear MPC on the rod physics ({args.nmpc_nodes} nodes per segment, "
                     f"0.02 s steps, 0.5 s horizon) to target seed {args.seed}")
-        # IPOPT capped at 1 s per re-plan: the demo's time budget, not the controller's best
-        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=1.0)
+        # IPOPT capped at 0.5 s per re-plan (100 re-plans): the demo's time budget, not the
+        # controller's best
+        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=0.5)
         target = random_target(robot, args.seed)
         res = run_closed_loop(robot, nmpc, target, args.steps, simulator=sim,
                               rrd=out / "nmpc_target_0.rrd", progress=True)
@@ -210,7 +211,7 @@ def _report(results: dict, runs: list[dict]) -> str:
         lines += ["", f"## Koopman MPC vs nonlinear MPC (target seed {n['seed']})", "",
                   "The NMPC predicts with the rod dynamics themselves (a copy of the robot with "
                   f"{n['nodes_per_segment']} spatial steps per segment, 0.02 s steps, 0.5 s "
-                  "horizon; IPOPT, Gauss–Newton, capped at 1 s per solve) and re-plans every "
+                  "horizon; IPOPT, Gauss–Newton, capped at 0.5 s per solve) and re-plans every "
                   "0.02 s.", "",
                   "| controller | final MSE | reduction | lowest MSE | solve median [ms] | "
                   "solve p99 [ms] | real-time factor | rollout |",
