@@ -21,7 +21,7 @@ import numpy as np
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
-from rodocp.rod.newton import NewtonSolver
+from rodocp.rod.newton import NewtonResult, NewtonSolver
 from rodocp.rod.shooting import ShootingProblem
 from rodocp.rod.statics import statics_solver
 from rodocp.shape import Shape, shape_from_nodes
@@ -262,25 +262,30 @@ class Simulator:
                                     stages)
         return shape
 
+    def _solve_step(self, x0: np.ndarray, tau: np.ndarray, hist, c0) -> NewtonResult:
+        """Newton on this step's residual at tensions ``tau`` (history ``hist``, ``c0``) from
+        ``x0``, with a fresh Jacobian."""
+        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
+
+        def residual(z):
+            return f_res(z, tau, hist, c0).full().ravel()
+
+        def residual_jacobian(z):
+            F, J = f_jac(z, tau, hist, c0)
+            return F.full().ravel(), J.full()
+
+        self.newton.forget_jacobian()
+        return self.newton.solve(x0, residual, residual_jacobian)
+
     def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0):
         """Solve this BDF-α step for tensions moved towards ``tau`` in 2, 4, 8 stages, each
         from the solution before (a better start, the same discrete step)."""
-        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
         result = None
         for n in (2, 4, 8):
             x = st["x"]
             for j in range(n):
                 tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
-
-                def residual(z, tau_j=tau_j):
-                    return f_res(z, tau_j, hist, c0).full().ravel()
-
-                def residual_jacobian(z, tau_j=tau_j):
-                    F, J = f_jac(z, tau_j, hist, c0)
-                    return F.full().ravel(), J.full()
-
-                self.newton.forget_jacobian()
-                result = self.newton.solve(x, residual, residual_jacobian)
+                result = self._solve_step(x, tau_j, hist, c0)
                 if not result.converged:
                     break
                 x = result.x
@@ -297,7 +302,6 @@ class Simulator:
         The BDF-α history then continues from the state reached, as after a normal step. The
         step is first-order accurate instead of second, which is the price of not failing.
         """
-        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
         result = None
         for n in (2, 4, 8):
             x, aux = st["x"], st["aux"]
@@ -306,16 +310,7 @@ class Simulator:
             for j in range(n):
                 tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
                 hist_j = -aux / h
-
-                def residual(z, tau_j=tau_j, hist_j=hist_j, h=h):
-                    return f_res(z, tau_j, hist_j, 1 / h).full().ravel()
-
-                def residual_jacobian(z, tau_j=tau_j, hist_j=hist_j, h=h):
-                    F, J = f_jac(z, tau_j, hist_j, 1 / h)
-                    return F.full().ravel(), J.full()
-
-                self.newton.forget_jacobian()
-                result = self.newton.solve(x, residual, residual_jacobian)
+                result = self._solve_step(x, tau_j, hist_j, 1 / h)
                 if not result.converged:
                     ok = False
                     break
