@@ -204,13 +204,12 @@ class LinearMPC:
         GE = Gam @ E  # response to u_prev
         Gd = Gam @ ones  # response to a constant input offset d
         self.g_z = 2 * MQ @ Phi
-        self.g_u = 2 * MQ @ GE
+        self.g_u = 2 * MQ @ GE + 2 * w * Cu.T @ ones
         self.g_r = -2 * MQ @ np.kron(np.ones((H, 1)), np.eye(ny))
         self.g_d = 2 * MQ @ Gd
-        self.g_u += 2 * w * Cu.T @ ones
         self.g_s = -2 * w * Cu.T @ ones  # linear term of the input target u_s
         ends = np.cumsum(self.blocks) - 1
-        self.cumulative = (T @ Bm).reshape(H, m, -1)[ends].reshape(J * m, -1)
+        self.cumulative = Cu.reshape(H, m, -1)[ends].reshape(J * m, -1)
         self.cumulative_full = Cu
         self.prediction = (Phi, M, GE, Gd)  # Y = Φ z0 + M D + GE u_prev + Gd d
 
