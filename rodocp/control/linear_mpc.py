@@ -223,7 +223,10 @@ class LinearMPC:
         g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
              + ca.DM(self.g_d) @ d + ca.DM(self.g_s) @ u_s)
         opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
-        u = ca.repmat(u_prev, J, 1) + ca.DM(self.cumulative) @ D
+        # sparsified: a dense DM keeps its zeros as structural non-zeros, and OSQP's set-up
+        # (re-run at every call) then factorizes a KKT matrix with a dense constraint block
+        # (5 segments: 5 625 instead of 225 non-zeros; 1.9 ms instead of 0.64 ms per solve)
+        u = ca.repmat(u_prev, J, 1) + ca.sparsify(ca.DM(self.cumulative)) @ D
         opti.subject_to(opti.bounded(0, u, self.u_max))
         if self.du_max is not None:
             opti.subject_to(opti.bounded(-self.du_max, D, self.du_max))
