@@ -71,6 +71,13 @@ def test_bounds_hold_and_osqp_matches_qpoases(rng):
     assert np.any(np.isclose(np.abs(solutions[0]), 0.2, atol=1e-4))  # the Δu bound is active
 
 
+def test_constraint_matrix_keeps_its_sparsity(rng):
+    # u at block end j depends on the moves of blocks i <= j only, each through a diagonal
+    # block: J (J + 1) / 2 · m non-zeros (a dense matrix made every OSQP set-up ~3× slower)
+    mpc = LinearMPC(random_model(rng), horizon=7, blocks=(2, 2, 3), u_max=50.0)
+    assert mpc.constraint_nonzeros == 6 * 3
+
+
 def test_move_blocking_prediction_matches_model(rng):
     for kind in ("delta", "u"):
         model = random_model(rng, kind=kind)

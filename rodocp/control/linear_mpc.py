@@ -240,6 +240,8 @@ class LinearMPC:
         self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, d, u_s, D, opti.lam_g],
                                        [D, opti.lam_g])
         self._num_constraints = opti.lam_g.numel()
+        self.constraint_nonzeros = ca.jacobian(opti.g, opti.x).nnz()
+        """Structural non-zeros of the QP's constraint matrix (what OSQP factorizes)."""
 
     # -- controller interface ---------------------------------------------------------------------
     def reset(self, measurement: Measurement, target: Target,
