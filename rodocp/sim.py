@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rodocp._buffered import BufferedFunction, newton_functions
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
@@ -120,6 +121,8 @@ class Simulator:
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"dynamics_{robot.name}")
+        self._residual = BufferedFunction(self.functions["residual"])
+        self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
         self.statics = statics_solver(robot)  # shared, compiled once per robot
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)
@@ -220,15 +223,7 @@ class Simulator:
         tau = self.robot.check_tensions(tensions)
         c0 = self.bdf.c0
         hist = st["hist"]
-        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
-
-        def residual(x):
-            return f_res(x, tau, hist, c0).full().ravel()
-
-        def residual_jacobian(x):
-            F, J = f_jac(x, tau, hist, c0)
-            return F.full().ravel(), J.full()
-
+        residual, residual_jacobian = self._newton_functions(tau, hist, c0)
         t0 = time.perf_counter()
         guess = self._predict(st, tau)
         guess = self.problem.align_frames(guess, residual(guess))
@@ -265,17 +260,12 @@ class Simulator:
     def _solve_step(self, x0: np.ndarray, tau: np.ndarray, hist, c0) -> NewtonResult:
         """Newton on this step's residual at tensions ``tau`` (history ``hist``, ``c0``) from
         ``x0``, with a fresh Jacobian."""
-        f_res, f_jac = self.functions["residual"], self.functions["residual_jacobian"]
-
-        def residual(z):
-            return f_res(z, tau, hist, c0).full().ravel()
-
-        def residual_jacobian(z):
-            F, J = f_jac(z, tau, hist, c0)
-            return F.full().ravel(), J.full()
-
         self.newton.forget_jacobian()
-        return self.newton.solve(x0, residual, residual_jacobian)
+        return self.newton.solve(x0, *self._newton_functions(tau, hist, c0))
+
+    def _newton_functions(self, tau: np.ndarray, hist, c0: float):
+        """The step's residual x ↦ F and x ↦ (F, ∂F/∂x) as numpy, for the Newton solver."""
+        return newton_functions(self._residual, self._residual_jacobian, tau, hist, c0)
 
     def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0):
         """Solve this BDF-α step for tensions moved towards ``tau`` in 2, 4, 8 stages, each

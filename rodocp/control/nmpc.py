@@ -36,6 +36,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from rodocp._buffered import BufferedFunction
 from rodocp.compile import compiled_functions
 from rodocp.control.linear_mpc import ControlStep, q_weights
 from rodocp.control.targets import Measurement, Target
@@ -108,7 +109,9 @@ class RodPrediction:
         funcs, self.compile_info = compiled_functions(
             key, lambda: {"sensitivity": self._build_sensitivity()},
             label=f"nmpc_sensitivity_{robot.name}")
-        self._sens = funcs["sensitivity"]
+        # on numpy buffers: DM conversions of its (AUX·num_hist × m) arguments and results
+        # cost ~0.5 ms per call, a quarter of a rollout
+        self._sens = BufferedFunction(funcs["sensitivity"])
         self.steps_failed = 0
 
     def _build_sensitivity(self) -> ca.Function:
@@ -160,13 +163,13 @@ class RodPrediction:
                 if not sensitivities:
                     Y[k] = self.points()
                     continue
-                x, h = sim.save_state()["x"], ca.vec(hist)
+                x, h = sim.save_state()["x"], np.asarray(hist, float)
                 Sa = np.zeros_like(Sh)
                 for c in range(0, (b + 1) * m, m):  # later blocks: no effect yet (causal)
                     Eu = np.eye(m) if c == b * m else np.zeros((m, m))
                     y, _, sa, sy = self._sens(x, V[b], h, bdf.c0, Eu, Sh[:, c:c + m])
-                    Sa[:, c:c + m], S[k][:, c:c + m] = sa.full(), sy.full()
-                Y[k] = y.full().ravel()
+                    Sa[:, c:c + m], S[k][:, c:c + m] = sa, sy
+                Y[k] = y.ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
                 Sa_prev = Sa
         except SimulationError:

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from rodocp._buffered import BufferedFunction, newton_functions
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.newton import NewtonResult, NewtonSolver
@@ -39,6 +40,8 @@ class StaticsSolver:
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"statics_{robot.name}")
+        self._residual = BufferedFunction(self.functions["residual"])
+        self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
         self.newton = NewtonSolver(tol=tol, max_iter=40)
         self._node_s = self.problem.node_arclength()
         self._cols = self.problem.shape_columns()
@@ -46,22 +49,11 @@ class StaticsSolver:
         self.last_result: NewtonResult | None = None
 
     # -- numeric wrappers ----------------------------------------------------------------------
-    def _residual(self, tau: np.ndarray):
-        f = self.functions["residual"]
-        return lambda x: f(x, tau).full().ravel()
-
-    def _residual_jacobian(self, tau: np.ndarray):
-        f = self.functions["residual_jacobian"]
-
-        def rj(x):
-            F, J = f(x, tau)
-            return F.full().ravel(), J.full()
-        return rj
-
     def _newton(self, x0: np.ndarray, tau: np.ndarray) -> NewtonResult:
-        residual = self._residual(tau)
+        residual, residual_jacobian = newton_functions(self._residual,
+                                                       self._residual_jacobian, tau)
         x0 = self.problem.align_frames(x0, residual(x0))
-        return self.newton.solve(x0, residual, self._residual_jacobian(tau))
+        return self.newton.solve(x0, residual, residual_jacobian)
 
     def unknowns_from_shape(self, shape: Shape) -> np.ndarray:
         """Shooting unknowns of a Shape of this robot (for warm starts)."""

@@ -1,0 +1,83 @@
+"""Calling a CasADi Function on preallocated numpy buffers (``Function.buffer``).
+
+Passing numpy arrays to a CasADi Function and converting the DM results back costs more than
+the compiled code itself for the small, frequent calls of a time step: a sparse 78 × 78
+Jacobian's ``DM.full()`` took 0.37 ms against 0.24 ms for computing it (2-segment model), and a
+1008 × 6 dense result 0.45 ms. Here the arguments are copied into fixed buffers, the function
+writes its non-zeros into fixed buffers, and sparse results are scattered into dense arrays by
+precomputed indices.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["BufferedFunction", "newton_functions"]
+
+
+class BufferedFunction:
+    """``f(*args)`` for a CasADi Function with numpy in and dense numpy out.
+
+    Parameters
+    ----------
+    function
+        The CasADi Function (compiled or not).
+
+    Notes
+    -----
+    Results are fresh arrays (safe to keep). Matrix arguments are read column-major, as CasADi
+    stores them: pass ``a`` for a dense (n, m) argument as a numpy array of that shape.
+    """
+
+    def __init__(self, function: ca.Function):
+        self.function = f = function
+        self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._in_dense = [f.sparsity_in(i).is_dense() for i in range(f.n_in())]
+        self._in_shape = [f.size_in(i) for i in range(f.n_in())]
+        self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._scatter = []
+        for i in range(f.n_out()):
+            sp = f.sparsity_out(i)
+            rows, cols = np.asarray(sp.row()), np.asarray(sp.get_col())
+            self._scatter.append((sp.size(), None if sp.is_dense() else (rows, cols)))
+        self._buffer, self._eval = f.buffer()
+        for i, a in enumerate(self._in):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._out):
+            self._buffer.set_res(i, memoryview(a))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        if len(args) != len(self._in):
+            raise TypeError(f"{self.function.name()} takes {len(self._in)} arguments, "
+                            f"got {len(args)}")
+        for i, a in enumerate(args):
+            if not self._in_dense[i]:
+                raise TypeError(f"argument {i} of {self.function.name()} is sparse")
+            self._in[i][:] = np.asarray(a, float).ravel(order="F")
+        self._eval()
+        results = []
+        for out, (shape, nz) in zip(self._out, self._scatter, strict=True):
+            if nz is None:
+                results.append(out.reshape(shape, order="F").copy())
+            else:
+                dense = np.zeros(shape)
+                dense[nz] = out
+                results.append(dense)
+        return results
+
+
+def newton_functions(residual: BufferedFunction, residual_jacobian: BufferedFunction,
+                     *params) -> tuple:
+    """``x ↦ F`` and ``x ↦ (F, ∂F/∂x)`` (numpy) of residual functions ``(x, *params)``, as
+    :class:`~rodocp.rod.newton.NewtonSolver` takes them; ``params`` are converted once."""
+    params = tuple(np.asarray(p, float) for p in params)
+
+    def f(x):
+        return residual(x, *params)[0].ravel()
+
+    def f_jac(x):
+        F, J = residual_jacobian(x, *params)
+        return F.ravel(), J
+
+    return f, f_jac
