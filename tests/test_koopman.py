@@ -7,7 +7,14 @@ import rodocp
 from rodocp.collect import CollectionSettings, collect
 from rodocp.dataset import DatasetError, TrajectoryDataset
 from rodocp.koopman import KoopmanModel, Lifting
-from rodocp.koopman.fit import GramData, fit_koopman, lasso_rows, least_squares_rows
+from rodocp.koopman.fit import (
+    SOLVERS,
+    GramData,
+    fit_koopman,
+    lasso_optimality_error,
+    lasso_rows,
+    least_squares_rows,
+)
 from rodocp.koopman.model import dataset_states
 
 
@@ -41,13 +48,40 @@ def test_lasso_limits_and_sparsity(rng):
     A, B, gram = linear_system_data(rng)
     K_ls = least_squares_rows(gram)
     np.testing.assert_allclose(lasso_rows(gram, 0.0, solver="osqp"), K_ls, atol=1e-6)
-    np.testing.assert_allclose(lasso_rows(gram, 0.0), K_ls, atol=1e-4)  # HiGHS: regularized
+    np.testing.assert_allclose(lasso_rows(gram, 0.0), K_ls, atol=1e-6)  # qpOASES
     nnz = [int(np.sum(np.abs(lasso_rows(gram, a)) > 1e-6)) for a in (1e-3, 1e-1, 1.0)]
     assert nnz[0] >= nnz[1] >= nnz[2] and nnz[2] < K_ls.size
     with pytest.raises(ValueError, match="alpha must be a finite number >= 0"):
         lasso_rows(gram, -1.0)
     K, info = fit_koopman(gram, alpha=None, validation=gram, alphas=[1e-9, 1e-1])
     assert info["alpha"] == 1e-9  # the validation error picks the weak penalty here
+
+
+def test_lasso_is_optimal_on_a_singular_gram_matrix(rng):
+    # like delay-embedded rod states: duplicated, collinear and constant regressors make the
+    # Gram matrix singular; every solver's answer must satisfy the optimality conditions, or
+    # the next solver is used (HiGHS returned wrong "optimal" points on such data)
+    T, alpha = 400, 1e-4
+    base = rng.standard_normal((T, 4))
+    phi = np.hstack([base, base[:, :1], base[:, 1:2] + 1e-9 * rng.standard_normal((T, 1)),
+                     np.ones((T, 1))])
+    y = phi[:, :3] @ rng.standard_normal((3, 2)) + 0.01 * rng.standard_normal((T, 2))
+    gram = GramData(phi.shape[1], 2)
+    gram.add(phi, y)
+    D = gram.scale()
+    Gs, Cs = gram.G / np.outer(D, D) / T, gram.C / D / T
+    objective = []
+    for solver in SOLVERS:
+        K = lasso_rows(gram, alpha, solver=solver) * D
+        for i in range(2):
+            assert lasso_optimality_error(Gs, Cs[i], K[i], alpha) <= 1e-5
+        objective.append(sum(K[i] @ Gs @ K[i] - 2 * Cs[i] @ K[i] + alpha * np.abs(K[i]).sum()
+                             for i in range(2)))
+    np.testing.assert_allclose(objective, objective[0], rtol=1e-6)
+    wrong = np.zeros(phi.shape[1])
+    assert lasso_optimality_error(Gs, Cs[0], wrong, alpha) > 1e-2
+    with pytest.raises(RuntimeError, match="failed with every solver"):  # none is that exact
+        lasso_rows(gram, alpha, optimality_tol=1e-30)
 
 
 def random_frames(rng, lead, S):

@@ -5,9 +5,14 @@ memory stays O(d²) however many snapshots there are. LASSO,
 
     min_k  kᵀ G k − 2 cᵀ k + α ‖k‖₁      (one row k of [A₁ B₁] at a time),
 
-is a CasADi QP with slack variables t ≥ |k| solved by a CasADi conic plugin: HiGHS (active
-set; default, ~10× faster than OSQP on these ill-conditioned Gram matrices, measured on the
-1-segment data) or OSQP. The QP's matrices are shared by all rows, only the linear term changes.
+is a CasADi QP with slack variables t ≥ |k| solved by a CasADi conic plugin: qpOASES (dense
+active set; default) or OSQP, and every row's solution is checked against the LASSO optimality
+conditions (a failed check moves to the next solver, then raises). The Gram matrices of the
+delay-embedded rod states are numerically singular (condition number ~1e17–1e18): there HiGHS
+returned "Optimal" for wrong points (on the 1-segment data one row came back all zero, objective
+0 instead of −9.9e-3) and took ~10 min for one row of the 2-segment fit, while qpOASES took
+0.05–0.2 s (1 segment) and 0.5–2 s (2 segments) per row and agreed with OSQP to 7 digits. HiGHS
+stays selectable. The QP's matrices are shared by all rows, only the linear term changes.
 """
 
 from __future__ import annotations
@@ -55,12 +60,23 @@ def least_squares_rows(gram: GramData, ridge: float = 0.0) -> np.ndarray:
     return Ks / D
 
 
-SOLVERS = ("highs", "osqp")
+SOLVERS = ("qpoases", "osqp", "highs")
 
 
-def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: float = 1e-10,
-               max_iter: int = 200_000, progress: bool = False) -> np.ndarray:
-    """LASSO rows (scaled features; α relative to the number of snapshots) via CasADi + OSQP.
+def lasso_optimality_error(Gs: np.ndarray, cs: np.ndarray, k: np.ndarray, alpha: float) -> float:
+    """Violation of the LASSO optimality conditions of min kᵀ Gs k − 2 csᵀ k + α ‖k‖₁ at k:
+    the gradient g = 2 (Gs k − cs) must be −α sign(k_j) where k_j ≠ 0 and within [−α, α] where
+    k_j = 0. Relative to the size of the gradient at k = 0."""
+    g = 2 * (Gs @ k - cs)
+    active = np.abs(k) > 1e-12 * max(np.abs(k).max(), 1e-300)
+    err = np.where(active, np.abs(g + alpha * np.sign(k)), np.maximum(np.abs(g) - alpha, 0.0))
+    return float(err.max() / max(2 * np.abs(cs).max(), alpha, 1e-300))
+
+
+def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: float = 1e-10,
+               max_iter: int = 200_000, optimality_tol: float = 1e-5,
+               progress: bool = False) -> np.ndarray:
+    """LASSO rows (scaled features; α relative to the number of snapshots) via CasADi QPs.
 
     Parameters
     ----------
@@ -69,9 +85,12 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
     alpha
         L1 weight per snapshot: the objective is ‖K Φ − Y‖²/T + α ‖K_scaled‖₁.
     solver
-        CasADi conic plugin: ``"highs"`` or ``"osqp"``.
+        CasADi conic plugin tried first: ``"qpoases"``, ``"osqp"`` or ``"highs"``; the others
+        follow (in that order) for a row whose solution fails the optimality check.
     tol
-        OSQP tolerance (HiGHS solves to its own optimality tolerances).
+        OSQP tolerance.
+    optimality_tol
+        Accepted violation of the optimality conditions (:func:`lasso_optimality_error`).
     progress
         Show a progress bar over the rows (one QP each).
     """
@@ -87,16 +106,20 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
     H = ca.DM(np.block([[2 * Gs, np.zeros((d, d))], [np.zeros((d, d)), np.zeros((d, d))]]))
     eye = np.eye(d)
     A = ca.DM(np.block([[eye, -eye], [eye, eye]]))
+
     def make(name: str):
         if name == "osqp":
             opts = {"osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": max_iter,
-                             "polish": False, "verbose": False}, "warm_start_primal": True}
+                             "polish": True, "verbose": False}, "warm_start_primal": True}
+        elif name == "qpoases":
+            opts = {"printLevel": "none", "sparse": False}
         else:
             opts = {"highs": {"output_flag": False}}
         return ca.conic(f"lasso_{name}", name, {"h": H.sparsity(), "a": A.sparsity()},
                         dict(opts, error_on_fail=False))
 
-    qp, fallback = make(solver), None
+    order = [solver] + [s for s in SOLVERS if s != solver]
+    qps: dict[str, ca.Function] = {}
     lba = np.concatenate([np.full(d, -np.inf), np.zeros(d)])
     uba = np.concatenate([np.zeros(d), np.full(d, np.inf)])
     K = np.zeros_like(Cs)
@@ -108,15 +131,20 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "highs", tol: floa
         rows = tqdm(rows, desc=f"LASSO rows (alpha={alpha:.3g})", unit="row", leave=False)
     for i in rows:
         g = np.concatenate([-2 * Cs[i], np.full(d, alpha)])
-        sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, x0=x0)
-        if not qp.stats()["success"]:  # never accept a failed solve silently
-            fallback = fallback or make("osqp")
-            sol = fallback(h=H, g=g, a=A, lba=lba, uba=uba, x0=x0)
-            if not fallback.stats()["success"]:
-                raise RuntimeError(f"LASSO QP of row {i} failed with {solver} and osqp "
-                                   f"({fallback.stats()['return_status']})")
-        x0 = sol["x"].full().ravel()
-        K[i] = x0[:d]
+        tried = []
+        for name in order:  # never accept a failed or non-optimal solve silently
+            if name not in qps:
+                qps[name] = make(name)
+            qp = qps[name]
+            x = qp(h=H, g=g, a=A, lba=lba, uba=uba, x0=x0)["x"].full().ravel()
+            err = lasso_optimality_error(Gs, Cs[i], x[:d], alpha)
+            if qp.stats()["success"] and err <= optimality_tol:
+                break
+            tried.append(f"{name}: {qp.stats()['return_status']}, optimality error {err:.2g}")
+        else:
+            raise RuntimeError(f"LASSO QP of row {i} failed with every solver ({'; '.join(tried)})")
+        x0 = x
+        K[i] = x[:d]
     return K / D
 
 
