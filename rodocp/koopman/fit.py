@@ -17,6 +17,10 @@ stays selectable. The QP's matrices are shared by all rows, only the linear term
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import casadi as ca
 import numpy as np
 
@@ -61,6 +65,24 @@ def least_squares_rows(gram: GramData, ridge: float = 0.0) -> np.ndarray:
 
 
 SOLVERS = ("qpoases", "osqp", "highs")
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """Silence the C-level stdout (qpOASES prints its licence banner on construction)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no usable file descriptor 1: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def lasso_optimality_error(Gs: np.ndarray, cs: np.ndarray, k: np.ndarray, alpha: float) -> float:
@@ -115,8 +137,9 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: fl
             opts = {"printLevel": "none", "sparse": False}
         else:
             opts = {"highs": {"output_flag": False}}
-        return ca.conic(f"lasso_{name}", name, {"h": H.sparsity(), "a": A.sparsity()},
-                        dict(opts, error_on_fail=False))
+        with _c_stdout_silenced():
+            return ca.conic(f"lasso_{name}", name, {"h": H.sparsity(), "a": A.sparsity()},
+                            dict(opts, error_on_fail=False))
 
     order = [solver] + [s for s in SOLVERS if s != solver]
     qps: dict[str, ca.Function] = {}
