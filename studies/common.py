@@ -15,6 +15,31 @@ def command(argv: list[str] | None) -> str:
     return " ".join([Path(sys.argv[0]).name] + (argv if argv is not None else sys.argv[1:]))
 
 
+def add_provenance_options(parser, *, also_from: bool = False) -> None:
+    """``--interrupted COMMAND`` (and optionally ``--also-from COMMAND``) for a resumable
+    study: with --plot-only, record commands whose runs are in the log although they never
+    wrote the summary themselves."""
+    parser.add_argument("--interrupted", action="append", default=[], metavar="COMMAND",
+                        help="with --plot-only: record a run that was stopped before it wrote "
+                             "the summary (its finished runs are in the log)")
+    if also_from:
+        parser.add_argument("--also-from", action="append", default=[], metavar="COMMAND",
+                            help="with --plot-only: record another command whose runs share "
+                                 "the log (e.g. offset_free.py)")
+
+
+def recorded_commands(previous: Path, argv: list[str] | None, args) -> list[str]:
+    """The commands behind a resumable study's log: those its previous results JSON lists,
+    this one (unless ``--plot-only``), and those named by the provenance options."""
+    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
+    if not args.plot_only and command(argv) not in commands:
+        commands.append(command(argv))
+    commands += [f"{c} (stopped early)" for c in args.interrupted
+                 if f"{c} (stopped early)" not in commands]
+    commands += [c for c in getattr(args, "also_from", []) if c not in commands]
+    return commands
+
+
 def write_results(folder: str | Path, name: str, results: dict,
                   plot: Callable[[dict, Path], None], indent: int | None = 1) -> Path:
     """Write ``<folder>/<name>.json`` and the figure ``<name>.png`` made from it."""

@@ -26,7 +26,6 @@ MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
@@ -34,7 +33,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, read_run_log, rollout_parser, run_logged, write_results  # noqa: E402,E501
+from common import (  # noqa: E402
+    add_provenance_options,
+    read_run_log,
+    recorded_commands,
+    rollout_parser,
+    run_logged,
+    write_results,
+)
 from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
 
 NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
@@ -206,9 +212,7 @@ def main(argv=None) -> int:
                         help="names separated by ';'")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
-    parser.add_argument("--interrupted", action="append", default=[], metavar="COMMAND",
-                        help="with --plot-only: record a run of this script that was stopped "
-                             "before it wrote the summary (its finished runs are in the log)")
+    add_provenance_options(parser)
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     log = data / "koopman_vs_nmpc_runs.jsonl"
@@ -229,12 +233,7 @@ def main(argv=None) -> int:
     run_logged(_run, items, log, done, args.workers, describe=lambda r: (
         f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
         f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms"))
-    previous = folder / "koopman_vs_nmpc.json"
-    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
-    if not args.plot_only and command(argv) not in commands:
-        commands.append(command(argv))
-    commands += [f"{c} (stopped early)" for c in args.interrupted
-                 if f"{c} (stopped early)" not in commands]
+    commands = recorded_commands(folder / "koopman_vs_nmpc.json", argv, args)
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
                "koopman": {"settings": MPC_SETTINGS, "q": {"1 segment": "weighted",
                                                            "2+ segments": "identity"},

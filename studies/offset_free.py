@@ -21,14 +21,13 @@ median final MSE to each fix's (target ≥ 10), and the mean MSE curves.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, read_run_log, run_logged, write_results  # noqa: E402
+from common import read_run_log, recorded_commands, run_logged, write_results  # noqa: E402
 from shape_control import PAPER_CONTROLLERS, _run, ensure_model, protocol_parser  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
@@ -111,10 +110,7 @@ def main(argv=None) -> int:
         run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
             f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
             f"reduction {r['reduction']:.3g}"))
-    previous = Path(args.results) / "offset_free.json"
-    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
-    if not args.plot_only and command(argv) not in commands:
-        commands.append(command(argv))
+    commands = recorded_commands(Path(args.results) / "offset_free.json", argv, args)
     table = summarize(done, segments, args.targets)
     if not table:
         print("no robot has runs of every controller yet: nothing to summarize")

@@ -22,7 +22,6 @@ cached in ``<data>/models``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -30,7 +29,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, read_run_log, run_logged, write_results  # noqa: E402
+from common import (  # noqa: E402
+    RESULTS,
+    add_provenance_options,
+    read_run_log,
+    recorded_commands,
+    run_logged,
+    write_results,
+)
 
 CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "not projected, weighted Q": (False, "weighted", {}),
@@ -172,6 +178,7 @@ def protocol_parser(doc: str) -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--results", default=str(RESULTS))
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    add_provenance_options(parser, also_from=True)  # the log is shared with offset_free
     return parser
 
 
@@ -179,12 +186,6 @@ def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
     parser.add_argument("--controllers", default="paper",
                         help="'paper' (the paper's three), 'all', or names separated by ';'")
-    parser.add_argument("--interrupted", action="append", default=[], metavar="COMMAND",
-                        help="with --plot-only: record a run (of this script or offset_free) "
-                             "that was stopped before it wrote the summary")
-    parser.add_argument("--also-from", action="append", default=[], metavar="COMMAND",
-                        help="with --plot-only: record another command whose runs share the "
-                             "log (e.g. offset_free.py)")
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     folder.mkdir(parents=True, exist_ok=True)
@@ -208,13 +209,8 @@ def main(argv=None) -> int:
             f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
             f"reduction {r['reduction']:.3g}"))
     runs = list(done.values())  # every run in the log: robots may have different target counts
-    previous = folder / "shape_control.json"
-    commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
-    if not args.plot_only and command(argv) not in commands:
-        commands.append(command(argv))  # the runs in the log come from all of these
-    commands += [f"{c} (stopped early)" for c in args.interrupted
-                 if f"{c} (stopped early)" not in commands]
-    commands += [c for c in args.also_from if c not in commands]
+    # the runs in the log come from all of these
+    commands = recorded_commands(folder / "shape_control.json", argv, args)
     results = {"commands": commands, "log": str(log),
                "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
                "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
