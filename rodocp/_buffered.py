@@ -32,9 +32,10 @@ class BufferedFunction:
 
     def __init__(self, function: ca.Function):
         self.function = f = function
+        sparse = [i for i in range(f.n_in()) if not f.sparsity_in(i).is_dense()]
+        if sparse:
+            raise TypeError(f"{f.name()}: sparse arguments {sparse} are not supported")
         self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self._in_dense = [f.sparsity_in(i).is_dense() for i in range(f.n_in())]
-        self._in_shape = [f.size_in(i) for i in range(f.n_in())]
         self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
         self._scatter = []
         for i in range(f.n_out()):
@@ -51,10 +52,8 @@ class BufferedFunction:
         if len(args) != len(self._in):
             raise TypeError(f"{self.function.name()} takes {len(self._in)} arguments, "
                             f"got {len(args)}")
-        for i, a in enumerate(args):
-            if not self._in_dense[i]:
-                raise TypeError(f"argument {i} of {self.function.name()} is sparse")
-            self._in[i][:] = np.asarray(a, float).ravel(order="F")
+        for buffer, a in zip(self._in, args, strict=True):
+            buffer[:] = np.asarray(a, float).ravel(order="F")
         self._eval()
         results = []
         for out, (shape, nz) in zip(self._out, self._scatter, strict=True):

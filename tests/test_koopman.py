@@ -68,8 +68,7 @@ def test_lasso_is_optimal_on_a_singular_gram_matrix(rng):
     y = phi[:, :3] @ rng.standard_normal((3, 2)) + 0.01 * rng.standard_normal((T, 2))
     gram = GramData(phi.shape[1], 2)
     gram.add(phi, y)
-    D = gram.scale()
-    Gs, Cs = gram.G / np.outer(D, D) / T, gram.C / D / T
+    Gs, Cs, D = gram.scaled()
     objective = []
     for solver in SOLVERS:
         K = lasso_rows(gram, alpha, solver=solver) * D

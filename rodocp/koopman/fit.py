@@ -48,6 +48,13 @@ class GramData:
         rms = np.sqrt(np.diag(self.G) / max(self.count, 1))
         return np.where(rms > 1e-12, rms, 1.0)
 
+    def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Gs, Cs, D): the Gram matrices per snapshot of the features divided by their RMS D,
+        the form the LASSO is solved in (coefficients in original units are k_scaled / D)."""
+        D = self.scale()
+        T = max(self.count, 1)
+        return self.G / np.outer(D, D) / T, self.C / D / T, D
+
     def residual(self, K: np.ndarray) -> float:
         """Mean squared one-step residual ‖K Φ − Y‖² / (T n) of coefficients ``K`` (n × d)."""
         r = self.yy - 2 * np.sum(K * self.C, axis=1) + np.einsum("ij,jk,ik->i", K, self.G, K)
@@ -120,10 +127,7 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: fl
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if not (np.isfinite(alpha) and alpha >= 0):
         raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
-    D = gram.scale()
-    T = max(gram.count, 1)
-    Gs = gram.G / np.outer(D, D) / T
-    Cs = gram.C / D / T
+    Gs, Cs, D = gram.scaled()
     d = Gs.shape[0]
     H = ca.DM(np.block([[2 * Gs, np.zeros((d, d))], [np.zeros((d, d)), np.zeros((d, d))]]))
     eye = np.eye(d)
