@@ -263,6 +263,10 @@ class Simulator:
         self.newton.forget_jacobian()
         return self.newton.solve(x0, *self._newton_functions(tau, hist, c0))
 
+    def residual_jacobian(self, x: np.ndarray, tau: np.ndarray, hist, c0: float) -> np.ndarray:
+        """∂F/∂x (dense) of the step residual F(x; τ, hist, c0) that :meth:`step` solves."""
+        return self._residual_jacobian(x, tau, hist, c0)[1]
+
     def _newton_functions(self, tau: np.ndarray, hist, c0: float):
         """The step's residual x ↦ F and x ↦ (F, ∂F/∂x) as numpy, for the Newton solver."""
         return newton_functions(self._residual, self._residual_jacobian, tau, hist, c0)

@@ -10,8 +10,9 @@ Transcription: single shooting over the inputs. Every prediction step is the mod
 boundary-value problem, solved by the compiled Newton of :class:`~rodocp.Simulator`; the exact
 sensitivities of the predicted points to the inputs follow from the implicit function theorem
 through the step's residual and the BDF-α history (forward AD of the residual and of the
-history quantities, generated and compiled once). IPOPT gets these as the Jacobian of a
-:class:`casadi.Callback` whose second derivative is declared zero, i.e. a Gauss–Newton Hessian.
+history quantities, generated and compiled once; the step Jacobian is factorized once for all
+blocks' directions). IPOPT gets the tracking cost, its gradient and its Gauss–Newton Hessian
+from :class:`casadi.Callback` objects that compute them in numpy from one rollout.
 A multiple-shooting transcription with the BDF-α history as NLP variables was built and
 measured first (a 10-node, 10-step horizon: 8 220 variables, 5·10⁵ Jacobian non-zeros, 190 s per
 solve with the exact Hessian): the history of a rod is a field along the arclength, which makes
@@ -35,6 +36,7 @@ from dataclasses import replace
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 
 from rodocp._buffered import BufferedFunction
 from rodocp.compile import compiled_functions
@@ -103,41 +105,52 @@ class RodPrediction:
         self.ny = 3 * self.W.shape[0]
         # sensitivities are propagated m directions (one input block) per call: the compiled
         # code then does not depend on the horizon (its size grows with the directions)
-        key = {"robot": robot.describe(), "kind": "nmpc_sensitivity",
+        key = {"robot": robot.describe(), "kind": "nmpc_tangents",
                "intervals_per_segment": intervals_per_segment,
                "points_per_segment": points_per_segment, "directions": self.m}
         funcs, self.compile_info = compiled_functions(
-            key, lambda: {"sensitivity": self._build_sensitivity()},
-            label=f"nmpc_sensitivity_{robot.name}")
-        # on numpy buffers: DM conversions of its (AUX·num_hist × m) arguments and results
+            key, self._build_tangents, label=f"nmpc_tangents_{robot.name}")
+        # on numpy buffers: DM conversions of their (AUX·num_hist × m) arguments and results
         # cost ~0.5 ms per call, a quarter of a rollout
-        self._sens = BufferedFunction(funcs["sensitivity"])
+        self._residual_tangent = BufferedFunction(funcs["residual_tangent"])
+        self._output_tangent = BufferedFunction(funcs["output_tangent"])
         self.steps_failed = 0
 
-    def _build_sensitivity(self) -> ca.Function:
-        """(x, τ, vec hist, c0, ∂τ/∂v, ∂hist/∂v) ↦ (points, aux, ∂aux/∂v, ∂points/∂v) at a
-        converged step: ∂x/∂v = −F_x⁻¹ (F_τ ∂τ/∂v + F_hist ∂hist/∂v)."""
+    def _build_tangents(self) -> dict[str, ca.Function]:
+        """Forward derivatives, m directions, at a converged step (x, τ, hist, c0):
+
+        - ``residual_tangent``: (∂τ/∂v, ∂hist/∂v) ↦ F_τ ∂τ/∂v + F_hist ∂hist/∂v, so that
+          ∂x/∂v = −F_x⁻¹ · that (the implicit function theorem; F_x is factorized once per
+          step, in :meth:`rollout`, for all blocks' directions);
+        - ``output_tangent``: (∂x/∂v, ∂τ/∂v, ∂hist/∂v) ↦ (points, aux, ∂aux/∂v, ∂points/∂v),
+          one forward sweep through the profile for both outputs.
+        """
         problem = self.sim.problem
         fn = problem.build()
         nx, nh, m = problem.num_unknowns, problem.num_hist, self.m
-        nv = m
         x, tau = ca.MX.sym("x", nx), ca.MX.sym("tau", m)
         hv, c0 = ca.MX.sym("hist", AUX * nh), ca.MX.sym("c0")
-        Eu, Sh = ca.MX.sym("dtau", m, nv), ca.MX.sym("dhist", AUX * nh, nv)
+        Sx, Eu = ca.MX.sym("dx", nx, m), ca.MX.sym("dtau", m, m)
+        Sh = ca.MX.sym("dhist", AUX * nh, m)
         hist = ca.reshape(hv, AUX, nh)
-        F, J = fn["residual_jacobian"](x, tau, hist, c0)
         F_dot = ca.jtimes(fn["residual"](x, tau, hist, c0), ca.vertcat(tau, hv),
                           ca.vertcat(Eu, Sh))
-        Sx = -ca.solve(J, F_dot)
         nodes, aux = fn["profile"](x, tau, hist, c0)
         pos = nodes[0:3, :][:, problem.shape_columns()]
         y = ca.vec(ca.mtimes(pos, ca.DM(self.W.T)))  # points (P, 3) flattened row by row
-        args, seeds = ca.vertcat(x, tau, hv), ca.vertcat(Sx, Eu, Sh)
-        Sa = ca.jtimes(ca.vec(aux), args, seeds)
-        Sy = ca.jtimes(y, args, seeds)
-        return ca.Function("sensitivity", [x, tau, hv, c0, Eu, Sh], [y, aux, Sa, Sy],
-                           ["x", "tau", "hist", "c0", "dtau", "dhist"],
-                           ["points", "aux", "daux", "dpoints"])
+        out = ca.vertcat(ca.vec(aux), y)
+        S_out = ca.jtimes(out, ca.vertcat(x, tau, hv), ca.vertcat(Sx, Eu, Sh))
+        na = AUX * nh
+        return {
+            "residual_tangent": ca.Function(
+                "residual_tangent", [x, tau, hv, c0, Eu, Sh], [F_dot],
+                ["x", "tau", "hist", "c0", "dtau", "dhist"], ["dF"]),
+            "output_tangent": ca.Function(
+                "output_tangent", [x, tau, hv, c0, Sx, Eu, Sh],
+                [y, aux, S_out[:na, :], S_out[na:, :]],
+                ["x", "tau", "hist", "c0", "dx", "dtau", "dhist"],
+                ["points", "aux", "daux", "dpoints"]),
+        }
 
     def points(self) -> np.ndarray:
         """Measured points of the model's current state, flattened (3P,)."""
@@ -164,10 +177,19 @@ class RodPrediction:
                     Y[k] = self.points()
                     continue
                 x, h = sim.save_state()["x"], np.asarray(hist, float)
+                # later blocks have no effect yet (causal): directions of blocks 0..b only
+                cols = (b + 1) * m
+                eye, zero = np.eye(m), np.zeros((m, m))
+                Eu = [eye if c == b * m else zero for c in range(0, cols, m)]
+                F_dot = np.hstack([self._residual_tangent(x, V[b], h, bdf.c0, E, Sh[:, c:c + m])[0]
+                                   for E, c in zip(Eu, range(0, cols, m), strict=True)])
+                J = sim.residual_jacobian(x, V[b], h, bdf.c0)
+                Sx = -sla.lu_solve(sla.lu_factor(J, check_finite=False), F_dot,
+                                   check_finite=False)
                 Sa = np.zeros_like(Sh)
-                for c in range(0, (b + 1) * m, m):  # later blocks: no effect yet (causal)
-                    Eu = np.eye(m) if c == b * m else np.zeros((m, m))
-                    y, _, sa, sy = self._sens(x, V[b], h, bdf.c0, Eu, Sh[:, c:c + m])
+                for E, c in zip(Eu, range(0, cols, m), strict=True):
+                    y, _, sa, sy = self._output_tangent(x, V[b], h, bdf.c0, Sx[:, c:c + m], E,
+                                                        Sh[:, c:c + m])
                     Sa[:, c:c + m], S[k][:, c:c + m] = sa, sy
                 Y[k] = y.ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
@@ -179,18 +201,44 @@ class RodPrediction:
         return Y.ravel(), (None if S is None else S.reshape(-1, self.nv))
 
 
-class _Points(ca.Callback):
-    """Block tensions ↦ predicted points over the horizon; Jacobian from the sensitivities and
-    a zero second derivative (so IPOPT's exact-Hessian mode becomes Gauss–Newton)."""
+class _TrackingCost(ca.Callback):
+    """Block tensions V ↦ n Σ_k (y_k + d − r)ᵀ Q (y_k + d − r) over the predicted points y_k.
 
-    def __init__(self, prediction: RodPrediction):
+    Its gradient and Gauss–Newton Hessian (2n Sᵀ Q e and 2n Sᵀ Q S, S the points' sensitivities)
+    are computed here in numpy and given to CasADi as the first and second derivative
+    callbacks: CasADi then handles an nv-vector and an nv × nv matrix per IPOPT iteration
+    instead of differentiating through the (H·3P × nv) Jacobian of the points, which took
+    ~50 ms per gradient or Hessian call and ~15 s to set up on 3 segments.
+    """
+
+    def __init__(self, prediction: RodPrediction, q: np.ndarray, substeps: int):
         ca.Callback.__init__(self)
         self.prediction = prediction
+        self.weights = 2.0 * substeps * np.tile(q, prediction.horizon)  # of (y + d − r)², twice
         self.state: dict | None = None
-        self._cache: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self.offset: np.ndarray | None = None  # d − r (3P,), held over the horizon
+        self._cache: tuple | None = None
         self._refs: list = []  # CasADi keeps only weak references to derivative callbacks
         self.rollouts = 0
-        self.construct("nmpc_points", {})
+        self.construct("nmpc_tracking_cost", {})
+
+    def start(self, state: dict, offset: np.ndarray) -> None:
+        """A new solve: rollouts from ``state``, output offset d − r."""
+        self.state, self.offset = state, np.asarray(offset, float)
+        self._cache = None
+
+    def terms(self, v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """(cost, gradient, Gauss–Newton Hessian) at ``v``, from one cached rollout with
+        sensitivities (IPOPT asks for the derivatives at nearly every point it evaluates)."""
+        v = np.asarray(v, float).ravel()
+        key = v.tobytes()
+        if self._cache is None or self._cache[0] != key:
+            Y, S = self.prediction.rollout(self.state, v)
+            self.rollouts += 1
+            e = Y + np.tile(self.offset, self.prediction.horizon)
+            WS = self.weights[:, None] * S
+            self._cache = (key, 0.5 * float(e @ (self.weights * e)), e @ WS, S.T @ WS)
+        return self._cache[1:]
 
     def get_n_in(self):
         return 1
@@ -201,40 +249,27 @@ class _Points(ca.Callback):
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.prediction.nv, 1)
 
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.prediction.horizon * self.prediction.ny, 1)
-
-    def evaluate(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = np.asarray(v, float).tobytes()
-        if self._cache is None or self._cache[0] != key:
-            Y, S = self.prediction.rollout(self.state, v)
-            self.rollouts += 1
-            self._cache = (key, Y, S)
-        return self._cache[1], self._cache[2]
-
-    def forget(self) -> None:
-        """Drop the cached rollout (the start state changed)."""
-        self._cache = None
-
     def eval(self, arg):
-        return [ca.DM(self.evaluate(np.asarray(arg[0]).ravel())[0])]
+        return [ca.DM(self.terms(np.asarray(arg[0]))[0])]
 
     def has_jacobian(self):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        jac = _Jacobian(self, name, opts)
-        self._refs.append(jac)
-        return jac
+        return self._derivative(_CostGradient, name, opts)
+
+    def _derivative(self, kind, name: str, opts: dict) -> ca.Callback:
+        callback = kind(self, name, opts)
+        self._refs.append(callback)
+        return callback
 
 
-class _Jacobian(ca.Callback):
-    def __init__(self, points: _Points, name: str, opts: dict):
+class _CostGradient(ca.Callback):
+    """(V, cost) ↦ ∂cost/∂V (1 × nv); its Jacobian is the Gauss–Newton Hessian."""
+
+    def __init__(self, cost: _TrackingCost, name: str, opts: dict):
         ca.Callback.__init__(self)
-        self.points = points
-        self.nv = points.prediction.nv
-        self.ny = points.prediction.horizon * points.prediction.ny
-        self._zero: ca.Function | None = None
+        self.cost, self.nv = cost, cost.prediction.nv
         self.construct(name, opts)
 
     def get_n_in(self):
@@ -244,24 +279,44 @@ class _Jacobian(ca.Callback):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nv if i == 0 else self.ny, 1)
+        return ca.Sparsity.dense(self.nv if i == 0 else 1, 1)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.ny, self.nv)
+        return ca.Sparsity.dense(1, self.nv)
 
     def eval(self, arg):
-        return [ca.DM(self.points.evaluate(np.asarray(arg[0]).ravel())[1])]
+        return [ca.DM(self.cost.terms(np.asarray(arg[0]))[1]).T]
 
     def has_jacobian(self):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        v, y = ca.MX.sym("v", self.nv), ca.MX.sym("y", self.ny)
-        jac = ca.MX.sym("jac", self.ny, self.nv)
-        n = self.ny * self.nv
-        self._zero = ca.Function(name, [v, y, jac], [ca.MX(n, self.nv), ca.MX(n, self.ny)],
-                                 inames, onames, opts)
-        return self._zero
+        return self.cost._derivative(_CostHessian, name, opts)
+
+
+class _CostHessian(ca.Callback):
+    """(V, cost, gradient) ↦ (∂gradient/∂V = 2n Sᵀ Q S, ∂gradient/∂cost = 0); no further
+    derivatives (IPOPT needs none)."""
+
+    def __init__(self, cost: _TrackingCost, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.cost, self.nv = cost, cost.prediction.nv
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 3
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(*[(self.nv, 1), (1, 1), (1, self.nv)][i])
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.nv, self.nv) if i == 0 else ca.Sparsity(self.nv, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.cost.terms(np.asarray(arg[0]))[2]), ca.DM(self.nv, 1)]
 
 
 class NonlinearMPC:
@@ -347,7 +402,7 @@ class NonlinearMPC:
                                         intervals_per_segment=intervals_per_segment)
         P = self.prediction.ny // 3
         self.q = q_weights(q, P)
-        self._points = _Points(self.prediction)
+        self._cost = _TrackingCost(self.prediction, self.q, self.substeps)
         nb = len(blocks)
         self.du_max = None if du_max is None else float(du_max)
         if self.du_max is not None and not (np.isfinite(self.du_max) and self.du_max > 0):
@@ -356,16 +411,13 @@ class NonlinearMPC:
         # decision variables: the block moves; IPOPT keeps every trial point inside their
         # (simple) bounds, so no trial asks the model for a larger jump than du_max
         dV = opti.variable(m * nb)
-        u_prev, ref, dist = opti.parameter(m), opti.parameter(3 * P), opti.parameter(3 * P)
+        u_prev = opti.parameter(m)
         V = ca.repmat(u_prev, nb, 1) + ca.DM(np.kron(np.tril(np.ones((nb, nb))), np.eye(m))) @ dV
-        Y = ca.reshape(self._points(V), 3 * P, self.horizon)
-        E = Y + ca.repmat(dist - ref, 1, self.horizon)
         U = ca.horzcat(*[V[b * m:(b + 1) * m] for b in block_of_step])
         dU = U - ca.horzcat(u_prev, U[:, :-1])
         # weights per plant step, as in LinearMPC: one prediction step stands for `substeps`
-        # plant steps (Q·n), and a move spread over them costs r·Δu²/n
-        n = self.substeps
-        opti.minimize(n * ca.sum1(ca.sum2(ca.DM(self.q) * E ** 2)) + r / n * ca.sumsqr(dU))
+        # plant steps (Q·n, in the tracking cost), and a move spread over them costs r·Δu²/n
+        opti.minimize(self._cost(V) + r / self.substeps * ca.sumsqr(dU))
         opti.subject_to(opti.bounded(0.0, V, self.u_max))
         if self.du_max is not None:
             opti.subject_to(opti.bounded(-self.du_max, dV, self.du_max))
@@ -376,7 +428,7 @@ class NonlinearMPC:
             ipopt["max_wall_time"] = float(max_seconds)
         opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False,
                               "detect_simple_bounds": True}, ipopt)
-        self._opti, self._dV, self._V, self._par = opti, dV, V, (u_prev, ref, dist)
+        self._opti, self._dV, self._V, self._u_prev = opti, dV, V, u_prev
         self.cut_short = self.failed = self.model_resets = 0
         self.solve_seconds: list[float] = []
         self.reference: np.ndarray | None = None
@@ -401,12 +453,9 @@ class NonlinearMPC:
               ) -> tuple[np.ndarray, bool, str]:
         """Optimal block tensions (num_blocks·m,) from a model state; also whether to use them
         and IPOPT's status."""
-        opti, (p_u, p_ref, p_d) = self._opti, self._par
-        self._points.state = state
-        self._points.forget()
-        opti.set_value(p_u, u_prev)
-        opti.set_value(p_ref, self.reference)
-        opti.set_value(p_d, disturbance)
+        opti = self._opti
+        self._cost.start(state, disturbance - self.reference)
+        opti.set_value(self._u_prev, u_prev)
         V0 = np.asarray(self._V0, float).reshape(-1, self.num_inputs)
         dV0 = np.diff(np.vstack([u_prev, V0]), axis=0).ravel()
         if self.du_max is not None:
@@ -414,7 +463,7 @@ class NonlinearMPC:
         status = self._ipopt(dV0, self._lam)
         if status == "Invalid_Number_Detected":
             # the model failed on the warm start itself: start again from holding u_prev
-            self._points.forget()
+            self._cost.start(state, disturbance - self.reference)
             status = self._ipopt(np.zeros_like(dV0), None)
         self.last_stats = {"status": status, "iterations": opti.stats()["iter_count"]}
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level", *CUT_SHORT):
@@ -484,7 +533,7 @@ class NonlinearMPC:
     def rollouts(self) -> int:
         """Prediction rollouts (with sensitivities) since construction: IPOPT's function
         evaluations."""
-        return self._points.rollouts
+        return self._cost.rollouts
 
     def planned_tensions(self, V: np.ndarray) -> np.ndarray:
         """Tensions of the prediction steps for block tensions V, (H, m)."""
