@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from rodocp._buffered import BufferedFunction, newton_functions
@@ -123,6 +122,7 @@ class Simulator:
             key, self.problem.build, label=f"dynamics_{robot.name}")
         self._residual = BufferedFunction(self.functions["residual"])
         self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
+        self._profile_function = BufferedFunction(self.functions["profile"])
         self.statics = statics_solver(robot)  # shared, compiled once per robot
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)
@@ -174,14 +174,13 @@ class Simulator:
             parts += [x_static[off:off + STATIC_STATE], np.zeros(DYNAMIC_STATE - STATIC_STATE)]
         return np.concatenate(parts)
 
-    def _profile(self, x, tau, hist, c0) -> tuple[np.ndarray, ca.DM]:
-        """Node states (numpy) and the BDF-α quantities at every stage point (kept as DM:
-        the history never leaves CasADi, which saves a costly conversion per call)."""
-        nodes, aux = self.functions["profile"](x, tau, hist, c0)
-        return nodes.full(), aux
+    def _profile(self, x, tau, hist, c0) -> tuple[np.ndarray, np.ndarray]:
+        """Node states and the BDF-α quantities at every stage point (AUX × num_hist)."""
+        nodes, aux = self._profile_function(x, tau, hist, c0)
+        return nodes, aux
 
     def _shape(self, nodes, aux, tau, t) -> Shape:
-        u = aux[6:9, :].full()[:, self._aux_cols]
+        u = aux[6:9, self._aux_cols]
         return shape_from_nodes(nodes[:, self._cols], u, self._node_s,
                                 tau, self.robot.segment_node_index, time=t)
 
@@ -192,7 +191,7 @@ class Simulator:
         self.statics.newton.forget_jacobian()  # reproducible: no state from earlier solves
         static = self.statics.solve(tau)
         x = self._dynamic_unknowns(self._static_layout.unknowns_from_shape(static))
-        zero_hist = ca.DM.zeros(AUX, self.problem.num_hist)
+        zero_hist = np.zeros((AUX, self.problem.num_hist))
         nodes, aux = self._profile(x, tau, zero_hist, 0.0)
         self.newton.forget_jacobian()
         shape = self._shape(nodes, aux, tau, 0.0)

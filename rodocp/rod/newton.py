@@ -48,7 +48,7 @@ class NewtonSolver:
     max_iter
         Maximum number of steps per solve.
     reuse
-        Reuse the inverse Jacobian across iterations and across solves.
+        Reuse the factorized Jacobian across iterations and across solves.
     chord_contraction
         Required residual ratio for accepting a quasi-Newton step.
     broyden
@@ -65,11 +65,18 @@ class NewtonSolver:
         self.tol, self.max_iter, self.reuse = tol, max_iter, reuse
         self.max_uphill = max_uphill
         self.chord_contraction, self.broyden = chord_contraction, broyden
+        # the stored Jacobian: LU factors, or (Broyden) an explicit inverse to update
+        self._lu: tuple | None = None
         self._H: np.ndarray | None = None
 
     def forget_jacobian(self) -> None:
-        """Drop the stored inverse Jacobian (e.g. after a change of parameters)."""
-        self._H = None
+        """Drop the stored Jacobian (e.g. after a change of parameters)."""
+        self._lu = self._H = None
+
+    def _newton_step(self, F: np.ndarray) -> np.ndarray:
+        if self._H is not None:
+            return self._H @ F
+        return sla.lu_solve(self._lu, F, check_finite=False)
 
     def _update(self, dx: np.ndarray, dF: np.ndarray) -> None:
         if not self.broyden or self._H is None:
@@ -88,11 +95,11 @@ class NewtonSolver:
         iters = jacs = uphill = 0
         fresh = roundoff = False
         if not self.reuse:
-            self._H = None
+            self.forget_jacobian()
         while norm > self.tol and iters < self.max_iter:
             iters += 1
-            if self._H is not None and not fresh:
-                x_try = x - self._H @ F
+            if self._lu is not None and not fresh:
+                x_try = x - self._newton_step(F)
                 F_try = residual(x_try)
                 n_try = _norm(F_try)
                 if n_try < self.chord_contraction * norm:
@@ -107,9 +114,12 @@ class NewtonSolver:
                 lu = sla.lu_factor(J, check_finite=False)
             except (ValueError, np.linalg.LinAlgError):
                 break
-            self._H = sla.lu_solve(lu, np.eye(J.shape[0]), check_finite=False)
+            # the inverse only for Broyden's updates: it costs 3× the factorization
+            self._lu = lu
+            self._H = sla.lu_solve(lu, np.eye(J.shape[0]), check_finite=False) if self.broyden \
+                else None
             fresh = True
-            dx = self._H @ F
+            dx = self._newton_step(F)
             if np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
                 roundoff = True  # the exact Newton step is below rounding: x is the solution
                 break
