@@ -214,14 +214,14 @@ class LinearMPC:
         self.prediction = (Phi, M, GE, Gd)  # Y = Φ z0 + M D + GE u_prev + Gd d
 
     def _build(self, solver: str, tol: float) -> None:
-        m, L, ny = self.num_inputs, self.model.A.shape[0], self.g_r.shape[1]
+        m = self.num_inputs
         J = len(self.blocks)
         opti = ca.Opti("conic")
         D = opti.variable(J * m)
-        z0, u_prev, ref = opti.parameter(L), opti.parameter(m), opti.parameter(ny)
-        d, u_s = opti.parameter(m), opti.parameter(m)
-        g = (ca.DM(self.g_z) @ z0 + ca.DM(self.g_u) @ u_prev + ca.DM(self.g_r) @ ref
-             + ca.DM(self.g_d) @ d + ca.DM(self.g_s) @ u_s)
+        # the linear term is a parameter, computed in numpy by solve(): as an MX expression of
+        # (z0, u_prev, ref, d, u_s) its matrix products took ~0.15 of 0.8 ms per 5-segment call
+        g, u_prev = opti.parameter(J * m), opti.parameter(m)
+        self._g_matrix = np.hstack([self.g_z, self.g_u, self.g_r, self.g_d, self.g_s])
         opti.minimize(0.5 * ca.bilin(ca.DM(self.hessian), D, D) + ca.dot(g, D))
         # sparsified: a dense DM keeps its zeros as structural non-zeros, and OSQP's set-up
         # (re-run at every call) then factorizes a KKT matrix with a dense constraint block
@@ -237,7 +237,7 @@ class LinearMPC:
         else:
             opts = {"printLevel": "none"} if solver == "qpoases" else {}
         opti.solver(solver, dict(opts, error_on_fail=False))
-        self._solve = opti.to_function("linear_mpc", [z0, u_prev, ref, d, u_s, D, opti.lam_g],
+        self._solve = opti.to_function("linear_mpc", [g, u_prev, D, opti.lam_g],
                                        [D, opti.lam_g])
         self._num_constraints = opti.lam_g.numel()
         self.constraint_nonzeros = ca.jacobian(opti.g, opti.x).nnz()
@@ -266,7 +266,8 @@ class LinearMPC:
         valid (finite and within the tension bounds)."""
         d = np.zeros(self.num_inputs) if disturbance is None else disturbance
         u_s = self.input_target if self.input_target is not None else np.zeros(self.num_inputs)
-        D, lam = self._solve(z0, u_prev, reference, d, u_s, self._D, self._lam)
+        g = self._g_matrix @ np.concatenate([z0, u_prev, reference, d, u_s])
+        D, lam = self._solve(g, u_prev, self._D, self._lam)
         D, lam = D.full().ravel(), lam.full().ravel()
         u = np.tile(u_prev, len(self.blocks)) + self.cumulative @ D
         tol = 1e-3 * max(self.u_max, 1.0)
