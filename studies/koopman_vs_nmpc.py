@@ -103,64 +103,66 @@ def _run(item: tuple[str, int, str, int, int]) -> dict:
             "sim_seconds": float(np.sum(res.sim_seconds))}
 
 
+def summarize_runs(rs: list[dict]) -> dict:
+    """One results-table row from the runs of one controller on one robot."""
+    length = max(len(r["mse"]) for r in rs)
+    mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
+    solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
+    final = np.array([r["mse"][-1] for r in rs])
+
+    def reached(key):
+        t = [r[key] for r in rs if r[key] is not None]
+        return {"fraction": len(t) / len(rs), "median_s": float(np.median(t)) if t else None}
+
+    return {
+        "runs": len(rs), "seeds": [r["seed"] for r in rs],
+        "median_initial_mse": float(np.median(mse[:, 0])),
+        "median_final_mse": float(np.median(final)),
+        "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
+        # the lightly damped rod still oscillates at the end: the final value depends on the
+        # phase, the mean over the last 0.5 s does not
+        "median_last_50_steps_mse": float(np.median(np.nanmean(mse[:, -50:], axis=1))),
+        "median_reduction": float(np.median([r["reduction"] for r in rs])),
+        "fraction_reduced_100x": float(np.mean([r["reduction"] >= 100 for r in rs])),
+        "reach_10x": reached("time_to_10x"), "reach_100x": reached("time_to_100x"),
+        "solve_ms_median": float(np.median(solves)),
+        "solve_ms_p99": float(np.percentile(solves, 99)),
+        "failed_solves": int(sum(r["failed_solves"] for r in rs)),
+        "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
+        "model_resets": int(sum(r.get("model_resets", 0) for r in rs)),
+        "simulation_errors": int(sum(1 for r in rs if r["error"])),
+        "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
+        "final_mse": final.tolist(),
+        "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"])) for r in rs],
+        "mse_median": np.nanmedian(mse, axis=0).tolist(),
+    }
+
+
 def summarize(runs: list[dict]) -> dict:
-    """Per robot, every controller on the seeds that all of them have run (so medians and
-    ratios compare the same targets)."""
+    """Per robot, every controller on the same seeds: those that all controllers with the most
+    runs have run. A controller with fewer runs (a study still going, or stopped) gets its row
+    on its own seeds among those, and its ratios to the Koopman MPC on the same seeds."""
     table = {}
-    common = {}
-    for segments in {r["segments"] for r in runs}:
-        seeds = [{r["seed"] for r in runs if r["segments"] == segments and r["controller"] == c}
-                 for c in CONTROLLERS]
-        common[segments] = set.intersection(*[s for s in seeds if s])
     for segments in sorted({r["segments"] for r in runs}):
-        for name in CONTROLLERS:
-            rs = sorted((r for r in runs if r["segments"] == segments and r["controller"] == name
-                         and r["seed"] in common[segments]), key=lambda r: r["seed"])
-            if not rs:
+        by = {c: {r["seed"]: r for r in runs if r["segments"] == segments and r["controller"] == c}
+              for c in CONTROLLERS}
+        by = {c: rs for c, rs in by.items() if rs}
+        most = max(len(rs) for rs in by.values())
+        common = set.intersection(*[set(rs) for rs in by.values() if len(rs) == most])
+        rows = table.setdefault(f"tendon_{segments}seg", {})
+        for name, rs in by.items():
+            seeds = sorted(common & set(rs))
+            if not seeds:
                 continue
-            length = max(len(r["mse"]) for r in rs)
-            mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
-            solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
-            final = np.array([r["mse"][-1] for r in rs])
-
-            def reached(key, rs=rs):
-                t = [r[key] for r in rs if r[key] is not None]
-                return {"fraction": len(t) / len(rs),
-                        "median_s": float(np.median(t)) if t else None}
-
-            table.setdefault(f"tendon_{segments}seg", {})[name] = {
-                "runs": len(rs), "seeds": [r["seed"] for r in rs],
-                "median_initial_mse": float(np.median(mse[:, 0])),
-                "median_final_mse": float(np.median(final)),
-                "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
-                # the lightly damped rod still oscillates at the end: the final value depends
-                # on the phase, the mean over the last 0.5 s does not
-                "median_last_50_steps_mse": float(np.median(np.nanmean(mse[:, -50:], axis=1))),
-                "median_reduction": float(np.median([r["reduction"] for r in rs])),
-                "fraction_reduced_100x": float(np.mean([r["reduction"] >= 100 for r in rs])),
-                "reach_10x": reached("time_to_10x"), "reach_100x": reached("time_to_100x"),
-                "solve_ms_median": float(np.median(solves)),
-                "solve_ms_p99": float(np.percentile(solves, 99)),
-                "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-                "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
-                "model_resets": int(sum(r.get("model_resets", 0) for r in rs)),
-                "simulation_errors": int(sum(1 for r in rs if r["error"])),
-                "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
-                "final_mse": final.tolist(),
-                "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"]))
-                                            for r in rs],
-                "mse_median": np.nanmedian(mse, axis=0).tolist(),
-            }
-        rows = table.get(f"tendon_{segments}seg", {})
-        if "Koopman MPC" in rows:
-            base = rows["Koopman MPC"]
-            for row in rows.values():
-                row["final_mse_ratio_to_koopman"] = (row["median_final_mse"]
-                                                     / base["median_final_mse"])
-                row["last_50_steps_mse_ratio_to_koopman"] = (
-                    row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
-                row["solve_time_ratio_to_koopman"] = (row["solve_ms_median"]
-                                                      / base["solve_ms_median"])
+            row = rows[name] = summarize_runs([rs[s] for s in seeds])
+            row["on_all_common_seeds"] = len(seeds) == len(common)
+            if not set(seeds) <= set(by.get("Koopman MPC", {})):
+                continue
+            base = summarize_runs([by["Koopman MPC"][s] for s in seeds])
+            row["final_mse_ratio_to_koopman"] = row["median_final_mse"] / base["median_final_mse"]
+            row["last_50_steps_mse_ratio_to_koopman"] = (
+                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
+            row["solve_time_ratio_to_koopman"] = row["solve_ms_median"] / base["solve_ms_median"]
     return table
 
 

@@ -100,3 +100,25 @@ def test_koopman_vs_nmpc_study_runs_on_common_seeds(data_dir, tmp_path, monkeypa
     assert rows["Koopman MPC"]["final_mse_ratio_to_koopman"] == 1.0
     assert rows["NMPC, 5 nodes/segment"]["solve_ms_median"] > 0
     assert (tmp_path / "koopman_vs_nmpc.png").stat().st_size > 1000
+
+
+def test_koopman_vs_nmpc_summary_keeps_full_rows_when_a_controller_has_fewer_runs(monkeypatch):
+    monkeypatch.syspath_prepend(str(STUDIES))
+    from koopman_vs_nmpc import summarize
+
+    def run(controller, seed, final):
+        return {"segments": 3, "controller": controller, "seed": seed, "mse": [1.0, final],
+                "solves_seconds": [1e-3], "reduction": 1.0 / final, "time_to_10x": None,
+                "time_to_100x": None, "failed_solves": 0, "cut_short": 0, "error": None,
+                "real_time_factor": 1.0}
+
+    runs = [run("Koopman MPC", s, 0.1 * (s + 1)) for s in range(4)]
+    runs += [run("quasi-static", s, 0.5) for s in range(4)]
+    runs += [run("NMPC, 5 nodes/segment", s, 0.01) for s in (1, 0)]
+    rows = summarize(runs)["tendon_3seg"]
+    assert rows["Koopman MPC"]["runs"] == rows["quasi-static"]["runs"] == 4
+    nmpc = rows["NMPC, 5 nodes/segment"]
+    assert nmpc["seeds"] == [0, 1] and not nmpc["on_all_common_seeds"]
+    # against the Koopman MPC on seeds 0 and 1 (median final 0.15), not on all four (0.25)
+    assert nmpc["final_mse_ratio_to_koopman"] == pytest.approx(0.01 / 0.15)
+    assert rows["quasi-static"]["final_mse_ratio_to_koopman"] == pytest.approx(0.5 / 0.25)
