@@ -3,7 +3,8 @@
 Each letter stroke (rodocp/models/letters/*.csv, 4 m) is turned into the closest reachable
 static shape by arclength-matched inverse statics (IPOPT); the robot is then driven there from
 rest by the Koopman MPC (projected, Q = 20 I), its offset-free variant, and the quasi-static
-controller. Records the RMS distance to the reachable shape and to the letter over time, and
+controller, and the nonlinear MPC on the rod physics (5 nodes per segment, koopman_vs_nmpc's
+settings). Records the RMS distance to the reachable shape and to the letter over time, and
 writes one ``.rrd`` per run.
 
     python studies/letters.py --data /work/data [--steps 200] [--rrd-dir /work/data/rrd]
@@ -13,16 +14,25 @@ Writes studies/results/letters.json and .png.
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
 import rodocp
-from rodocp.control import LinearMPC, QuasiStaticController, curve_target, letter, run_closed_loop
+from rodocp.control import (
+    LinearMPC,
+    NonlinearMPC,
+    QuasiStaticController,
+    curve_target,
+    letter,
+    run_closed_loop,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
+from koopman_vs_nmpc import NMPC_SETTINGS  # noqa: E402
 from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
 
 ROBOT = "tendon_4seg"
@@ -35,6 +45,7 @@ def controllers(data: Path, robot):
                LinearMPC(ensure_model(data, robot.num_segments, projection), q=q,
                          **MPC_SETTINGS, **extra))
     yield "quasi-static (IPOPT)", QuasiStaticController(robot)
+    yield "NMPC (5 nodes/segment)", NonlinearMPC(robot, nodes_per_segment=5, **NMPC_SETTINGS)
 
 
 def main(argv=None) -> int:
@@ -45,7 +56,7 @@ def main(argv=None) -> int:
     robot = rodocp.load_robot(ROBOT)
     sim = rodocp.Simulator(robot, dt=0.01)
     results = {"command": command(argv), "robot": ROBOT, "mpc_settings": MPC_SETTINGS,
-               "letters": {}}
+               "nmpc_settings": NMPC_SETTINGS, "letters": {}}
     for name in ("R", "S"):
         ct = curve_target(robot, letter(name))
         entry = {"tensions": ct.target.tensions.tolist(), "reachable_rms_to_letter":
@@ -54,7 +65,8 @@ def main(argv=None) -> int:
         print(f"{name}: closest reachable shape {ct.residual_rms * 1e3:.1f} mm RMS from the "
               f"letter", flush=True)
         for label, ctrl in controllers(data, robot):
-            rrd = rrd_dir / f"letter_{name}_{label.split(' ')[0].lower()}.rrd"
+            slug = re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")
+            rrd = rrd_dir / f"letter_{name}_{slug}.rrd"
             res = run_closed_loop(robot, ctrl, ct.target, args.steps, simulator=sim, rrd=rrd)
             to_shape = np.sqrt(res.mse)
             to_letter = np.sqrt(np.mean(np.sum((res.points - ct.curve_points) ** 2, -1), -1))
