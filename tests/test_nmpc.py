@@ -29,6 +29,28 @@ def test_sensitivities_match_finite_differences():
     np.testing.assert_allclose(S, S_fd, atol=1e-6 * np.abs(S).max())
 
 
+def test_tracking_cost_derivatives_reach_casadi_as_gradient_and_gauss_newton_hessian():
+    import casadi as ca
+
+    robot = load_robot("tendon_2seg")  # shares the compiled code of the test above
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5, dt=0.05, horizon=4, blocks=(1, 3))
+    pred, cost = ctrl.prediction, ctrl._cost
+    pred.sim.reset(np.full(6, 0.5))
+    rng = np.random.default_rng(5)
+    cost.start(pred.sim.save_state(), rng.normal(0.0, 0.05, pred.ny))
+    V = rng.uniform(0.5, 3.0, pred.nv)
+    v = ca.MX.sym("v", pred.nv)
+    f, g, H = (ca.Function(n, [v], [e])(V).full() for n, e in (
+        ("f", cost(v)), ("g", ca.gradient(cost(v), v)), ("H", ca.hessian(cost(v), v)[0])))
+    eps = 1e-5
+    g_fd = [(cost.terms(V + eps * e)[0] - cost.terms(V - eps * e)[0]) / (2 * eps)
+            for e in np.eye(pred.nv)]
+    np.testing.assert_allclose(g.ravel(), g_fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
+    _, S = pred.rollout(pred.sim.save_state(), V)
+    np.testing.assert_allclose(H, S.T @ (cost.weights[:, None] * S), rtol=1e-12)
+    assert f.item() == cost.terms(V)[0] > 0
+
+
 def test_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
     plant = coarse_robot(load_robot("tendon_1seg"), 10)
     ctrl = NonlinearMPC(plant, nodes_per_segment=10, dt=0.01, plant_dt=0.01, horizon=6,
