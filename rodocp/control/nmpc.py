@@ -463,7 +463,7 @@ class NonlinearMPC:
         status = self._ipopt(dV0, self._lam)
         if status == "Invalid_Number_Detected":
             # the model failed on the warm start itself: start again from holding u_prev
-            self._cost.start(state, disturbance - self.reference)
+            # (the cost's rollout cache stays valid: a rollout depends on the state and v only)
             status = self._ipopt(np.zeros_like(dV0), None)
         self.last_stats = {"status": status, "iterations": opti.stats()["iter_count"]}
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level", *CUT_SHORT):
