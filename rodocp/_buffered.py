@@ -48,6 +48,12 @@ class BufferedFunction:
         for i, a in enumerate(self._out):
             self._buffer.set_res(i, memoryview(a))
 
+    def bandwidths(self, i: int) -> tuple[int, int]:
+        """Structural (lower, upper) bandwidths of output ``i`` (a square matrix)."""
+        sp = self.function.sparsity_out(i)
+        offsets = np.asarray(sp.row()) - np.asarray(sp.get_col())
+        return (max(0, int(offsets.max(initial=0))), max(0, -int(offsets.min(initial=0))))
+
     def __call__(self, *args) -> list[np.ndarray]:
         if len(args) != len(self._in):
             raise TypeError(f"{self.function.name()} takes {len(self._in)} arguments, "

@@ -95,6 +95,11 @@ class Simulator:
     substep_fallback
         When Newton and tension continuation fail, try 2, 4, 8 backward-Euler sub-steps before
         raising (off: fail fast, e.g. inside an optimizer that can shorten its step instead).
+    newton_steps
+        Newton's Jacobian comes from arclength sensitivities integrated with about this many
+        RK4 steps per segment instead of one per node (None: the exact Jacobian). The solution
+        is the same, since the residual decides convergence; the Jacobian costs a fraction.
+        A step that fails with it is retried with exact Jacobians before any fallback.
 
     A step whose Newton fails from the predicted start and from the last solution is retried
     by continuation in the tensions: the same BDF-α step (same history and c0) is solved for
@@ -110,23 +115,31 @@ class Simulator:
 
     def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int = 2,
                  tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True,
-                 substep_fallback: bool = True):
+                 substep_fallback: bool = True, newton_steps: int | None = 10):
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
         self.robot, self.dt = robot, float(dt)
         self.bdf = BDFAlpha(self.dt, robot.alpha)
-        self.problem = ShootingProblem(robot, dynamic=True, per_segment=intervals_per_segment)
+        self.problem = ShootingProblem(robot, dynamic=True, per_segment=intervals_per_segment,
+                                       newton_steps=newton_steps)
         key = {"robot": robot.describe(), "kind": "dynamics",
-               "intervals_per_segment": intervals_per_segment}
+               "intervals_per_segment": intervals_per_segment, "newton_steps": newton_steps}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"dynamics_{robot.name}")
         self._residual = BufferedFunction(self.functions["residual"])
         self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
+        self._newton_jacobian = BufferedFunction(
+            self.functions.get("newton_jacobian", self.functions["residual_jacobian"]))
         self._profile_function = BufferedFunction(self.functions["profile"])
         self.statics = statics_solver(robot)  # shared, compiled once per robot
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)
-        self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian)
+        bands = [f.bandwidths(1) for f in (self._residual_jacobian, self._newton_jacobian)]
+        # a cheap approximate Jacobian is worth refreshing sooner than an exact one (measured)
+        cheap = "newton_jacobian" in self.functions
+        self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian,
+                                   chord_contraction=0.1 if cheap else 0.3,
+                                   bandwidths=tuple(np.max(bands, axis=0).tolist()))
         self.substep_fallback = substep_fallback
         self._cols = self.problem.shape_columns()
         self._aux_cols = self.problem.aux_node_columns()
@@ -225,12 +238,15 @@ class Simulator:
         residual, residual_jacobian = self._newton_functions(tau, hist, c0)
         t0 = time.perf_counter()
         guess = self._predict(st, tau)
-        guess = self.problem.align_frames(guess, residual(guess))
-        result = self.newton.solve(guess, residual, residual_jacobian)
+        # the extrapolation is consistent (pose gaps ~1e-2): aligning it costs more Newton
+        # iterations than it saves; only a far-off guess is aligned
+        guess, F_guess = self.problem.aligned_start(guess, residual, max_gap=0.1)
+        result = self.newton.solve(guess, residual, residual_jacobian, F0=F_guess)
         if not result.converged:
-            # fallback: from the last solution itself, with fresh Jacobians
+            # fallback: from the last solution itself, with fresh exact Jacobians
             self.newton.forget_jacobian()
-            result = self.newton.solve(st["x"], residual, residual_jacobian)
+            result = self.newton.solve(st["x"], *self._newton_functions(tau, hist, c0,
+                                                                        exact=True))
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
         stages = 0
         if not result.converged:
@@ -260,15 +276,17 @@ class Simulator:
         """Newton on this step's residual at tensions ``tau`` (history ``hist``, ``c0``) from
         ``x0``, with a fresh Jacobian."""
         self.newton.forget_jacobian()
-        return self.newton.solve(x0, *self._newton_functions(tau, hist, c0))
+        return self.newton.solve(x0, *self._newton_functions(tau, hist, c0, exact=True))
 
     def residual_jacobian(self, x: np.ndarray, tau: np.ndarray, hist, c0: float) -> np.ndarray:
         """∂F/∂x (dense) of the step residual F(x; τ, hist, c0) that :meth:`step` solves."""
         return self._residual_jacobian(x, tau, hist, c0)[1]
 
-    def _newton_functions(self, tau: np.ndarray, hist, c0: float):
-        """The step's residual x ↦ F and x ↦ (F, ∂F/∂x) as numpy, for the Newton solver."""
-        return newton_functions(self._residual, self._residual_jacobian, tau, hist, c0)
+    def _newton_functions(self, tau: np.ndarray, hist, c0: float, exact: bool = False):
+        """The step's residual x ↦ F and x ↦ (F, ∂F/∂x) as numpy, for the Newton solver
+        (∂F/∂x approximate unless ``exact``)."""
+        jacobian = self._residual_jacobian if exact else self._newton_jacobian
+        return newton_functions(self._residual, jacobian, tau, hist, c0)
 
     def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0):
         """Solve this BDF-α step for tensions moved towards ``tau`` in 2, 4, 8 stages, each

@@ -177,13 +177,50 @@ def test_tension_continuation_rescues_a_step_and_solves_the_same_bdf_step():
     from rodocp.control.nmpc import coarse_robot
 
     robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
-    reference = Simulator(robot)
+    reference = Simulator(robot, newton_steps=None)  # exact Newton: iterations are telling
     reference.reset()
     expected = reference.step([2.0, 0.0, 0.0])
     assert reference.last_stats.iterations > 5 and reference.last_stats.continuation == 0
     # 5 Newton iterations are not enough for this jump from rest, but are for 1/8 of it
-    sim = Simulator(robot, max_iter=5, substep_fallback=False)
+    sim = Simulator(robot, max_iter=5, substep_fallback=False, newton_steps=None)
     sim.reset()
     shape = sim.step([2.0, 0.0, 0.0])
     assert sim.last_stats.continuation > 0 and sim.last_stats.substeps == 0
     np.testing.assert_allclose(shape.positions, expected.positions, atol=1e-9)
+
+
+def test_newton_jacobian_approximates_the_exact_one_and_leaves_the_solution_unchanged():
+    from rodocp.control.nmpc import coarse_robot
+    from rodocp.rod.shooting import ShootingProblem
+
+    robot = rodocp.load_robot("tendon_2seg")
+    sim = Simulator(robot)  # Newton's Jacobian from 10 RK4 steps per segment instead of 100
+    exact = Simulator(robot)
+    exact._newton_jacobian = exact._residual_jacobian  # the same library's exact Jacobian
+    assert "newton_jacobian" in sim.functions
+    # with 10 nodes per segment there is nothing to coarsen: no second Jacobian is built
+    coarse = ShootingProblem(coarse_robot(robot, 10), dynamic=True, per_segment=2,
+                             newton_steps=10)
+    assert "newton_jacobian" not in coarse.build()
+    tips = []
+    for s in (exact, sim):
+        s.reset()
+        tips.append([s.step([2.0 * min(k, 10) / 10, 0.5, 0.0, 1.0, 0.0, 0.3]).positions
+                     for k in range(30)])
+    np.testing.assert_allclose(tips[1], tips[0], atol=1e-8)
+    st = sim.save_state()
+    x, args = st["x"], (st["tau"], st["hist"], sim.bdf.c0)
+    residual, exact_jacobian = sim._newton_functions(*args, exact=True)
+    F, J = exact_jacobian(x)
+    np.testing.assert_array_equal(J, sim.residual_jacobian(x, *args))
+    # the exact Jacobian is the derivative of the residual (central differences)
+    eps = 1e-6
+    fd = np.column_stack([(residual(x + eps * e) - residual(x - eps * e)) / (2 * eps)
+                          for e in np.eye(len(F))])
+    np.testing.assert_allclose(fd, J, atol=1e-5 * np.abs(J).max())
+    # the approximate one: not the same matrix, but chord steps with it contract by > 100×
+    F_newton, J_approx = sim._newton_functions(*args)[1](x)
+    np.testing.assert_array_equal(F_newton, F)
+    assert np.abs(J_approx - J).max() > 1e-6 * np.abs(J).max()
+    contraction = np.abs(np.linalg.eigvals(np.eye(len(F)) - np.linalg.solve(J_approx, J))).max()
+    assert contraction < 1e-2, contraction

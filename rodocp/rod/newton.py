@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 Residual = Callable[[np.ndarray], np.ndarray]
 ResidualJacobian = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -55,14 +56,21 @@ class NewtonSolver:
         Apply Broyden updates to the reused inverse Jacobian.
     max_uphill
         Non-monotone steps allowed per solve when backtracking finds no descent.
+    bandwidths
+        (lower, upper) bandwidths of the Jacobian when it is banded (a multiple-shooting
+        Jacobian is): it is then factorized by LAPACK's banded LU (``gbtrf``), an order of
+        magnitude cheaper than the dense one (used when kl + ku ≤ n/3). None: dense.
 
     A solve also counts as converged when the exact Newton step is below rounding (relative
     1e-12) and max |F| ≤ 1000·tol: the residual's floor on ill-conditioned steps.
     """
 
     def __init__(self, *, tol: float = 1e-9, max_iter: int = 30, reuse: bool = True,
-                 chord_contraction: float = 0.3, broyden: bool = False, max_uphill: int = 0):
+                 chord_contraction: float = 0.3, broyden: bool = False, max_uphill: int = 0,
+                 bandwidths: tuple[int, int] | None = None):
         self.tol, self.max_iter, self.reuse = tol, max_iter, reuse
+        self.bandwidths = bandwidths
+        self._band_index: tuple | None = None
         self.max_uphill = max_uphill
         self.chord_contraction, self.broyden = chord_contraction, broyden
         # the stored Jacobian: LU factors, or (Broyden) an explicit inverse to update
@@ -73,10 +81,37 @@ class NewtonSolver:
         """Drop the stored Jacobian (e.g. after a change of parameters)."""
         self._lu = self._H = None
 
+    def _factorize(self, J: np.ndarray) -> tuple:
+        """LU factors of J (banded when ``bandwidths`` is set); LinAlgError if singular."""
+        n = J.shape[0]
+        if self.bandwidths is None or sum(self.bandwidths) > n // 3:  # too wide to pay off
+            return ("dense", sla.lu_factor(J, check_finite=False))
+        kl, ku = self.bandwidths
+        if self._band_index is None or self._band_index[0] != n:
+            d = np.arange(-ku, kl + 1)[:, None]  # row − column of each stored diagonal
+            cols = np.broadcast_to(np.arange(n), (d.size, n))
+            rows = cols + d
+            keep = (rows >= 0) & (rows < n)
+            self._band_index = (n, (kl + ku + d + 0 * cols)[keep], cols[keep], rows[keep])
+        _, ab_rows, cols, rows = self._band_index
+        ab = np.zeros((2 * kl + ku + 1, n))
+        ab[ab_rows, cols] = J[rows, cols]
+        lu, piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=True)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"banded LU failed (info {info})")
+        return ("band", lu, piv)
+
+    def _solve_factored(self, lu: tuple, F: np.ndarray) -> np.ndarray:
+        if lu[0] == "dense":
+            return sla.lu_solve(lu[1], F, check_finite=False)
+        kl, ku = self.bandwidths
+        x, _ = lapack.dgbtrs(lu[1], kl, ku, F, lu[2])
+        return x
+
     def _newton_step(self, F: np.ndarray) -> np.ndarray:
         if self._H is not None:
             return self._H @ F
-        return sla.lu_solve(self._lu, F, check_finite=False)
+        return self._solve_factored(self._lu, F)
 
     def _update(self, dx: np.ndarray, dF: np.ndarray) -> None:
         if not self.broyden or self._H is None:
@@ -86,11 +121,11 @@ class NewtonSolver:
         if abs(denom) > 1e-300 and np.isfinite(denom):
             self._H += np.outer(dx - Hy, dx @ self._H) / denom
 
-    def solve(self, x0: np.ndarray, residual: Residual,
-              residual_jacobian: ResidualJacobian) -> NewtonResult:
-        """Solve F(x) = 0 from ``x0``."""
+    def solve(self, x0: np.ndarray, residual: Residual, residual_jacobian: ResidualJacobian,
+              F0: np.ndarray | None = None) -> NewtonResult:
+        """Solve F(x) = 0 from ``x0`` (``F0``: F(x0) when the caller has it already)."""
         x = np.array(x0, dtype=float)
-        F = residual(x)
+        F = residual(x) if F0 is None else np.asarray(F0, dtype=float)
         norm = _norm(F)
         iters = jacs = uphill = 0
         fresh = roundoff = False
@@ -111,13 +146,12 @@ class NewtonSolver:
             if not np.all(np.isfinite(J)):
                 break
             try:
-                lu = sla.lu_factor(J, check_finite=False)
+                lu = self._factorize(J)
             except (ValueError, np.linalg.LinAlgError):
                 break
             # the inverse only for Broyden's updates: it costs 3× the factorization
             self._lu = lu
-            self._H = sla.lu_solve(lu, np.eye(J.shape[0]), check_finite=False) if self.broyden \
-                else None
+            self._H = self._solve_factored(lu, np.eye(J.shape[0])) if self.broyden else None
             fresh = True
             dx = self._newton_step(F)
             if np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x))):

@@ -66,10 +66,19 @@ class ShootingProblem:
         Build the BDF-α time-step problem (velocity states, histories, ``c0``) instead of statics.
     per_segment
         Shooting intervals per segment.
+    newton_steps
+        Also build ``newton_jacobian``: the Jacobian from RK4 sensitivities integrated with
+        about this many steps per segment instead of the residual's one per node (None: not
+        built). Newton's chord steps need only an approximate Jacobian; the residual, and so
+        the solution, is unchanged.
     """
 
-    def __init__(self, robot: Robot, *, dynamic: bool, per_segment: int = 1):
+    def __init__(self, robot: Robot, *, dynamic: bool, per_segment: int = 1,
+                 newton_steps: int | None = None):
+        if newton_steps is not None and not (isinstance(newton_steps, int) and newton_steps >= 1):
+            raise ValueError(f"newton_steps must be None or an integer >= 1, got {newton_steps!r}")
         self.robot, self.dynamic = robot, dynamic
+        self.newton_steps = newton_steps
         self.nx = DYNAMIC_STATE if dynamic else STATIC_STATE
         self.intervals = make_intervals(robot, per_segment)
         self.physics = [SegmentPhysics(robot, k, dynamic) for k in range(robot.num_segments)]
@@ -95,13 +104,9 @@ class ShootingProblem:
         return (ca.Function(f"rhs_seg{k}", ins, [f, aux]),
                 ca.Function(f"rhs_jac_seg{k}", ins, [f, aux, ca.jacobian(f, y)]))
 
-    def _rk4_steps(self, k: int, h: float) -> tuple[ca.Function, ca.Function]:
-        """One RK4 step, and the same step carrying its state-transition matrix Φ.
-
-        The sensitivity is the exact derivative of the discrete RK4 map (chain rule through
-        the four stages), so Newton sees the true Jacobian of the discretized residual.
-        """
-        rhs, rhs_jac = self._rhs_functions(k)
+    def _rk4_step(self, k: int, h: float) -> ca.Function:
+        """One RK4 step of segment ``k``: (y, s, tau, hist4, c0) ↦ (y_next, aux at the stages)."""
+        rhs, _ = self._rhs_functions(k)
         y, s, tau, _, c0 = self._sx_inputs(k)
         hist4 = ca.SX.sym("hist4", AUX, 4)
         k1, a1 = rhs(y, s, tau, hist4[:, 0], c0)
@@ -109,11 +114,19 @@ class ShootingProblem:
         k3, a3 = rhs(y + h / 2 * k2, s + h / 2, tau, hist4[:, 2], c0)
         k4, a4 = rhs(y + h * k3, s + h, tau, hist4[:, 3], c0)
         y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function(f"rk4_seg{k}", [y, s, tau, hist4, c0],
+        return ca.Function(f"rk4_seg{k}", [y, s, tau, hist4, c0],
                            [y_next, ca.horzcat(a1, a2, a3, a4)])
-        ym = ca.MX.sym("y", self.nx)
-        phi = ca.MX.sym("phi", self.nx, self.nx)
-        sm, taum = ca.MX.sym("s"), ca.MX.sym("tau", tau.shape[0])
+
+    def _rk4_sensitivity(self, k: int, h: float, directions: int) -> ca.Function:
+        """The RK4 step carrying the derivative Φ (nx × ``directions``) of its state along.
+
+        The sensitivity is the exact derivative of the discrete RK4 map (chain rule through
+        the four stages), so Newton sees the true Jacobian of the discretized residual.
+        """
+        _, rhs_jac = self._rhs_functions(k)
+        n_tau = len(self.physics[k].tendons)
+        ym, phi = ca.MX.sym("y", self.nx), ca.MX.sym("phi", self.nx, directions)
+        sm, taum = ca.MX.sym("s"), ca.MX.sym("tau", n_tau)
         hm, cm = ca.MX.sym("hist4", AUX, 4), ca.MX.sym("c0")
         eye = ca.DM.eye(self.nx)
         k1, _, J1 = rhs_jac(ym, sm, taum, hm[:, 0], cm)
@@ -125,9 +138,17 @@ class ShootingProblem:
         D4 = ca.mtimes(J4, eye + h * D3)
         A = eye + h / 6 * (J1 + 2 * D2 + 2 * D3 + D4)
         y_next = ym + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        sens = ca.Function(f"rk4_sens_seg{k}", [ym, phi, sm, taum, hm, cm],
+        return ca.Function(f"rk4_sens_seg{k}_{directions}", [ym, phi, sm, taum, hm, cm],
                            [y_next, ca.mtimes(A, phi)]).expand()
-        return step, sens
+
+    def _translation_invariant(self, k: int) -> bool:
+        """Whether segment ``k``'s arclength ODE ignores the position p (then ∂y_end/∂p0 is
+        [I; 0] and p needs no sensitivity directions)."""
+        rhs, _ = self._rhs_functions(k)
+        y, s, tau, hist, c0 = self._sx_inputs(k)
+        f, _ = rhs(y, s, tau, hist, c0)
+        return not ca.depends_on(f, y[0:3])
+
 
     def _pointwise(self, k: int) -> tuple[ca.Function, ca.Function, ca.Function]:
         """(aux at a node, point load of terminating tendons, point load of entering ones)."""
@@ -182,8 +203,61 @@ class ShootingProblem:
             residuals.append(y_next - (y_end - jump))
         return ca.vertcat(*residuals)
 
+    def _stride(self, iv: Interval) -> int:
+        """Fine RK4 steps merged into one sensitivity step for ``newton_jacobian``: the
+        largest divisor of the interval's steps leaving >= ``newton_steps`` per segment."""
+        limit = max(1, self.robot.segments[iv.segment].nodes // self.newton_steps)
+        return max(d for d in range(1, limit + 1) if iv.steps % d == 0)
+
+    def _end_sensitivities(self, x, tau_parts, hist_parts, c0, exact: bool) -> list:
+        """Per interval: (y_end, Φ) with Φ = ∂y_end/∂y_start (nx × nx) by the RK4 sensitivity.
+
+        Unless ``exact``, the sensitivities are integrated with longer RK4 steps (see
+        :meth:`_stride`; stage histories taken from the fine grid): an approximate Jacobian
+        for Newton's chord steps at a fraction of the cost. Only the directions the unknowns move
+        are propagated: the base's n, m for the first interval, and no position directions
+        where the ODE ignores p (then ∂y_end/∂p0 = [I; 0]).
+        """
+        nx, seg_start = self.nx, self.robot.segment_starts
+        cache: dict[tuple, ca.Function] = {}
+        out = []
+        for i, iv in enumerate(self.intervals):
+            k = iv.segment
+            free_p = self._translation_invariant(k)
+            first_dir = 12 if i == 0 else (3 if free_p else 0)
+            last_dir = 18 if i == 0 else nx
+            n_dir = last_dir - first_dir
+            step_len = 1 if exact else self._stride(iv)
+            steps = iv.steps // step_len
+            key = (self.physics[k].signature(), steps, iv.h * step_len, n_dir)
+            if key not in cache:
+                sens = self._rk4_sensitivity(k, iv.h * step_len, n_dir)
+                cache[key] = sens.mapaccum("sens", steps, 2)
+            h_iv = hist_parts[i]
+            nodes = np.arange(steps) * step_len  # fine node index at each step's start
+            if step_len == 1:
+                cols = (4 * nodes[:, None] + np.arange(4)).ravel()
+            else:
+                # the midpoint: a fine node (even step_len) or a fine step's midpoint stage
+                half = 4 * (nodes + step_len // 2) + step_len % 2
+                cols = np.column_stack([4 * nodes, half, half, 4 * (nodes + step_len)])
+                cols = cols.ravel()
+            s_row = (iv.s0 - seg_start[k]) + iv.h * ca.DM(nodes).T
+            seed = ca.DM.eye(nx)[:, first_dir:last_dir]
+            y_all, phi_all = cache[key](self._interval_start(x, i), seed, s_row,
+                                        ca.repmat(tau_parts[k], 1, steps),
+                                        h_iv[:, [int(c) for c in cols]],
+                                        ca.repmat(c0, 1, steps))
+            blocks = [ca.MX(nx, first_dir), phi_all[:, -n_dir:], ca.MX(nx, nx - last_dir)]
+            if i > 0 and free_p:
+                blocks[0] = ca.MX(ca.DM.eye(nx)[:, 0:3])
+            out.append((y_all[:, -1], ca.horzcat(*blocks)))
+        return out
+
     def build(self) -> dict[str, ca.Function]:
-        """CasADi functions ``residual``, ``residual_jacobian`` and ``profile``.
+        """CasADi functions ``residual``, ``residual_jacobian`` and ``profile``, and with
+        ``newton_steps`` also ``newton_jacobian`` (F and an approximate J, for Newton; not
+        built when it would be the exact one).
 
         Inputs are ``(x, tau)`` for statics and ``(x, tau, hist, c0)`` for dynamics, where
         ``hist`` is (AUX × num_hist) and ``c0`` the BDF-α coefficient.
@@ -197,7 +271,7 @@ class ShootingProblem:
         else:
             hist, c0 = ca.MX.zeros(AUX, self.num_hist), ca.MX(0.0)
         by_signature: dict[str, tuple] = {}
-        steppers: dict[tuple, tuple] = {}
+        steppers: dict[tuple, ca.Function] = {}
         for k, phys in enumerate(self.physics):
             by_signature.setdefault(phys.signature(), self._pointwise(k))
         point = [by_signature[phys.signature()] for phys in self.physics]
@@ -208,50 +282,55 @@ class ShootingProblem:
         for cols in self.hist_columns:
             hist_parts.append(hist[:, col:col + cols])
             col += cols
-        nodes, auxes, ends, sens_ends, phis = [], [], [], [], []
+        nodes, auxes, ends = [], [], []
         for i, iv in enumerate(self.intervals):
             y0 = self._interval_start(x, i)
             key = (self.physics[iv.segment].signature(), iv.steps, iv.h)
             if key not in steppers:
-                step, sens = self._rk4_steps(iv.segment, iv.h)
-                steppers[key] = (step.mapaccum(iv.steps), sens.mapaccum("sens", iv.steps, 2))
-            many, many_sens = steppers[key]
+                steppers[key] = self._rk4_step(iv.segment, iv.h).mapaccum(iv.steps)
             tau_k, h_iv = tau_parts[iv.segment], hist_parts[i]
             s_local = iv.s0 - seg_start[iv.segment]
             s_row = s_local + iv.h * ca.DM(np.arange(iv.steps)).T
-            args = (s_row, ca.repmat(tau_k, 1, iv.steps), h_iv[:, :4 * iv.steps],
-                    ca.repmat(c0, 1, iv.steps))
-            y_all, aux_all = many(y0, *args)
+            y_all, aux_all = steppers[key](y0, s_row, ca.repmat(tau_k, 1, iv.steps),
+                                           h_iv[:, :4 * iv.steps], ca.repmat(c0, 1, iv.steps))
             y_end = y_all[:, -1]
             aux_end = point[iv.segment][0](y_end, s_local + iv.h * iv.steps, tau_k,
                                           h_iv[:, -1], c0)
             nodes.append(ca.horzcat(y0, y_all))
             auxes.append(ca.horzcat(aux_all, aux_end))
             ends.append(y_end)
-            y_sens, phi_all = many_sens(y0, ca.DM.eye(self.nx), *args)
-            sens_ends.append(y_sens[:, -1])
-            phis.append(phi_all[:, -self.nx:])
         F = self._boundary_residual(x, ends, tau_parts, hist_parts, c0, point)
         # Jacobian by the chain rule: F(x, Y_end(x)) with dY_end/dx = Φ · dY0/dx.
         end_syms = [ca.MX.sym(f"ye{i}", self.nx) for i in range(len(self.intervals))]
         F_sym = self._boundary_residual(x, end_syms, tau_parts, hist_parts, c0, point)
         starts = ca.vertcat(*[self._interval_start(x, i) for i in range(len(self.intervals))])
         dstart_dx = ca.jacobian(starts, x)
-        dF_dx = ca.jacobian(F_sym, x)
-        dF_dend = ca.jacobian(F_sym, ca.vertcat(*end_syms))
         ins = [x, tau, hist, c0] if self.dynamic else [x, tau]
         names = ["x", "tau", "hist", "c0"] if self.dynamic else ["x", "tau"]
-        partials = ca.Function("partials", ins + end_syms, [F_sym, dF_dx, dF_dend])
-        F_s, dF_dx_v, dF_dend_v = partials(*ins, *sens_ends)
-        J = dF_dx_v + ca.mtimes(ca.mtimes(dF_dend_v, ca.diagcat(*phis)), dstart_dx)
-        return {
+        partials = ca.Function("partials", ins + end_syms,
+                               [F_sym, ca.jacobian(F_sym, x),
+                                ca.jacobian(F_sym, ca.vertcat(*end_syms))])
+
+        def jacobian(exact: bool) -> tuple[ca.MX, ca.MX]:
+            sens = self._end_sensitivities(x, tau_parts, hist_parts, c0, exact)
+            F_s, dF_dx, dF_dend = partials(*ins, *[y for y, _ in sens])
+            phis = ca.diagcat(*[phi for _, phi in sens])
+            return F_s, dF_dx + ca.mtimes(ca.mtimes(dF_dend, phis), dstart_dx)
+
+        out = {
             "residual": ca.Function("residual", ins, [F], names, ["F"]),
-            "residual_jacobian": ca.Function("residual_jacobian", ins, [F_s, J],
+            "residual_jacobian": ca.Function("residual_jacobian", ins, [*jacobian(True)],
                                              names, ["F", "J"]),
             "profile": ca.Function("profile", ins,
                                    [ca.horzcat(*nodes), ca.horzcat(*auxes)],
                                    names, ["nodes", "aux"]),
         }
+        if self.newton_steps is not None and any(self._stride(iv) > 1 for iv in self.intervals):
+            # the exact residual with the approximate Jacobian
+            out["newton_jacobian"] = ca.Function("newton_jacobian", ins,
+                                                 [F, jacobian(False)[1]],
+                                                 names, ["F", "J"])
+        return out
 
     # -- numeric helpers -----------------------------------------------------------------------
     def unknowns_from_nodes(self, nodes: np.ndarray) -> np.ndarray:
@@ -293,19 +372,23 @@ class ShootingProblem:
                 R = R @ _expm_hat(iv.h * u)
         return np.concatenate([out[0][12:18]] + out[1:])
 
-    def _tendon_offsets(self) -> list[np.ndarray]:
-        """Per interval start: body-frame tendon offsets r (T_k × 3) of the active tendons."""
-        if not hasattr(self, "_offsets"):
-            self._offsets = []
+    def _tension_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per interval start: the body-frame Σ τ r (I × 3 × T) and Σ τ (I × T) as linear
+        maps of all tensions, over the tendons active there."""
+        if not hasattr(self, "_maps"):
             seg_start = self.robot.segment_starts
-            for iv in self.intervals:
-                rows = []
-                for t in self.physics[iv.segment].tendons:
+            T = self.robot.num_tendons
+            offsets = np.zeros((len(self.intervals), 3, T))
+            sums = np.zeros((len(self.intervals), T))
+            for i, iv in enumerate(self.intervals):
+                phys = self.physics[iv.segment]
+                for t, j in zip(phys.tendons, phys.tension_indices, strict=True):
                     sym = ca.SX.sym("s")
                     f = ca.Function("r", [sym], [t.tendon.position(sym + t.lead)])
-                    rows.append(np.asarray(f(iv.s0 - seg_start[iv.segment])).ravel())
-                self._offsets.append(np.reshape(rows, (-1, 3)))
-        return self._offsets
+                    offsets[i, :, j] = np.asarray(f(iv.s0 - seg_start[iv.segment])).ravel()
+                    sums[i, j] = 1.0
+            self._maps = offsets, sums
+        return self._maps
 
     def predict_for_tensions(self, x: np.ndarray, tau_old: np.ndarray,
                              tau_new: np.ndarray) -> np.ndarray:
@@ -318,20 +401,27 @@ class ShootingProblem:
         """
         x = np.array(x, dtype=float)
         dtau = np.asarray(tau_new, float) - np.asarray(tau_old, float)
-        offsets = self._tendon_offsets()
-        for i, iv in enumerate(self.intervals):
-            d = dtau[self.physics[iv.segment].tension_indices]
-            r = offsets[i]
-            dm = np.cross([0.0, 0.0, 1.0], (d[:, None] * r).sum(axis=0)) if d.size else 0.0
-            if i == 0:
-                x[0:3] += -d.sum() * np.array([0.0, 0.0, 1.0])
-                x[3:6] += dm
-                continue
-            off = 6 + self.nx * (i - 1)
-            R = x[off + 3:off + 12].reshape(3, 3, order="F")
-            x[off + 12:off + 15] += -d.sum() * R[:, 2]
-            x[off + 15:off + 18] += dm
+        offsets, sums = self._tension_maps()
+        r_sum = offsets @ dtau                                   # I × 3
+        dm = np.column_stack([-r_sum[:, 1], r_sum[:, 0], np.zeros(len(r_sum))])  # e3 × Σ τ r
+        d_sum = sums @ dtau
+        x[2] -= d_sum[0]
+        x[3:6] += dm[0]
+        rest = x[6:].reshape(-1, self.nx)  # a view: interval starts 1, 2, …
+        rest[:, 12:15] -= d_sum[1:, None] * rest[:, 9:12]  # R e3 is the third column of R
+        rest[:, 15:18] += dm[1:]
         return x
+
+    def aligned_start(self, x: np.ndarray, residual, max_gap: float = 1e-3
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
+        """A Newton start from guess ``x``: :meth:`align_frames` applied when the intervals'
+        poses jump by more than ``max_gap`` (e.g. a warm start from another shape), and F at
+        the start when it is known without another evaluation (else None)."""
+        F = residual(x)
+        gaps = F[:self.nx * (len(self.intervals) - 1)].reshape(-1, self.nx)[:, 0:12]
+        if gaps.size and not np.max(np.abs(gaps)) <= max_gap:  # also when not finite
+            return self.align_frames(x, F), None
+        return x, F
 
     def align_frames(self, x: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Move every interval start rigidly onto the end of the interval before it.

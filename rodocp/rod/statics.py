@@ -42,7 +42,8 @@ class StaticsSolver:
             key, self.problem.build, label=f"statics_{robot.name}")
         self._residual = BufferedFunction(self.functions["residual"])
         self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
-        self.newton = NewtonSolver(tol=tol, max_iter=40)
+        self.newton = NewtonSolver(tol=tol, max_iter=40,
+                                   bandwidths=self._residual_jacobian.bandwidths(1))
         self._node_s = self.problem.node_arclength()
         self._cols = self.problem.shape_columns()
         self._aux_cols = self.problem.aux_node_columns()
@@ -52,8 +53,8 @@ class StaticsSolver:
     def _newton(self, x0: np.ndarray, tau: np.ndarray) -> NewtonResult:
         residual, residual_jacobian = newton_functions(self._residual,
                                                        self._residual_jacobian, tau)
-        x0 = self.problem.align_frames(x0, residual(x0))
-        return self.newton.solve(x0, residual, residual_jacobian)
+        x0, F0 = self.problem.aligned_start(x0, residual)
+        return self.newton.solve(x0, residual, residual_jacobian, F0=F0)
 
     def unknowns_from_shape(self, shape: Shape) -> np.ndarray:
         """Shooting unknowns of a Shape of this robot (for warm starts)."""
