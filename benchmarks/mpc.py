@@ -1,12 +1,13 @@
 """Benchmark: Koopman linear-MPC solve time per step (CasADi Opti('conic') + OSQP, warm-started).
 
 For each robot with a fitted model (``<data>/models/koopman_<N>seg_on.npz``, written by
-studies/shape_control.py), runs a closed loop of ``--steps`` steps to one seeded target and
-prints the median and p99 of the controller's solve time, the QP size, and the closed-loop
-real-time factor. Target (issue #6): 5 segments median ≤ 1 ms, p99 ≤ 5 ms; closed loop ≥ 2×
-real time.
+studies/shape_control.py), runs closed loops of ``--steps`` steps (the study's 200) to
+``--targets`` seeded targets and prints the median and p99 of the controller's solve time, the
+QP size, and the closed-loop real-time factor (simulated time / wall time of simulation and
+control; median and lowest over the targets). Target (issue #6): 5 segments median ≤ 1 ms,
+p99 ≤ 5 ms; closed loop ≥ 2× real time.
 
-    python benchmarks/mpc.py --data /work/data [--segments 1,2,3,4,5] [--steps 60]
+    python benchmarks/mpc.py --data /work/data [--segments 1,2,3,4,5] [--steps 200]
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ def main() -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="data")
     parser.add_argument("--segments", default="1,2,3,4,5")
-    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--targets", type=int, default=3)
     parser.add_argument("--solver", default="osqp")
     args = parser.parse_args()
-    print(f"{'robot':12s} {'QP vars':>7s} {'median':>9s} {'p99':>9s} {'closed loop':>12s}")
+    print(f"{'robot':12s} {'QP vars':>7s} {'median':>9s} {'p99':>9s} "
+          f"{'closed loop median (lowest)':>28s}")
     for n in (int(s) for s in args.segments.split(",")):
         path = Path(args.data) / "models" / f"koopman_{n}seg_on.npz"
         if not path.is_file():
@@ -37,10 +40,14 @@ def main() -> None:
             continue
         robot = rodocp.load_robot(f"tendon_{n}seg")
         mpc = LinearMPC(KoopmanModel.load(path), q="identity", solver=args.solver)
-        res = run_closed_loop(robot, mpc, random_target(robot, 1000), args.steps)
-        t = res.solve_seconds[1:] * 1e3  # the first call includes one-time set-up
+        t, rt = [], []
+        for seed in range(1000, 1000 + args.targets):
+            res = run_closed_loop(robot, mpc, random_target(robot, seed), args.steps)
+            t.append(res.solve_seconds[1:] * 1e3)  # the first call includes one-time set-up
+            rt.append(res.real_time_factor)
+        t = np.concatenate(t)
         print(f"tendon_{n}seg  {len(mpc.blocks) * mpc.num_inputs:7d} {np.median(t):7.2f}ms "
-              f"{np.percentile(t, 99):7.2f}ms {res.real_time_factor:10.2f}×")
+              f"{np.percentile(t, 99):7.2f}ms {np.median(rt):19.2f}× ({min(rt):.2f}×)")
     print("target (5 segments): median ≤ 1 ms, p99 ≤ 5 ms; closed loop ≥ 2× real time")
 
 
