@@ -150,3 +150,20 @@ def test_bad_inputs_raise_clear_errors(small_dataset):
         Lifting(num_segments=1, input="du")
     with pytest.raises(ValueError, match=r"state matrix A must be 45×45"):
         KoopmanModel(lifting, np.zeros((3, 3)), np.zeros((45, 3)))
+
+
+def test_fit_on_the_first_trajectories_only(small_dataset, tmp_path):
+    _, data = small_dataset
+    lifting = Lifting(num_segments=1, points_per_segment=5)
+    part = KoopmanModel.fit(data, lifting, alpha=0.0, trajectories=4, validation_fraction=0.25)
+    assert part.provenance["trajectories"] == 3 and part.provenance["validation_trajectories"] == 1
+    # the same as fitting a copy of the dataset that holds just those four trajectories
+    robot = rodocp.load_robot("tendon_1seg")
+    path = tmp_path / "four.zarr"
+    collect(robot, path, CollectionSettings(trajectories=4, steps=60, seed=1,
+                                            points_per_segment=5), progress=False)
+    four = KoopmanModel.fit(TrajectoryDataset(path), lifting, alpha=0.0,
+                            validation_fraction=0.25)
+    np.testing.assert_allclose(part.A, four.A, atol=1e-8)
+    with pytest.raises(ValueError, match="holds 6 complete trajectories, 7 requested"):
+        KoopmanModel.fit(data, lifting, trajectories=7)

@@ -75,6 +75,19 @@ def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
     assert (tmp_path / "shape_control.png").stat().st_size > 1000
 
 
+def test_data_size_study_fits_on_the_first_trajectories(data_dir, tmp_path, monkeypatch):
+    argv = ["--data", str(data_dir), "--dataset", "1seg.zarr", "--segments", "1",
+            "--sizes", "4,6", "--targets", "1", "--steps", "5", "--workers", "1",
+            "--results", str(tmp_path)]
+    run_study("data_size.py", argv, monkeypatch)
+    rows = json.loads((tmp_path / "data_size.json").read_text())["table"]["tendon_1seg"]
+    assert set(rows) == {"4", "6"}
+    assert [rows[s]["model"]["trajectories"] + rows[s]["model"]["validation_trajectories"]
+            for s in ("4", "6")] == [4, 6]
+    assert all(r["runs"] == 1 and len(r["mse_median"]) == 6 for r in rows.values())
+    assert (tmp_path / "data_size.png").stat().st_size > 1000
+
+
 def test_offset_free_study_runs_after_shape_control(data_dir, tmp_path, monkeypatch):
     argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "5",
             "--workers", "1", "--results", str(tmp_path)]

@@ -134,12 +134,24 @@ class KoopmanModel:
 
     @classmethod
     def fit(cls, dataset, lifting: Lifting, *, alpha: float | None = 0.0, ridge: float = 0.0,
-            validation_fraction: float = 0.1, robot=None, progress: bool = False) -> KoopmanModel:
-        """Fit to a TrajectoryDataset (α = None: choose α on the last trajectories)."""
+            validation_fraction: float = 0.1, robot=None, progress: bool = False,
+            trajectories: int | None = None) -> KoopmanModel:
+        """Fit to a TrajectoryDataset (α = None: choose α on the last trajectories).
+
+        ``trajectories`` limits the fit to the first that many complete trajectories
+        (training and validation together), e.g. to study how much data a model needs.
+        """
         t0 = time.perf_counter()
         if robot is not None:
             dataset.check_robot(robot)
         idx = dataset.complete
+        if trajectories is not None:
+            if not (isinstance(trajectories, int) and trajectories >= 1):
+                raise ValueError(f"trajectories must be an integer >= 1, got {trajectories!r}")
+            if trajectories > idx.size:
+                raise ValueError(f"{dataset.path} holds {idx.size} complete trajectories, "
+                                 f"{trajectories} requested")
+            idx = idx[:trajectories]
         if idx.size == 0:
             raise ValueError(f"{dataset.path} holds no complete trajectories")
         n_val = int(round(validation_fraction * idx.size)) if idx.size > 1 else 0
