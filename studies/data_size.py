@@ -118,8 +118,8 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    fig, axes = plt.subplots(1, len(table) + 1, figsize=(5 * (len(table) + 1), 4.2),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(table) + 1, figsize=(5.5 * (len(table) + 1), 4.2),
+                             squeeze=False, layout="constrained")
     for ax, (robot, rows) in zip(axes[0], table.items(), strict=False):
         for size, row in rows.items():
             ax.semilogy(np.arange(len(row["mse_median"])) * results["dt"], row["mse_median"],
@@ -158,26 +158,28 @@ def main(argv=None) -> int:
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
     add_provenance_options(parser)
     args = parser.parse_args(argv)
+    from rodocp.koopman import KoopmanModel
+
     data, folder = Path(args.data), Path(args.results)
     dataset = data / args.dataset
     sizes = [int(s) for s in args.sizes.split(",")]
     log = data / "data_size_runs.jsonl"
     done = read_run_log(log)
-    models = {}
-    for size in sizes:
-        if args.plot_only and not model_path(data, args.segments, size).is_file():
-            continue
-        model = ensure_model(data, dataset, args.segments, size)
-        info = model.provenance
-        models[args.segments, size] = {k: info[k] for k in (
-            "trajectories", "validation_trajectories", "snapshots", "dataset") if k in info}
     if not args.plot_only:
+        for size in sizes:
+            ensure_model(data, dataset, args.segments, size)
         items = [(str(data), args.segments, size, s, args.steps) for s in range(args.targets)
                  for size in sizes if (args.segments, label(size), s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
         run_logged(_run, items, log, done, args.workers, every=5, describe=lambda r: (
             f"last: {r['segments']} seg, {r['size']} trajectories, seed {r['seed']}: "
             f"reduction {r['reduction']:.3g}"))
+    models = {}  # the fit of every model behind a run in the log
+    for segments, size in {(r["segments"], r["size"]) for r in done.values()}:
+        if model_path(data, segments, size).is_file():
+            info = KoopmanModel.load(model_path(data, segments, size)).provenance
+            models[segments, size] = {k: info[k] for k in (
+                "trajectories", "validation_trajectories", "snapshots", "dataset") if k in info}
     commands = recorded_commands(folder / "data_size.json", argv, args)
     results = {"commands": commands, "log": str(log), "controller": CONTROLLER,
                "mpc_settings": MPC_SETTINGS, "dt": 0.01, "steps": args.steps,
