@@ -33,7 +33,7 @@ from common import (  # noqa: E402
     run_logged,
     write_results,
 )
-from shape_control import CONTROLLERS, MPC_SETTINGS  # noqa: E402
+from shape_control import MPC_SETTINGS, closed_loop  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
@@ -63,29 +63,13 @@ def ensure_model(data: Path, dataset: Path, segments: int, size: int):
     return model
 
 
-_CACHE: dict = {}
-
-
 def _run(item: tuple[str, int, int, int, int]) -> dict:
-    """One closed loop (worker process; simulators and MPCs cached per process)."""
-    import rodocp
-    from rodocp.control import LinearMPC, random_target, run_closed_loop
-    from rodocp.koopman import KoopmanModel
-
+    """One closed loop with the model fitted on ``size`` trajectories (worker process)."""
     data, segments, size, seed, steps = item
-    robot = rodocp.load_robot(f"tendon_{segments}seg")
-    if ("sim", segments) not in _CACHE:
-        _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
-    key = ("mpc", segments, size)
-    if key not in _CACHE:
-        _, q, extra = CONTROLLERS[CONTROLLER]
-        model = KoopmanModel.load(model_path(Path(data), segments, size))
-        _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS, **extra)
-    target = random_target(robot, seed)
-    res = run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
+    res = closed_loop(Path(data), segments, CONTROLLER, seed, steps,
+                      model_file=model_path(Path(data), segments, size))
     return {"segments": segments, "controller": label(size), "size": size, "seed": seed,
-            **res.summary(),
-            "mse": res.mse.tolist()}
+            **res.summary(), "mse": res.mse.tolist()}
 
 
 def summarize(runs: list[dict], models: dict) -> dict:

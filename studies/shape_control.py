@@ -76,25 +76,31 @@ def ensure_model(data: Path, segments: int, projection: bool):
 _CACHE: dict = {}
 
 
-def _run(item: tuple[str, int, str, int, int]) -> dict:
-    """One closed loop (worker process; simulators and MPCs are cached per process)."""
+def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
+                model_file: Path | None = None):
+    """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
+    MPCs are cached per process). ``model_file``: another model than the cached paper one."""
     import rodocp
     from rodocp.control import LinearMPC, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
 
-    data, segments, controller, seed, steps = item
-    data = Path(data)
     robot = rodocp.load_robot(f"tendon_{segments}seg")
     if ("sim", segments) not in _CACHE:
         _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
-    key = ("mpc", segments, controller)
+    projection, q, extra = CONTROLLERS[controller]
+    path = model_file or model_path(data, segments, projection)
+    key = ("mpc", segments, controller, str(path))
     if key not in _CACHE:
-        projection, q, extra = CONTROLLERS[controller]
-        model = KoopmanModel.load(model_path(data, segments, projection))
-        _CACHE[key] = LinearMPC(model, q=q, **MPC_SETTINGS, **extra)
+        _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **MPC_SETTINGS, **extra)
     target = random_target(robot, seed)
     _CACHE[key].input_target = target.tensions
-    res = run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
+    return run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
+
+
+def _run(item: tuple[str, int, str, int, int]) -> dict:
+    """One closed loop of the study, as a JSON-able record."""
+    data, segments, controller, seed, steps = item
+    res = closed_loop(Path(data), segments, controller, seed, steps)
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
            "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
            "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
