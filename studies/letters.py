@@ -22,7 +22,6 @@ import numpy as np
 
 import rodocp
 from rodocp.control import (
-    LinearMPC,
     NonlinearMPC,
     QuasiStaticController,
     curve_target,
@@ -33,17 +32,14 @@ from rodocp.control import (
 sys.path.insert(0, str(Path(__file__).parent))
 from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
 from koopman_vs_nmpc import NMPC_SETTINGS  # noqa: E402
-from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
+from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
 
 ROBOT = "tendon_4seg"
 
 
 def controllers(data: Path, robot):
     for name in ("projected, Q = 20 I", "projected, Q = 20 I, offset-free"):
-        projection, q, extra = CONTROLLERS[name]
-        yield (f"Koopman MPC ({name})",
-               LinearMPC(ensure_model(data, robot.num_segments, projection), q=q,
-                         **MPC_SETTINGS, **extra))
+        yield f"Koopman MPC ({name})", make_mpc(data, robot.num_segments, name)
     yield "quasi-static (IPOPT)", QuasiStaticController(robot)
     yield "NMPC (5 nodes/segment)", NonlinearMPC(robot, nodes_per_segment=5, **NMPC_SETTINGS)
 

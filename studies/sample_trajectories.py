@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 
 import rodocp
-from rodocp.control import LinearMPC, random_target, run_closed_loop
+from rodocp.control import random_target, run_closed_loop
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
-from shape_control import CONTROLLERS, MPC_SETTINGS, ensure_model  # noqa: E402
+from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
@@ -37,11 +37,10 @@ def main(argv=None) -> int:
     rrd_dir = rrd_folder(args)
     segments = [int(s) for s in args.segments.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
-    projection, q, extra = CONTROLLERS[CONTROLLER]
     runs = []
     for n in segments:
         robot = rodocp.load_robot(f"tendon_{n}seg")
-        mpc = LinearMPC(ensure_model(data, n, projection), q=q, **MPC_SETTINGS, **extra)
+        mpc = make_mpc(data, n, CONTROLLER)
         sim = rodocp.Simulator(robot, dt=0.01)
         for seed in seeds:
             rrd = rrd_dir / f"sample_{robot.name}_seed{seed}.rrd"

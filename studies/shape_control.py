@@ -22,6 +22,7 @@ cached in ``<data>/models``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -47,11 +48,33 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     # an oracle pregain: the input reference is the target's own tensions (what a perfect
     # static map's inverse would give); w = r, not tuned
     "projected, Q = 20 I, pregain": (True, "identity", {"input_target_weight": 300.0}),
+    # the paper's projected controllers with R and H chosen per robot on tuning targets
+    # (studies/mpc_tuning.py; the paper gives no R)
+    "projected, Q = 20 I, tuned R": (True, "identity", {"tuned_from": "projected, Q = 20 I"}),
+    "projected, weighted Q, tuned R": (True, "weighted",
+                                       {"tuned_from": "projected, weighted Q"}),
 }
 PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
 """Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
 2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
+
+
+TUNING_RESULTS = RESULTS / "mpc_tuning.json"
+
+
+def tuned_settings(segments: int, controller: str, results_file: Path = TUNING_RESULTS) -> dict:
+    """The ``{"r", "horizon", "blocks"}`` that studies/mpc_tuning.py chose for one robot and
+    projected paper controller (the best median reduction on its tuning targets)."""
+    if not results_file.is_file():
+        raise FileNotFoundError(f"{results_file} not found: run studies/mpc_tuning.py first")
+    best = json.loads(results_file.read_text())["best"]
+    try:
+        row = best[f"tendon_{segments}seg"][controller]
+    except KeyError:
+        raise KeyError(f"{results_file} has no tuned setting for {segments} segments and "
+                       f"{controller!r}") from None
+    return {"r": row["r"], "horizon": row["horizon"], "blocks": "auto"}
 
 
 def model_path(data: Path, segments: int, projection: bool) -> Path:
@@ -76,10 +99,31 @@ def ensure_model(data: Path, segments: int, projection: bool):
 _CACHE: dict = {}
 
 
+def mpc_settings(segments: int, controller: str,
+                 tuning: Path = TUNING_RESULTS) -> tuple[bool, str, dict]:
+    """(projection, Q preset, LinearMPC keyword settings) of a named controller on a robot:
+    :data:`MPC_SETTINGS` with the controller's extras (and its R and H tuned in ``tuning``)."""
+    projection, q, extra = CONTROLLERS[controller]
+    extra = dict(extra)
+    base = extra.pop("tuned_from", None)
+    tuned = tuned_settings(segments, base, tuning) if base else {}
+    return projection, q, {**MPC_SETTINGS, **tuned, **extra}
+
+
+def make_mpc(data: Path, segments: int, controller: str):
+    """The LinearMPC of a named controller on a robot, with its (cached or fitted) model."""
+    from rodocp.control import LinearMPC
+
+    projection, q, settings = mpc_settings(segments, controller)
+    return LinearMPC(ensure_model(data, segments, projection), q=q, **settings)
+
+
 def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
-                model_file: Path | None = None):
+                model_file: Path | None = None, settings: dict | None = None):
     """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
-    MPCs are cached per process). ``model_file``: another model than the cached paper one."""
+    MPCs are cached per process). ``model_file``: another model than the cached paper one;
+    ``settings``: LinearMPC settings replacing :data:`MPC_SETTINGS` (instead of the tuned ones
+    of a "tuned R" controller)."""
     import rodocp
     from rodocp.control import LinearMPC, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
@@ -87,23 +131,31 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
     robot = rodocp.load_robot(f"tendon_{segments}seg")
     if ("sim", segments) not in _CACHE:
         _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
-    projection, q, extra = CONTROLLERS[controller]
+    if settings is None:
+        projection, q, settings = mpc_settings(segments, controller)
+    else:  # complete settings (a tuned controller's are resolved by the caller)
+        projection, q, extra = CONTROLLERS[controller]
+        settings = {**MPC_SETTINGS, **{k: v for k, v in extra.items() if k != "tuned_from"},
+                    **settings}
     path = model_file or model_path(data, segments, projection)
-    key = ("mpc", segments, controller, str(path))
+    key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
     if key not in _CACHE:
-        _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **MPC_SETTINGS, **extra)
+        _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **settings)
     target = random_target(robot, seed)
     _CACHE[key].input_target = target.tensions
     return run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
 
 
-def _run(item: tuple[str, int, str, int, int]) -> dict:
+def _run(item: tuple) -> dict:
     """One closed loop of the study, as a JSON-able record."""
-    data, segments, controller, seed, steps = item
-    res = closed_loop(Path(data), segments, controller, seed, steps)
+    data, segments, controller, seed, steps, *settings = item  # settings: resolved by main()
+    settings = settings[0] if settings else None
+    res = closed_loop(Path(data), segments, controller, seed, steps, settings=settings)
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
            "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
            "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
+    if settings:
+        out["settings"] = settings
     return out
 
 
@@ -192,6 +244,8 @@ def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
     parser.add_argument("--controllers", default="paper",
                         help="'paper' (the paper's three), 'all', or names separated by ';'")
+    parser.add_argument("--tuning", default=str(TUNING_RESULTS),
+                        help="mpc_tuning JSON with the 'tuned R' controllers' settings")
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     folder.mkdir(parents=True, exist_ok=True)
@@ -207,8 +261,11 @@ def main(argv=None) -> int:
         for n in segments:
             for projection in (False, True):
                 ensure_model(data, n, projection)
-        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
-                 for n in segments for c in controllers if (n, c, s) not in done]
+        settings = {(n, c): mpc_settings(n, c, Path(args.tuning))[2] for n in segments
+                    for c in controllers if "tuned_from" in CONTROLLERS[c][2]}
+        items = [(str(data), n, c, s, args.steps, settings.get((n, c)))
+                 for s in range(args.targets) for n in segments for c in controllers
+                 if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
     if not args.plot_only:
         run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
@@ -217,8 +274,13 @@ def main(argv=None) -> int:
     runs = list(done.values())  # every run in the log: robots may have different target counts
     # the runs in the log come from all of these
     commands = recorded_commands(folder / "shape_control.json", argv, args)
+    tuned: dict = {}  # the settings the "tuned R" runs recorded
+    for r in runs:
+        if "settings" in r:
+            tuned.setdefault(f"tendon_{r['segments']}seg", {})[r["controller"]] = r["settings"]
     results = {"commands": commands, "log": str(log),
-               "mpc_settings": MPC_SETTINGS, "models": "Δu input, 2 delays, least squares, "
+               "mpc_settings": MPC_SETTINGS, "tuned_settings": tuned,
+               "models": "Δu input, 2 delays, least squares, "
                "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
                "steps": args.steps, "table": summarize(runs)}
     write_results(folder, "shape_control", results, plot)

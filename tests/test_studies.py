@@ -75,6 +75,31 @@ def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
     assert (tmp_path / "shape_control.png").stat().st_size > 1000
 
 
+def test_mpc_tuning_picks_the_best_setting_and_shape_control_uses_it(data_dir, tmp_path,
+                                                                     monkeypatch):
+    argv = ["--data", str(data_dir), "--segments", "1", "--r", "3,300", "--horizons", "10",
+            "--targets", "2", "--steps", "8", "--workers", "1", "--results", str(tmp_path)]
+    run_study("mpc_tuning.py", argv, monkeypatch)
+    out = json.loads((tmp_path / "mpc_tuning.json").read_text())
+    assert out["seeds"] == [1000, 1001]
+    grid = out["grid"]["tendon_1seg"]["projected, Q = 20 I"]
+    assert sorted(row["r"] for row in grid) == [3.0, 300.0]
+    assert all(row["runs"] == 2 and row["horizon"] == 10 for row in grid)
+    best = out["best"]["tendon_1seg"]["projected, Q = 20 I"]
+    assert best["median_reduction"] == max(row["median_reduction"] for row in grid)
+    assert (tmp_path / "mpc_tuning.png").stat().st_size > 1000
+
+    tuned = "projected, Q = 20 I, tuned R"
+    run_study("shape_control.py", ["--data", str(data_dir), "--segments", "1", "--targets", "1",
+                                   "--steps", "5", "--workers", "1", "--results", str(tmp_path),
+                                   "--controllers", tuned,
+                                   "--tuning", str(tmp_path / "mpc_tuning.json")], monkeypatch)
+    out = json.loads((tmp_path / "shape_control.json").read_text())
+    assert out["tuned_settings"]["tendon_1seg"][tuned] == {
+        "r": best["r"], "horizon": 10, "blocks": "auto", "u_max": 8.0}
+    assert out["table"]["tendon_1seg"][tuned]["runs"] == 1
+
+
 def test_data_size_study_fits_on_the_first_trajectories(data_dir, tmp_path, monkeypatch):
     argv = ["--data", str(data_dir), "--dataset", "1seg.zarr", "--segments", "1",
             "--sizes", "4,6", "--targets", "1", "--steps", "5", "--workers", "1",

@@ -172,20 +172,8 @@ class LinearMPC:
     def _condense(self) -> None:
         """Y = Φ z0 + Γ v over the horizon (Y: the point coordinates of x_{1..H}), then the QP
         in D: ½ Dᵀ H D + (G_z z0 + G_u u_prev + G_r r)ᵀ D."""
-        A, B = self.model.A, self.model.B
         H, m, ny = self.horizon, self.num_inputs, 3 * self.lifting.num_points
-        L = A.shape[0]
-        Phi = np.empty((H * ny, L))
-        Gam = np.zeros((H * ny, H * m))
-        AkB = [B]  # A^j B for j = 0 … H−1
-        Ak = np.eye(L)
-        for k in range(H):
-            Ak = A @ Ak
-            Phi[k * ny:(k + 1) * ny] = Ak[:ny]
-            if k:
-                AkB.append(A @ AkB[-1])
-            for j in range(k + 1):  # x_{k+1} depends on v_j through A^{k−j} B
-                Gam[k * ny:(k + 1) * ny, j * m:(j + 1) * m] = AkB[k - j][:ny]
+        Phi, Gam = self._prediction_matrices()
         T = np.kron(np.tril(np.ones((H, H))), np.eye(m))  # u_k = u_prev + Σ_{i≤k} Δu_i
         ones = np.kron(np.ones((H, 1)), np.eye(m))
         if self.lifting.input == "delta":
@@ -212,6 +200,24 @@ class LinearMPC:
         self.cumulative = Cu.reshape(H, m, -1)[ends].reshape(J * m, -1)
         self.cumulative_full = Cu
         self.prediction = (Phi, M, GE, Gd)  # Y = Φ z0 + M D + GE u_prev + Gd d
+
+    def _prediction_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """Φ (H·3P × L) and Γ (H·3P × H·m) of Y = Φ z0 + Γ v: powers of the model's A."""
+        A, B = self.model.A, self.model.B
+        H, m, ny = self.horizon, self.num_inputs, 3 * self.lifting.num_points
+        L = A.shape[0]
+        Phi = np.empty((H * ny, L))
+        Gam = np.zeros((H * ny, H * m))
+        AkB = [B]  # A^j B for j = 0 … H−1
+        Ak = np.eye(L)
+        for k in range(H):
+            Ak = A @ Ak
+            Phi[k * ny:(k + 1) * ny] = Ak[:ny]
+            if k:
+                AkB.append(A @ AkB[-1])
+            for j in range(k + 1):  # x_{k+1} depends on v_j through A^{k−j} B
+                Gam[k * ny:(k + 1) * ny, j * m:(j + 1) * m] = AkB[k - j][:ny]
+        return Phi, Gam
 
     def _build(self, solver: str, tol: float) -> None:
         m = self.num_inputs
