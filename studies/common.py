@@ -63,16 +63,31 @@ def read_run_log(path: Path) -> dict[tuple, dict]:
     return done
 
 
-def rollout_parser(doc: str):
-    """Argument parser of the closed-loop studies: --data, --steps, --rrd-dir, --results."""
+def study_parser(doc: str, data_help: str = "folder with datasets and models"):
+    """Argument parser of a study with ``doc`` as its help: --data, --steps, --results."""
     import argparse
 
     parser = argparse.ArgumentParser(description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data", help="folder with datasets and models")
+    parser.add_argument("--data", default="data", help=data_help)
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--rrd-dir", help="where the .rrd rollouts go (default <data>/rrd)")
     parser.add_argument("--results", default=str(RESULTS))
+    return parser
+
+
+def add_logged_options(parser, *, also_from: bool = False) -> None:
+    """Options of a study that logs its runs: --workers, --plot-only and the provenance ones."""
+    import os
+
+    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
+    add_provenance_options(parser, also_from=also_from)
+
+
+def rollout_parser(doc: str):
+    """Argument parser of the closed-loop studies: --data, --steps, --rrd-dir, --results."""
+    parser = study_parser(doc)
+    parser.add_argument("--rrd-dir", help="where the .rrd rollouts go (default <data>/rrd)")
     return parser
 
 

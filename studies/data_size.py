@@ -17,8 +17,6 @@ in ``<data>/models``; writes studies/results/data_size.json and .png.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -26,11 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    RESULTS,
-    add_provenance_options,
+    add_logged_options,
     read_run_log,
     recorded_commands,
     run_logged,
+    study_parser,
     write_results,
 )
 from shape_control import MPC_SETTINGS, closed_loop  # noqa: E402
@@ -128,19 +126,13 @@ def plot(results: dict, path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data")
+    parser = study_parser(__doc__)
     parser.add_argument("--dataset", required=True,
                         help="the larger data set, relative to --data (or absolute)")
     parser.add_argument("--segments", type=int, default=2)
     parser.add_argument("--sizes", default="480,960,1920")
     parser.add_argument("--targets", type=int, default=20)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    parser.add_argument("--results", default=str(RESULTS))
-    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
-    add_provenance_options(parser)
+    add_logged_options(parser)
     args = parser.parse_args(argv)
     from rodocp.koopman import KoopmanModel
 

@@ -26,7 +26,6 @@ MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -34,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    add_provenance_options,
+    add_logged_options,
     read_run_log,
     recorded_commands,
     rollout_parser,
@@ -212,9 +211,7 @@ def main(argv=None) -> int:
     parser.add_argument("--targets", type=int, default=20)
     parser.add_argument("--controllers", default=";".join(CONTROLLERS),
                         help="names separated by ';'")
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
-    add_provenance_options(parser)
+    add_logged_options(parser)
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     log = data / "koopman_vs_nmpc_runs.jsonl"

@@ -16,8 +16,6 @@ and the best setting) and .png. ``shape_control`` reads the best settings from t
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -25,11 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    RESULTS,
-    add_provenance_options,
+    add_logged_options,
     read_run_log,
     recorded_commands,
     run_logged,
+    study_parser,
     write_results,
 )
 from shape_control import closed_loop, ensure_model  # noqa: E402
@@ -108,19 +106,13 @@ def plot(results: dict, path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data")
+    parser = study_parser(__doc__)
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--r", default="1,2,3,5,10,20,30,100,300,1000",
                         help="comma-separated values of r (R = r I)")
     parser.add_argument("--horizons", default="60,100")
     parser.add_argument("--targets", type=int, default=8)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    parser.add_argument("--results", default=str(RESULTS))
-    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
-    add_provenance_options(parser)
+    add_logged_options(parser)
     args = parser.parse_args(argv)
     data, folder = Path(args.data), Path(args.results)
     segments = [int(s) for s in args.segments.split(",")]

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -32,10 +31,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     RESULTS,
-    add_provenance_options,
+    add_logged_options,
     read_run_log,
     recorded_commands,
     run_logged,
+    study_parser,
     write_results,
 )
 
@@ -227,16 +227,10 @@ def plot(results: dict, path: Path) -> None:
 
 def protocol_parser(doc: str) -> argparse.ArgumentParser:
     """Options of the shape_control protocol (shared with offset_free)."""
-    parser = argparse.ArgumentParser(description=doc,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="data", help="folder with <N>seg.zarr datasets")
+    parser = study_parser(doc, "folder with <N>seg.zarr datasets")
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=200)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    parser.add_argument("--results", default=str(RESULTS))
-    parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
-    add_provenance_options(parser, also_from=True)  # the log is shared with offset_free
+    add_logged_options(parser, also_from=True)  # the log is shared with offset_free
     return parser
 
 
