@@ -55,6 +55,9 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
                                        {"tuned_from": "projected, weighted Q"}),
 }
 PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
+FEEDFORWARD = "open loop: target tensions"
+"""Baseline without feedback (rodocp.control.TargetTensions): how fast the rod itself settles."""
+NAMES = [*CONTROLLERS, FEEDFORWARD]
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
 """Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
 2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
@@ -125,12 +128,16 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
     ``settings``: LinearMPC settings replacing :data:`MPC_SETTINGS` (instead of the tuned ones
     of a "tuned R" controller)."""
     import rodocp
-    from rodocp.control import LinearMPC, random_target, run_closed_loop
+    from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
 
     robot = rodocp.load_robot(f"tendon_{segments}seg")
     if ("sim", segments) not in _CACHE:
         _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
+    if controller == FEEDFORWARD:
+        return run_closed_loop(robot, TargetTensions(robot.num_tendons),
+                               random_target(robot, seed), steps,
+                               simulator=_CACHE["sim", segments])
     if settings is None:
         projection, q, settings = mpc_settings(segments, controller)
     else:  # complete settings (a tuned controller's are resolved by the caller)
@@ -163,7 +170,7 @@ def summarize(runs: list[dict]) -> dict:
     """The results table and the mean/±0.25 std curves from the per-run records."""
     table = {}
     for segments in sorted({r["segments"] for r in runs}):
-        for controller in CONTROLLERS:
+        for controller in NAMES:
             rs = [r for r in runs if r["segments"] == segments and r["controller"] == controller]
             if not rs:
                 continue
@@ -201,10 +208,14 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    names = [c for c in CONTROLLERS if any(c in rows for rows in table.values())]
-    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4.2), sharey=True,
+    names = [c for c in NAMES if any(c in rows for rows in table.values())]
+    cols = min(4, len(names))
+    rows_ = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(5 * cols, 4.2 * rows_), sharey=True,
                              squeeze=False)
-    for ax, controller in zip(axes[0], names, strict=True):
+    for ax in axes.flat[len(names):]:
+        ax.set_visible(False)
+    for ax, controller in zip(axes.flat, names, strict=False):
         for robot, rows in table.items():
             if controller not in rows:
                 continue
@@ -219,7 +230,8 @@ def plot(results: dict, path: Path) -> None:
         ax.set_xlabel("time step")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-    axes[0, 0].set_ylabel("world-frame shape MSE [m²]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("world-frame shape MSE [m²]")
     fig.suptitle("Koopman MPC shape control: mean and ±0.25 std over seeded targets")
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
@@ -245,18 +257,18 @@ def main(argv=None) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     log = data / "shape_control_runs.jsonl"
     segments = [int(s) for s in args.segments.split(",")]
-    controllers = {"paper": PAPER_CONTROLLERS, "all": list(CONTROLLERS)}.get(
+    controllers = {"paper": PAPER_CONTROLLERS, "all": NAMES}.get(
         args.controllers, args.controllers.split(";"))
-    unknown = [c for c in controllers if c not in CONTROLLERS]
+    unknown = [c for c in controllers if c not in NAMES]
     if unknown:
-        parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
+        parser.error(f"unknown controllers {unknown}; known: {NAMES}")
     done = read_run_log(log)
     if not args.plot_only:
         for n in segments:
             for projection in (False, True):
                 ensure_model(data, n, projection)
         settings = {(n, c): mpc_settings(n, c, Path(args.tuning))[2] for n in segments
-                    for c in controllers if "tuned_from" in CONTROLLERS[c][2]}
+                    for c in controllers if "tuned_from" in CONTROLLERS.get(c, (0, 0, {}))[2]}
         items = [(str(data), n, c, s, args.steps, settings.get((n, c)))
                  for s in range(args.targets) for n in segments for c in controllers
                  if (n, c, s) not in done]

@@ -177,6 +177,22 @@ def test_quasi_static_controller_closes_the_loop():
     assert np.all(res.tensions >= 0) and np.all(res.tensions <= 8.0)
 
 
+def test_target_tensions_baseline_holds_the_target_tensions_open_loop():
+    from rodocp.control import TargetTensions
+
+    robot = rodocp.load_robot("tendon_1seg")
+    u = np.array([3.0, 0.5, 0.0])
+    target = target_from_shape(rodocp.solve_statics(robot, u), 10)
+    res = run_closed_loop(robot, TargetTensions(robot.num_tendons), target, 60)
+    assert np.array_equal(res.tensions, np.tile(u, (60, 1)))
+    # released towards the target's equilibrium, the lightly damped rod overshoots it
+    assert res.mse.min() < 0.1 * res.mse[0] and res.mse[-1] > 10 * res.mse.min()
+    with pytest.raises(ValueError, match="known tensions"):
+        TargetTensions(3).reset(target.measurement, Target(target.measurement))
+    with pytest.raises(ValueError, match="3 tensions, the controller 6"):
+        TargetTensions(6).reset(target.measurement, target)
+
+
 def test_curve_target_recovers_known_shape_and_flags_letters(tmp_path):
     from rodocp.control import curve_target, letter, load_curve
 

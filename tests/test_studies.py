@@ -92,12 +92,13 @@ def test_mpc_tuning_picks_the_best_setting_and_shape_control_uses_it(data_dir, t
     tuned = "projected, Q = 20 I, tuned R"
     run_study("shape_control.py", ["--data", str(data_dir), "--segments", "1", "--targets", "1",
                                    "--steps", "5", "--workers", "1", "--results", str(tmp_path),
-                                   "--controllers", tuned,
+                                   "--controllers", f"{tuned};open loop: target tensions",
                                    "--tuning", str(tmp_path / "mpc_tuning.json")], monkeypatch)
     out = json.loads((tmp_path / "shape_control.json").read_text())
     assert out["tuned_settings"]["tendon_1seg"][tuned] == {
         "r": best["r"], "horizon": 10, "blocks": "auto", "u_max": 8.0}
-    assert out["table"]["tendon_1seg"][tuned]["runs"] == 1
+    rows = out["table"]["tendon_1seg"]
+    assert rows[tuned]["runs"] == 1 and rows["open loop: target tensions"]["runs"] == 1
 
 
 def test_data_size_study_fits_on_the_first_trajectories(data_dir, tmp_path, monkeypatch):

@@ -2,6 +2,7 @@
 
 from rodocp.control.closed_loop import ClosedLoopResult, Controller, run_closed_loop
 from rodocp.control.curves import CurveTarget, curve_target, letter, load_curve
+from rodocp.control.feedforward import TargetTensions
 from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
 from rodocp.control.nmpc import NonlinearMPC
 from rodocp.control.quasi_static import QuasiStaticController, inverse_statics
@@ -16,6 +17,6 @@ from rodocp.control.targets import (
 __all__ = [
     "ClosedLoopResult", "ControlStep", "Controller", "CurveTarget", "LinearMPC", "Measurement",
     "NonlinearMPC", "curve_target", "letter", "load_curve",
-    "QuasiStaticController", "Target", "inverse_statics", "q_weights", "random_target",
-    "run_closed_loop", "shape_mse", "target_from_shape",
+    "QuasiStaticController", "Target", "TargetTensions", "inverse_statics", "q_weights",
+    "random_target", "run_closed_loop", "shape_mse", "target_from_shape",
 ]
