@@ -99,7 +99,7 @@ def plot(results: dict, path: Path) -> None:
         ax.set_xlabel("R = r I on Δu")
         ax.set_ylabel("median error reduction after 200 steps")
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, ncol=2)
+    axes[0, -1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(f"Koopman MPC tuning on targets {results['seeds'][0]}–{results['seeds'][-1]}")
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)

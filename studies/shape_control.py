@@ -6,6 +6,15 @@ projected with Q = 20 I, projected with weighted Q (all Δu models with 2 delays
 — drive the simulated robot from rest to seeded random static targets (tensions U(0, 8) N,
 seeds 0 … targets−1) for 200 steps and record the world-frame shape MSE over time.
 
+Beyond the paper, ``--controllers`` also takes: the two projected controllers with R and the
+horizon tuned per robot (``… , tuned R``, settings read from studies/results/mpc_tuning.json,
+made by studies/mpc_tuning.py on disjoint tuning targets), the offset-free and oracle-pregain
+variants (studies/offset_free.py), and the open-loop baseline that applies the target's own
+tensions from the first step (``open loop: target tensions``):
+
+    python studies/shape_control.py --data /work/data --targets 200 --controllers \
+        "projected, Q = 20 I, tuned R;projected, weighted Q, tuned R;open loop: target tensions"
+
 Every run is appended to a JSON-lines log as soon as it finishes (re-running resumes), runs are
 interleaved over robots so a partial run still covers all of them, and the summary JSON and
 figure are rebuilt from the log:
