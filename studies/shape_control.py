@@ -221,7 +221,7 @@ def plot(results: dict, path: Path) -> None:
     cols = min(4, len(names))
     rows_ = -(-len(names) // cols)
     fig, axes = plt.subplots(rows_, cols, figsize=(5 * cols, 4.2 * rows_), sharey=True,
-                             squeeze=False)
+                             squeeze=False, layout="constrained")
     for ax in axes.flat[len(names):]:
         ax.set_visible(False)
     for ax, controller in zip(axes.flat, names, strict=False):
