@@ -111,15 +111,16 @@ def ensure_model(data: Path, segments: int, projection: bool):
 _CACHE: dict = {}
 
 
-def mpc_settings(segments: int, controller: str,
-                 tuning: Path = TUNING_RESULTS) -> tuple[bool, str, dict]:
+def mpc_settings(segments: int, controller: str, tuning: Path = TUNING_RESULTS,
+                 override: dict | None = None) -> tuple[bool, str, dict]:
     """(projection, Q preset, LinearMPC keyword settings) of a named controller on a robot:
-    :data:`MPC_SETTINGS` with the controller's extras (and its R and H tuned in ``tuning``)."""
+    :data:`MPC_SETTINGS` with the controller's extras, then its R and H tuned in ``tuning``
+    or, if given, ``override`` (the tuning file is then not read)."""
     projection, q, extra = CONTROLLERS[controller]
     extra = dict(extra)
     base = extra.pop("tuned_from", None)
-    tuned = tuned_settings(segments, base, tuning) if base else {}
-    return projection, q, {**MPC_SETTINGS, **tuned, **extra}
+    tuned = tuned_settings(segments, base, tuning) if base and override is None else {}
+    return projection, q, {**MPC_SETTINGS, **extra, **tuned, **(override or {})}
 
 
 def make_mpc(data: Path, segments: int, controller: str):
@@ -134,8 +135,8 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
                 model_file: Path | None = None, settings: dict | None = None):
     """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
     MPCs are cached per process). ``model_file``: another model than the cached paper one;
-    ``settings``: LinearMPC settings replacing :data:`MPC_SETTINGS` (instead of the tuned ones
-    of a "tuned R" controller)."""
+    ``settings``: LinearMPC settings replacing the controller's (a "tuned R" controller's are
+    then not read from the tuning file)."""
     import rodocp
     from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
@@ -147,12 +148,7 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
         return run_closed_loop(robot, TargetTensions(robot.num_tendons),
                                random_target(robot, seed), steps,
                                simulator=_CACHE["sim", segments])
-    if settings is None:
-        projection, q, settings = mpc_settings(segments, controller)
-    else:  # complete settings (a tuned controller's are resolved by the caller)
-        projection, q, extra = CONTROLLERS[controller]
-        settings = {**MPC_SETTINGS, **{k: v for k, v in extra.items() if k != "tuned_from"},
-                    **settings}
+    projection, q, settings = mpc_settings(segments, controller, override=settings)
     path = model_file or model_path(data, segments, projection)
     key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
     if key not in _CACHE:
