@@ -244,9 +244,7 @@ class Simulator:
         result = self.newton.solve(guess, residual, residual_jacobian, F0=F_guess)
         if not result.converged:
             # fallback: from the last solution itself, with fresh exact Jacobians
-            self.newton.forget_jacobian()
-            result = self.newton.solve(st["x"], *self._newton_functions(tau, hist, c0,
-                                                                        exact=True))
+            result = self._solve_step(st["x"], tau, hist, c0)
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
         stages = 0
         if not result.converged:

@@ -103,7 +103,7 @@ def main(argv=None) -> int:
         for n in segments:
             for projection in (False, True):
                 ensure_model(data, n, projection)
-        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
+        items = [(str(data), n, c, s, args.steps, None) for s in range(args.targets)
                  for n in segments for c in (*PAPER_CONTROLLERS, *FIXES)
                  if (n, c, s) not in done]
         print(f"{len(items)} runs to go", flush=True)

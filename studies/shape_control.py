@@ -144,24 +144,22 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
     robot = rodocp.load_robot(f"tendon_{segments}seg")
     if ("sim", segments) not in _CACHE:
         _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
+    target = random_target(robot, seed)
     if controller == FEEDFORWARD:
-        return run_closed_loop(robot, TargetTensions(robot.num_tendons),
-                               random_target(robot, seed), steps,
+        return run_closed_loop(robot, TargetTensions(robot.num_tendons), target, steps,
                                simulator=_CACHE["sim", segments])
     projection, q, settings = mpc_settings(segments, controller, override=settings)
     path = model_file or model_path(data, segments, projection)
     key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
     if key not in _CACHE:
         _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **settings)
-    target = random_target(robot, seed)
     _CACHE[key].input_target = target.tensions
     return run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
 
 
 def _run(item: tuple) -> dict:
     """One closed loop of the study, as a JSON-able record."""
-    data, segments, controller, seed, steps, *settings = item  # settings: resolved by main()
-    settings = settings[0] if settings else None
+    data, segments, controller, seed, steps, settings = item  # settings: resolved by main()
     res = closed_loop(Path(data), segments, controller, seed, steps, settings=settings)
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
            "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
@@ -273,7 +271,7 @@ def main(argv=None) -> int:
             for projection in (False, True):
                 ensure_model(data, n, projection)
         settings = {(n, c): mpc_settings(n, c, Path(args.tuning))[2] for n in segments
-                    for c in controllers if "tuned_from" in CONTROLLERS.get(c, (0, 0, {}))[2]}
+                    for c in controllers if c in CONTROLLERS and "tuned_from" in CONTROLLERS[c][2]}
         items = [(str(data), n, c, s, args.steps, settings.get((n, c)))
                  for s in range(args.targets) for n in segments for c in controllers
                  if (n, c, s) not in done]
