@@ -35,6 +35,29 @@ def parse_tensions(text: str, robot) -> np.ndarray:
         raise UserError(f"--tensions: {err}") from None
 
 
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """The robot positional argument and ``--dynamics`` (one name for it in every command)."""
+    parser.add_argument("model", help="shipped model name (e.g. tendon_3seg) or path to a "
+                                      ".toml file")
+    add_dynamics_option(parser)
+
+
+def add_dynamics_option(parser: argparse.ArgumentParser) -> None:
+    """``--dynamics full|paper``: override the robot definition's rod dynamics."""
+    from rodocp.robot import DYNAMICS
+
+    parser.add_argument(
+        "--dynamics", choices=tuple(DYNAMICS), default=None,
+        help="rod dynamics: 'full' (translational and rotary inertia) or 'paper' (the "
+             "paper's model, no translational inertia: quasi-static shape); default: what "
+             "the robot definition says ([dynamics] translational_inertia, else full)")
+
+
+def load_robot_from_args(args: argparse.Namespace):
+    """The robot named by ``args.model`` with ``args.dynamics`` applied."""
+    return load_robot(args.model, dynamics=getattr(args, "dynamics", None))
+
+
 def _output_path(path: str | None, suffixes: Sequence[str], option: str) -> Path | None:
     if path is None:
         return None
@@ -49,7 +72,7 @@ def cmd_statics(args: argparse.Namespace) -> int:
     from rodocp.rod.statics import statics_solver
     from rodocp.viz.figures import plot_shapes
 
-    robot = load_robot(args.model)
+    robot = load_robot_from_args(args)
     plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     save = _output_path(args.save, (".rrd",), "--save")
     tensions = parse_tensions(args.tensions, robot) if args.tensions else np.zeros(

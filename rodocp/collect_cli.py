@@ -8,7 +8,9 @@ import argparse
 def add_parser(sub) -> None:
     """Register the ``collect`` sub-command."""
     p = sub.add_parser("collect", help="collect ramp-and-hold trajectories into a Zarr store")
-    p.add_argument("model", help="shipped model name or path to a .toml file")
+    from rodocp.cli import add_robot_arguments
+
+    add_robot_arguments(p)
     p.add_argument("--trajectories", type=int, default=480)
     p.add_argument("--steps", type=int, default=250)
     p.add_argument("--seed", type=int, default=0)
@@ -28,12 +30,11 @@ def add_parser(sub) -> None:
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
-    from rodocp.cli import UserError
+    from rodocp.cli import UserError, load_robot_from_args
     from rodocp.collect import CollectionSettings, collect
     from rodocp.dataset import DatasetError
-    from rodocp.robot import load_robot
 
-    robot = load_robot(args.model)
+    robot = load_robot_from_args(args)
     if not args.out.endswith(".zarr"):
         raise UserError(f"--out: expected a directory ending in .zarr, got {args.out!r}")
     try:

@@ -10,7 +10,9 @@ import numpy as np
 def add_parser(sub) -> None:
     """Register the ``control`` sub-command."""
     p = sub.add_parser("control", help="closed-loop shape control of a simulated robot")
-    p.add_argument("model", help="shipped model name (e.g. tendon_3seg) or path to a .toml file")
+    from rodocp.cli import add_robot_arguments
+
+    add_robot_arguments(p)
     p.add_argument("--controller", choices=("koopman", "nmpc", "quasistatic"),
                    default="koopman",
                    help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
@@ -62,14 +64,13 @@ def _blocks(text: str):
 
 
 def cmd_control(args: argparse.Namespace) -> int:
-    from rodocp.cli import UserError, _output_path, parse_tensions
+    from rodocp.cli import UserError, _output_path, load_robot_from_args, parse_tensions
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
     from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
-    from rodocp.robot import load_robot
     from rodocp.rod.statics import solve_statics
 
-    robot = load_robot(args.model)
+    robot = load_robot_from_args(args)
     save = _output_path(args.save, (".rrd",), "--save")
     plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:

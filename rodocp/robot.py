@@ -28,6 +28,7 @@ __all__ = [
     "Segment",
     "Robot",
     "RobotDefinitionError",
+    "DYNAMICS",
     "load_robot",
     "available_models",
 ]
@@ -40,6 +41,12 @@ class RobotDefinitionError(ValueError):
 RoutingFunction = Callable[[ca.SX], ca.SX]
 ROUTINGS = ("straight", "helical")
 SPANS = ("segment", "base")
+DYNAMICS = {
+    "full": "translational and rotary inertia (Till, Aloi & Rucker 2019)",
+    "paper": "the paper's model: no translational inertia (the linear-momentum balance is "
+             "static at every instant), rotary inertia and Kelvin–Voigt damping kept",
+}
+"""The two rod dynamics, by the name every command's ``--dynamics`` option takes."""
 
 
 def _fail(where: str, key: str, value: Any, allowed: str) -> None:
@@ -233,6 +240,10 @@ class Robot:
     """BDF-α parameter of the time discretization (−0.5 ≤ α ≤ 0)."""
     air_drag: float = 0.0
     """Linear air-drag coefficient in N·s/m² (force per length per velocity)."""
+    translational_inertia: bool = True
+    """Full physics (True): the linear-momentum balance carries ρA(q_t + ω×q) and the air
+    drag, as in Till et al. 2019. The paper's model (False): it is static at every instant;
+    rotary inertia and damping stay, statics is unchanged (see :data:`DYNAMICS`)."""
 
     def __post_init__(self) -> None:
         where = f"robot {self.name!r}"
@@ -248,6 +259,26 @@ class Robot:
             _fail(where, "alpha", self.alpha, "expected a number in [-0.5, 0]")
         if not isinstance(self.air_drag, int | float) or not 0.0 <= self.air_drag < math.inf:
             _fail(where, "air_drag", self.air_drag, "expected a finite number >= 0")
+        if not isinstance(self.translational_inertia, bool):
+            _fail(where, "translational_inertia", self.translational_inertia,
+                  "expected true (full physics) or false (the paper's dynamics)")
+
+    @property
+    def dynamics(self) -> str:
+        """``"full"`` or ``"paper"``: which rod dynamics this robot uses (:data:`DYNAMICS`)."""
+        return "full" if self.translational_inertia else "paper"
+
+    def with_dynamics(self, dynamics: str) -> Robot:
+        """A copy with the named rod dynamics, ``"full"`` or ``"paper"`` (:data:`DYNAMICS`).
+
+        Raises
+        ------
+        ValueError
+            For any other name.
+        """
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"unknown dynamics {dynamics!r}; allowed: {', '.join(DYNAMICS)}")
+        return replace(self, translational_inertia=dynamics == "full")
 
     @property
     def num_segments(self) -> int:
@@ -313,6 +344,7 @@ class Robot:
             "gravity": list(self.gravity),
             "tip_load": {"force": list(self.tip_force), "moment": list(self.tip_moment)},
             "options": {"alpha": self.alpha, "air_drag": self.air_drag},
+            "dynamics": {"translational_inertia": self.translational_inertia},
             "segments": [
                 {
                     "length": s.length,
@@ -338,12 +370,13 @@ class Robot:
 # TOML loading
 # ---------------------------------------------------------------------------------------------
 
-_TOP_KEYS = ("name", "gravity", "material", "segments", "tip_load", "options")
+_TOP_KEYS = ("name", "gravity", "material", "segments", "tip_load", "options", "dynamics")
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
 _SEGMENT_KEYS = ("length", "nodes", "tendons", "material") + _MATERIAL_KEYS
 _TENDON_KEYS = ("offset", "angle", "routing", "turns_per_meter", "span")
 _TIP_KEYS = ("force", "moment")
 _OPTION_KEYS = ("alpha", "air_drag")
+_DYNAMICS_KEYS = ("translational_inertia",)
 
 
 def _check_keys(where: str, table: Mapping[str, Any], allowed: Sequence[str]) -> None:
@@ -405,6 +438,8 @@ def robot_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Robot:
     _check_keys(f"{source} [tip_load]", tip, _TIP_KEYS)
     options = data.get("options", {})
     _check_keys(f"{source} [options]", options, _OPTION_KEYS)
+    dynamics = data.get("dynamics", {})
+    _check_keys(f"{source} [dynamics]", dynamics, _DYNAMICS_KEYS)
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise RobotDefinitionError(f"{source}: invalid name = {name!r}; expected a string")
@@ -413,7 +448,7 @@ def robot_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Robot:
         gravity=data.get("gravity", (0.0, 0.0, 0.0)),
         tip_force=tip.get("force", (0.0, 0.0, 0.0)),
         tip_moment=tip.get("moment", (0.0, 0.0, 0.0)),
-        **options))
+        **options, **dynamics))
 
 
 def available_models() -> list[str]:
@@ -422,14 +457,40 @@ def available_models() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-def load_robot(path_or_name: str | Path) -> Robot:
+def load_robot(path_or_name: str | Path, dynamics: str | None = None) -> Robot:
     """Load a robot from a TOML file, or by the name of a shipped model (``"tendon_3seg"``).
+
+    Parameters
+    ----------
+    path_or_name
+        A ``.toml`` file or the name of a shipped model (:func:`available_models`).
+    dynamics
+        ``"full"`` or ``"paper"`` (:data:`DYNAMICS`) to override the definition's
+        ``[dynamics] translational_inertia``; None keeps what the definition says.
 
     Raises
     ------
     RobotDefinitionError
-        If the file does not exist, is not valid TOML, or the definition is invalid.
+        If the file does not exist, is not valid TOML, the definition is invalid, or
+        ``dynamics`` is not a known name.
+
+    Examples
+    --------
+    >>> robot = load_robot("tendon_3seg", dynamics="paper")   # doctest: +SKIP
+    >>> robot.translational_inertia
+    False
     """
+    robot = _load_definition(path_or_name)
+    if dynamics is None:
+        return robot
+    if dynamics not in DYNAMICS:
+        raise RobotDefinitionError(
+            f"unknown dynamics {dynamics!r}; allowed: "
+            + "; ".join(f"{k} ({v})" for k, v in DYNAMICS.items()))
+    return robot.with_dynamics(dynamics)
+
+
+def _load_definition(path_or_name: str | Path) -> Robot:
     path = Path(path_or_name)
     if path.suffix != ".toml" and not path.exists():
         candidate = resources.files("rodocp.models") / f"{path_or_name}.toml"

@@ -11,7 +11,9 @@ import numpy as np
 def add_parser(sub) -> None:
     """Register the ``simulate`` sub-command."""
     p = sub.add_parser("simulate", help="simulate a robot's dynamics under given tensions")
-    p.add_argument("model", help="shipped model name or path to a .toml file")
+    from rodocp.cli import add_robot_arguments
+
+    add_robot_arguments(p)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--tensions", help="constant comma-separated tensions in N")
     src.add_argument("--ramp-hold", type=int, metavar="SEED",
@@ -26,12 +28,11 @@ def add_parser(sub) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from rodocp.cli import UserError, _output_path, parse_tensions
+    from rodocp.cli import UserError, _output_path, load_robot_from_args, parse_tensions
     from rodocp.data import RampHoldSchedule
-    from rodocp.robot import load_robot
     from rodocp.sim import SimulationError, Simulator
 
-    robot = load_robot(args.model)
+    robot = load_robot_from_args(args)
     save = _output_path(args.save, (".rrd",), "--save")
     plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if not (np.isfinite(args.duration) and args.duration > 0):

@@ -6,6 +6,13 @@ One source of the physics for statics and dynamics. The state along arclength is
          m (3, body internal moment)]            (statics, 18 entries)
     y = [..., q (3, body linear velocity), ω (3, body angular velocity)]   (dynamics, 24)
 
+Two dynamics share this source (``Robot.translational_inertia``). The full physics has the
+linear-momentum balance n_s = −f + ρA R (q_t + ω×q) (plus air drag). The paper's model drops
+that inertia: the force balance is static at every instant, while the moment balance keeps the
+rotary inertia ρJ, the shear coupling e3 × n (which the statics needs) and the Kelvin–Voigt
+damping, so the shape follows the tensions with the lag B/(EI). The velocities q, ω are still
+integrated in arclength (ω feeds the rotary inertia; q is then only an output).
+
 Time derivatives enter only through the BDF-α form  x_t = c0·x + x_h  for the quantities
 ``AUX = [q, ω, u, u_s]`` (u the body curvature, u_s its arclength derivative). Statics is the
 same system with c0 = 0 and zero history, without the velocity states.
@@ -118,7 +125,7 @@ class SegmentPhysics:
         own = set(range(self.robot.tension_slices()[self.k].start,
                         self.robot.tension_slices()[self.k].stop))
         return repr((self.dynamic, seg.length, seg.nodes, seg.material, self.robot.gravity,
-                     self.robot.air_drag,
+                     self.robot.air_drag, self.robot.translational_inertia,
                      [(t.tendon.describe(), t.lead, t.index in own) for t in self.tendons]))
 
     # -- pointwise quantities ------------------------------------------------------------------
@@ -160,7 +167,8 @@ class SegmentPhysics:
             rjw = ca.mtimes(self.rho_j, w)
             moment_rhs += ca.mtimes(self.rho_j, w_t) + ca.cross(w, rjw)
             moment_rhs -= ca.mtimes(self.B, hist[9:12])
-            f_ext = f_ext - self.robot.air_drag * ca.mtimes(R, q)
+            if self.robot.translational_inertia:
+                f_ext = f_ext - self.robot.air_drag * ca.mtimes(R, q)
         u_s = ca.solve(phi + H, moment_rhs)
         m_s = ca.mtimes(phi, u_s)
         f_tendon = a_sum + ca.mtimes(G, u_s)
@@ -171,8 +179,9 @@ class SegmentPhysics:
         if self.dynamic:
             m_s += ca.mtimes(self.B, hist[9:12])
             parts[3] = m_s
-            n_s += self.rho_a * ca.mtimes(R, ca.cross(w, q) + q_t)
-            parts[2] = n_s
+            if self.robot.translational_inertia:
+                n_s += self.rho_a * ca.mtimes(R, ca.cross(w, q) + q_t)
+                parts[2] = n_s
             parts += [-ca.cross(u, q) + ca.cross(w, E3), u_t - ca.cross(u, w)]
             aux = ca.vertcat(q, w, u, u_s)
         else:

@@ -36,7 +36,8 @@ class StaticsSolver:
     def __init__(self, robot: Robot, *, intervals_per_segment: int = 1, tol: float = 1e-9):
         self.robot = robot
         self.problem = ShootingProblem(robot, dynamic=False, per_segment=intervals_per_segment)
-        key = {"robot": robot.describe(), "kind": "statics",
+        # statics is the same for both rod dynamics: one compiled solver serves both
+        key = {"robot": robot.with_dynamics("full").describe(), "kind": "statics",
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"statics_{robot.name}")
@@ -118,7 +119,7 @@ _SOLVERS: dict[str, StaticsSolver] = {}
 
 def statics_solver(robot: Robot) -> StaticsSolver:
     """The (process-wide, cached) default StaticsSolver of a robot."""
-    key = robot.spec_hash()
+    key = robot.with_dynamics("full").spec_hash()
     if key not in _SOLVERS:
         _SOLVERS[key] = StaticsSolver(robot)
     return _SOLVERS[key]
