@@ -104,6 +104,10 @@ def cmd_control(args: argparse.Namespace) -> int:
             model = KoopmanModel.load(args.koopman)
         except (ValueError, KeyError, OSError) as err:
             raise UserError(f"--koopman: cannot read {args.koopman}: {err}") from None
+        try:
+            model.check_robot(robot)
+        except ValueError as err:
+            raise UserError(f"--koopman: {err}") from None
         lif = model.lifting
         if lif.num_segments != robot.num_segments or model.num_inputs != robot.num_tendons:
             raise UserError(f"--koopman: {args.koopman} models {lif.num_segments} segments and "

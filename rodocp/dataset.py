@@ -91,10 +91,16 @@ class TrajectoryDataset:
     def check_robot(self, robot: Robot) -> None:
         """Raise DatasetError unless the dataset was collected for ``robot``."""
         if robot.spec_hash() != self.robot_hash:
+            stored = self.attrs["robot"].get("dynamics", {}).get("translational_inertia", True)
+            hint = ""
+            if stored != robot.translational_inertia:
+                hint = (f" (it holds the {'full' if stored else 'paper'} dynamics, the robot "
+                        f"has the {robot.dynamics} dynamics: see --dynamics)")
             raise DatasetError(
                 f"{self.path} was collected for robot {self.attrs['robot']['name']!r} "
                 f"(hash {self.robot_hash[:12]}), not for {robot.name!r} "
-                f"(hash {robot.spec_hash()[:12]}); refusing to mix data of different robots")
+                f"(hash {robot.spec_hash()[:12]}){hint}; refusing to mix data of different "
+                "robots")
 
     @property
     def complete(self) -> np.ndarray:

@@ -8,6 +8,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
+RESULTS_BY_DYNAMICS = {"full": RESULTS, "paper": RESULTS / "paper_dynamics"}
+"""Where each rod dynamics' results go: the same file names and schema in both."""
 
 
 def command(argv: list[str] | None) -> str:
@@ -63,16 +65,106 @@ def read_run_log(path: Path) -> dict[tuple, dict]:
     return done
 
 
+def add_dynamics_options(parser) -> None:
+    """``--dynamics full|paper`` (as in every ``rodocp`` command) and ``--results``, whose
+    default is the dynamics' own folder (:data:`RESULTS_BY_DYNAMICS`)."""
+    from rodocp.cli import add_dynamics_option
+
+    add_dynamics_option(parser)
+    parser.set_defaults(dynamics="full")
+    parser.add_argument("--results", default=None,
+                        help="output folder (default: studies/results for the full physics, "
+                             "studies/results/paper_dynamics for the paper's dynamics)")
+
+
+def results_folder(args) -> Path:
+    """The folder a study writes its JSON and figures to."""
+    return Path(args.results) if args.results else RESULTS_BY_DYNAMICS[args.dynamics]
+
+
 def study_parser(doc: str, data_help: str = "folder with datasets and models"):
-    """Argument parser of a study with ``doc`` as its help: --data, --steps, --results."""
+    """Argument parser of a study with ``doc`` as its help: --data, --steps, --dynamics,
+    --results."""
     import argparse
 
     parser = argparse.ArgumentParser(description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="data", help=data_help)
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--results", default=str(RESULTS))
+    add_dynamics_options(parser)
     return parser
+
+
+def study_robot(segments: int | str, dynamics: str):
+    """A paper robot (``tendon_<N>seg``, or any model name) with the given rod dynamics."""
+    import rodocp
+
+    name = f"tendon_{segments}seg" if isinstance(segments, int) else segments
+    return rodocp.load_robot(name, dynamics=dynamics)
+
+
+FITS = ("least squares", "LASSO")
+"""How the studies' Koopman models are regressed: α = 0, or LASSO with α from
+:func:`lasso_alpha`."""
+
+
+def model_path(data: Path, segments: int, projection: bool, input: str = "delta",
+               fit: str = "least squares") -> Path:
+    """The cached model of one robot and lifting in ``<data>/models``."""
+    tag = "ls" if fit == "least squares" else "lasso"
+    return (Path(data) / "models"
+            / f"koopman_{segments}seg_{input}_{'on' if projection else 'off'}_{tag}.npz")
+
+
+def ensure_model(data: Path, segments: int, projection: bool, *, dynamics: str,
+                 input: str = "delta", fit: str = "least squares"):
+    """The one Koopman model of a robot, dynamics and lifting that every study uses: fitted
+    on all complete trajectories of ``<data>/<N>seg.zarr`` (2 delays, 10 points per segment)
+    and cached. A cached model of other data (another robot or dynamics) is an error."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+
+    if fit not in FITS:
+        raise ValueError(f"fit must be one of {FITS}, got {fit!r}")
+    robot = study_robot(segments, dynamics)
+    path = model_path(data, segments, projection, input, fit)
+    if path.is_file():
+        model = KoopmanModel.load(path)
+        model.check_robot(robot)
+        return model
+    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
+    lifting = Lifting(segments, ds.settings["points_per_segment"], projection, 2, input)
+    alpha = 0.0 if fit == "least squares" else lasso_alpha(data, segments, dynamics)
+    model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.0)
+    model.save(path)
+    return model
+
+
+LASSO_ALPHAS = (1e-9, 1e-8, 1e-7, 1e-6)
+"""Candidate L1 weights (per snapshot, scaled features) of the LASSO models."""
+
+
+def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
+    """The LASSO weight of a robot: the candidate with the lowest one-step residual on the
+    validation split (the last 10 % of the training trajectories) of the projected Δu model,
+    fitted on the other 90 %; never the held-out test data or a study's targets. Cached in
+    ``<data>/models/lasso_alpha_<N>seg.json`` with every candidate's score."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+
+    path = Path(data) / "models" / f"lasso_alpha_{segments}seg.json"
+    if path.is_file():
+        return float(json.loads(path.read_text())["alpha"])
+    robot = study_robot(segments, dynamics)
+    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
+    lifting = Lifting(segments, ds.settings["points_per_segment"], True, 2, "delta")
+    model = KoopmanModel.fit(ds, lifting, alpha=None, alphas=LASSO_ALPHAS,
+                             validation_fraction=0.1)
+    p = model.provenance
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"alpha": p["alpha"], "validation_mse": p["candidates"],
+                                "seconds": p["fit_seconds"], "dataset": str(ds.path)}, indent=1))
+    return float(p["alpha"])
 
 
 def add_logged_options(parser, *, also_from: bool = False) -> None:
@@ -80,6 +172,10 @@ def add_logged_options(parser, *, also_from: bool = False) -> None:
     import os
 
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--scheduler",
+                        help="run the closed loops on a Dask cluster: a scheduler address "
+                             "(tcp://HOST:PORT) or 'local' (a local cluster of --workers "
+                             "processes); default: a local process pool")
     parser.add_argument("--plot-only", action="store_true", help="rebuild JSON/figure from log")
     add_provenance_options(parser, also_from=also_from)
 
@@ -97,20 +193,78 @@ def rrd_folder(args) -> Path:
 
 
 def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: Path, done: dict,
-               workers: int, describe: Callable[[dict], str], every: int = 1) -> None:
-    """Run ``items`` in a spawn pool, appending every finished run to the JSON-lines ``log``
-    at once (a crash loses nothing; re-running resumes) and to ``done``; prints progress."""
-    import multiprocessing as mp
+               workers: int, describe: Callable[[dict], str], every: int = 1,
+               scheduler: str | None = None) -> None:
+    """Run ``items`` in a spawn pool (or on a Dask cluster: ``scheduler`` = an address or
+    ``"local"``), appending every finished run to the JSON-lines ``log`` at once (a crash
+    loses nothing; re-running resumes) and to ``done``; prints progress at most every
+    ``every`` runs and every 10 % when the output is not a terminal."""
     import time
 
     if not items:
         return
     t0 = time.perf_counter()
-    with mp.get_context("spawn").Pool(workers) as pool, log.open("a") as fh:
-        for i, r in enumerate(pool.imap_unordered(run, items)):
+    step = every if sys.stdout.isatty() else max(every, len(items) // 10)
+    with _results(run, items, workers, scheduler) as results, log.open("a") as fh:
+        for i, r in enumerate(results):
             fh.write(json.dumps(r) + "\n")
             fh.flush()
             done[r["segments"], r["controller"], r["seed"]] = r
-            if (i + 1) % every == 0 or i + 1 == len(items):
+            if (i + 1) % step == 0 or i + 1 == len(items):
                 print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
                       f"{describe(r)}", flush=True)
+
+
+def _study_function(run: Callable) -> tuple[str, str]:
+    """(module, name) of a study's worker function, importable from this folder."""
+    module = run.__module__
+    if module == "__main__":
+        module = Path(sys.modules["__main__"].__file__).stem
+    return module, run.__name__
+
+
+def call_study_function(module: str, name: str, folder: str, item: tuple) -> dict:
+    """Run ``module.name(item)`` in a Dask worker, which does not have this folder on its
+    import path (this module travels to it by value)."""
+    import importlib
+
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
+    return getattr(importlib.import_module(module), name)(item)
+
+
+class _results:
+    """Context manager yielding the results of ``run`` over ``items`` as they finish."""
+
+    def __init__(self, run, items, workers: int, scheduler: str | None):
+        self.run, self.items, self.workers, self.scheduler = run, items, workers, scheduler
+        self._close: list = []
+
+    def __enter__(self):
+        if self.scheduler is None:
+            import multiprocessing as mp
+
+            pool = mp.get_context("spawn").Pool(self.workers)
+            self._close.append(pool.terminate)
+            return pool.imap_unordered(self.run, self.items)
+        import cloudpickle
+        from dask.distributed import Client, LocalCluster, as_completed
+
+        cloudpickle.register_pickle_by_value(sys.modules[__name__])
+        if self.scheduler == "local":
+            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            self._close.append(cluster.close)
+            client = Client(cluster)
+        else:
+            client = Client(self.scheduler)
+        self._close.insert(0, client.close)
+        module, name = _study_function(self.run)
+        folder = str(Path(__file__).parent.resolve())
+        futures = [client.submit(call_study_function, module, name, folder, item, pure=False)
+                   for item in self.items]
+        return (f.result() for f in as_completed(futures))
+
+    def __exit__(self, *exc) -> None:
+        for close in self._close:
+            close()

@@ -27,8 +27,10 @@ from common import (  # noqa: E402
     add_logged_options,
     read_run_log,
     recorded_commands,
+    results_folder,
     run_logged,
     study_parser,
+    study_robot,
     write_results,
 )
 from shape_control import MPC_SETTINGS, closed_loop  # noqa: E402
@@ -45,15 +47,17 @@ def model_path(data: Path, segments: int, size: int) -> Path:
     return data / "models" / f"koopman_{segments}seg_on_{size}traj.npz"
 
 
-def ensure_model(data: Path, dataset: Path, segments: int, size: int):
+def ensure_model(data: Path, dataset: Path, segments: int, size: int, dynamics: str):
     """Load (or fit on the first ``size`` trajectories and cache) the projected Δu model."""
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
 
     path = model_path(data, segments, size)
     if path.is_file():
-        return KoopmanModel.load(path)
-    ds = TrajectoryDataset(dataset)
+        model = KoopmanModel.load(path)
+        model.check_robot(study_robot(segments, dynamics))
+        return model
+    ds = TrajectoryDataset(dataset, study_robot(segments, dynamics))
     lifting = Lifting(segments, ds.settings["points_per_segment"], True, 2, "delta")
     model = KoopmanModel.fit(ds, lifting, alpha=0.0, trajectories=size, progress=True)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -61,10 +65,10 @@ def ensure_model(data: Path, dataset: Path, segments: int, size: int):
     return model
 
 
-def _run(item: tuple[str, int, int, int, int]) -> dict:
+def _run(item: tuple[str, int, int, int, int, str]) -> dict:
     """One closed loop with the model fitted on ``size`` trajectories (worker process)."""
-    data, segments, size, seed, steps = item
-    res = closed_loop(Path(data), segments, CONTROLLER, seed, steps,
+    data, segments, size, seed, steps, dynamics = item
+    res = closed_loop(Path(data), segments, CONTROLLER, seed, steps, dynamics,
                       model_file=model_path(Path(data), segments, size))
     return {"segments": segments, "controller": label(size), "size": size, "seed": seed,
             **res.summary(), "mse": res.mse.tolist()}
@@ -136,18 +140,20 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     from rodocp.koopman import KoopmanModel
 
-    data, folder = Path(args.data), Path(args.results)
+    data, folder = Path(args.data), results_folder(args)
     dataset = data / args.dataset
     sizes = [int(s) for s in args.sizes.split(",")]
     log = data / "data_size_runs.jsonl"
     done = read_run_log(log)
     if not args.plot_only:
         for size in sizes:
-            ensure_model(data, dataset, args.segments, size)
-        items = [(str(data), args.segments, size, s, args.steps) for s in range(args.targets)
+            ensure_model(data, dataset, args.segments, size, args.dynamics)
+        items = [(str(data), args.segments, size, s, args.steps, args.dynamics)
+                 for s in range(args.targets)
                  for size in sizes if (args.segments, label(size), s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, every=5, describe=lambda r: (
+        run_logged(_run, items, log, done, args.workers, every=5, scheduler=args.scheduler,
+                   describe=lambda r: (
             f"last: {r['segments']} seg, {r['size']} trajectories, seed {r['seed']}: "
             f"reduction {r['reduction']:.3g}"))
     models = {}  # the fit of every model behind a run in the log
@@ -159,6 +165,7 @@ def main(argv=None) -> int:
     commands = recorded_commands(folder / "data_size.json", argv, args)
     results = {"commands": commands, "log": str(log), "controller": CONTROLLER,
                "mpc_settings": MPC_SETTINGS, "dt": 0.01, "steps": args.steps,
+               "dynamics": args.dynamics,
                "models": "Δu input, 2 delays, least squares, 10 points per segment, projected",
                "table": summarize(list(done.values()), models)}
     write_results(folder, "data_size", results, plot)

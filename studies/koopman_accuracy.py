@@ -5,16 +5,20 @@ start of held-out trajectories, mean and ±1 std over trajectories, for each hor
 models are rebuilt from their own predicted state (relative base rotations included) and, as a
 dashed comparison, with the measured segment base frames (an oracle the model does not have).
 
-Run (datasets from `rodocp collect`):
-    python studies/koopman_accuracy.py --robot tendon_3seg --train data/3seg.zarr \
-        --test data/3seg_test.zarr [--alpha 0] [--horizon 197]
-Writes studies/results/koopman_accuracy_<robot>.json and .png; ``--table`` collects the
-robots' results into studies/results/koopman_accuracy_table.json.
+The models are the studies' shared ones (``common.ensure_model``: fitted on all of
+``<data>/<N>seg.zarr`` and cached in ``<data>/models``); the test data is
+``<data>/<N>seg_test.zarr`` (``rodocp collect ... --trajectories 200 --steps 200 --seed 1``):
+
+    python studies/koopman_accuracy.py --data /work/data --segments 3 [--lasso]
+    python studies/koopman_accuracy.py --data /work/data_paper --dynamics paper --segments 3
+
+Writes studies/results/koopman_accuracy_<robot>.json and .png (paper dynamics:
+studies/results/paper_dynamics/); ``--table`` collects the robots' results into
+koopman_accuracy_table.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -22,14 +26,22 @@ from pathlib import Path
 
 import numpy as np
 
-import rodocp
 from rodocp.dataset import TrajectoryDataset
-from rodocp.koopman import KoopmanModel, Lifting
 from rodocp.koopman.evaluation import prediction_errors
 
 VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, write_results  # noqa: E402
+from common import (  # noqa: E402
+    command,
+    ensure_model,
+    results_folder,
+    study_parser,
+    study_robot,
+    write_results,
+)
+
+DELAYS = 2
+"""Delays of the studies' shared models (common.ensure_model)."""
 
 
 def label(inp: str, projection: bool) -> str:
@@ -58,56 +70,63 @@ def table(folder: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = study_parser(__doc__, "folder with <N>seg.zarr (training), <N>seg_test.zarr "
+                                   "(held-out) and the cached models")
     parser.add_argument("--table", action="store_true",
                         help="only rebuild the five-robot table from the saved results")
-    parser.add_argument("--robot")
-    parser.add_argument("--train")
-    parser.add_argument("--test")
-    parser.add_argument("--alpha", type=float, default=0.0)
-    parser.add_argument("--delays", type=int, default=2)
+    parser.add_argument("--segments", type=int, help="robot: tendon_<N>seg")
+    parser.add_argument("--lasso", action="store_true",
+                        help="add the projected Δu model fitted by LASSO (α chosen on the "
+                             "training data's validation split)")
     parser.add_argument("--horizon", type=int, default=197)
-    parser.add_argument("--results", default=str(RESULTS), help="output folder")
     args = parser.parse_args(argv)
+    folder = results_folder(args)
     if args.table:
-        table(Path(args.results))
+        table(folder)
         return 0
-    if not (args.robot and args.train and args.test):
-        parser.error("--robot, --train and --test are required (or --table)")
-    robot = rodocp.load_robot(args.robot)
-    train, test = TrajectoryDataset(args.train, robot), TrajectoryDataset(args.test, robot)
-    horizon = min(args.horizon, test.settings["steps"] - args.delays)
-    results = {"command": command(argv),
-               "robot": robot.name, "train": str(train.path), "test": str(test.path),
-               "train_trajectories": len(train), "test_trajectories": len(test),
-               "alpha": args.alpha, "delays": args.delays, "horizon": horizon, "variants": {}}
-    for inp, proj in VARIANTS:
-        lifting = Lifting(num_segments=robot.num_segments,
-                          points_per_segment=train.settings["points_per_segment"],
-                          projection=proj, delays=args.delays, input=inp)
+    if not args.segments:
+        parser.error("--segments is required (or --table)")
+    data, n = Path(args.data), args.segments
+    robot = study_robot(n, args.dynamics)
+    test = TrajectoryDataset(data / f"{n}seg_test.zarr", robot)
+    horizon = min(args.horizon, test.settings["steps"] - DELAYS)
+    results = {"command": command(argv), "dynamics": args.dynamics,
+               "robot": robot.name, "train": str(data / f"{n}seg.zarr"), "test": str(test.path),
+               "test_trajectories": len(test), "delays": DELAYS, "horizon": horizon,
+               "variants": {}}
+    variants = [(inp, proj, "least squares") for inp, proj in VARIANTS]
+    if args.lasso:
+        variants.append(("delta", True, "LASSO"))
+    for inp, proj, fit in variants:
         t0 = time.perf_counter()
-        model = KoopmanModel.fit(train, lifting, alpha=args.alpha, validation_fraction=0.0)
-        fit_s = time.perf_counter() - t0
+        model = ensure_model(data, n, proj, dynamics=args.dynamics, input=inp, fit=fit)
+        load_s = time.perf_counter() - t0
+        name = label(inp, proj) + (", LASSO" if fit == "LASSO" else "")
+        results["train_trajectories"] = model.provenance["trajectories"]
         err, err_measured = prediction_errors(model, test, horizon)
         mean, std = err.mean(axis=0), err.std(axis=0)
-        if err_measured is not None:
+        if err_measured is not None and fit == "least squares":
             mm = err_measured.mean(axis=0)
-            results.setdefault("with_measured_base_frames", {})[label(inp, proj)] = {
+            results.setdefault("with_measured_base_frames", {})[name] = {
                 "mse_mean": mm.tolist(), "mse_std": err_measured.std(axis=0).tolist(),
                 "mse_at": {str(h): float(mm[h - 1]) for h in (1, 10, 50, 200) if h <= horizon}}
             print(f"{'(measured base frames)':>24}: MSE@10 {mm[min(9, horizon - 1)]:.2e}, "
                   f"@50 {mm[min(49, horizon - 1)]:.2e}", flush=True)
-        results["variants"][label(inp, proj)] = {
-            "input": inp, "projection": proj, "fit_seconds": fit_s,
+        results["variants"][name] = {
+            "input": inp, "projection": proj, "fit": fit, "model": model.describe(),
+            "alpha": model.provenance.get("alpha", 0.0),
+            "fit_seconds": model.provenance["fit_seconds"],
             "spectral_radius": model.spectral_radius(), "train_mse": model.provenance["train_mse"],
+            "nonzero_coefficients": int(np.count_nonzero(model.A[:model.lifting.state_dim]))
+            + int(np.count_nonzero(model.B[:model.lifting.state_dim])),
             "mse_mean": mean.tolist(), "mse_std": std.tolist(),
             "mse_at": {str(h): float(mean[h - 1]) for h in (1, 10, 50, 200) if h <= horizon},
         }
-        print(f"{label(inp, proj):>24}: MSE@1 {mean[0]:.2e}, @10 {mean[min(9, horizon-1)]:.2e}, "
+        print(f"{name:>30}: MSE@1 {mean[0]:.2e}, @10 {mean[min(9, horizon-1)]:.2e}, "
               f"@50 {mean[min(49, horizon-1)]:.2e}, @{horizon} {mean[-1]:.2e} "
-              f"(fit {fit_s:.1f} s, ρ(A) = {model.spectral_radius():.4f})", flush=True)
-    write_results(args.results, f"koopman_accuracy_{robot.name}", results, plot)
+              f"(fit {model.provenance['fit_seconds']:.1f} s, loaded in {load_s:.1f} s, "
+              f"ρ(A) = {model.spectral_radius():.4f})", flush=True)
+    write_results(folder, f"koopman_accuracy_{robot.name}", results, plot)
     return 0
 
 

@@ -34,13 +34,17 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
+    ensure_model,
+    model_path,
     read_run_log,
     recorded_commands,
+    results_folder,
     rollout_parser,
     run_logged,
+    study_robot,
     write_results,
 )
-from shape_control import MPC_SETTINGS, ensure_model, model_path  # noqa: E402
+from shape_control import MPC_SETTINGS  # noqa: E402
 
 NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
                  "q": "weighted", "max_iter": 10}
@@ -51,9 +55,11 @@ CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment",
                "quasi-static")
 
 
-def koopman_q(segments: int) -> str:
-    """The projected controller with the best median reduction in shape_control."""
-    return "weighted" if segments == 1 else "identity"
+def koopman_q(segments: int, dynamics: str) -> str:
+    """The projected controller: on the full physics the one with the best median reduction
+    in shape_control; on the paper's dynamics the paper's own best (weighted Q), chosen
+    before any run."""
+    return "weighted" if segments == 1 or dynamics == "paper" else "identity"
 
 
 def make_controller(data: Path, segments: int, name: str, robot):
@@ -63,7 +69,7 @@ def make_controller(data: Path, segments: int, name: str, robot):
 
     if name == "Koopman MPC":
         model = KoopmanModel.load(model_path(data, segments, True))
-        return LinearMPC(model, q=koopman_q(segments), **MPC_SETTINGS)
+        return LinearMPC(model, q=koopman_q(segments, robot.dynamics), **MPC_SETTINGS)
     if name.startswith("NMPC"):
         nodes = int(name.split(",")[1].split()[0])
         return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)
@@ -79,20 +85,20 @@ def time_to(mse: np.ndarray, factor: float, dt: float) -> float | None:
 _CACHE: dict = {}
 
 
-def _run(item: tuple[str, int, str, int, int]) -> dict:
+def _run(item: tuple[str, int, str, int, int, str]) -> dict:
     """One closed loop (worker process; simulators and controllers cached per process)."""
     import rodocp
     from rodocp.control import random_target, run_closed_loop
 
-    data, segments, name, seed, steps = item
-    robot = rodocp.load_robot(f"tendon_{segments}seg")
-    if ("sim", segments) not in _CACHE:
-        _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
-    if (segments, name) not in _CACHE:
-        _CACHE[segments, name] = make_controller(Path(data), segments, name, robot)
-    ctrl = _CACHE[segments, name]
+    data, segments, name, seed, steps, dynamics = item
+    robot = study_robot(segments, dynamics)
+    if ("sim", segments, dynamics) not in _CACHE:
+        _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
+    if (segments, name, dynamics) not in _CACHE:
+        _CACHE[segments, name, dynamics] = make_controller(Path(data), segments, name, robot)
+    ctrl = _CACHE[segments, name, dynamics]
     res = run_closed_loop(robot, ctrl, random_target(robot, seed), steps,
-                          simulator=_CACHE["sim", segments])
+                          simulator=_CACHE["sim", segments, dynamics])
     return {"segments": segments, "controller": name, "seed": seed, **res.summary(),
             "mse": res.mse.tolist(), "solves_seconds": res.solves.tolist(),
             "time_to_10x": time_to(res.mse, 10, res.dt),
@@ -213,7 +219,7 @@ def main(argv=None) -> int:
                         help="names separated by ';'")
     add_logged_options(parser)
     args = parser.parse_args(argv)
-    data, folder = Path(args.data), Path(args.results)
+    data, folder = Path(args.data), results_folder(args)
     log = data / "koopman_vs_nmpc_runs.jsonl"
     segments = [int(s) for s in args.segments.split(",")]
     controllers = args.controllers.split(";")
@@ -224,19 +230,24 @@ def main(argv=None) -> int:
     items = []
     if not args.plot_only:
         for n in segments:
-            ensure_model(data, n, True)
+            ensure_model(data, n, True, dynamics=args.dynamics)
         # interleaved (seed-major) so a partial run covers every robot and controller
-        items = [(str(data), n, c, s, args.steps) for s in range(args.targets)
+        items = [(str(data), n, c, s, args.steps, args.dynamics) for s in range(args.targets)
                  for n in segments for c in controllers if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-    run_logged(_run, items, log, done, args.workers, describe=lambda r: (
+    run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
+               describe=lambda r: (
         f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
         f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms"))
     commands = recorded_commands(folder / "koopman_vs_nmpc.json", argv, args)
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
-               "koopman": {"settings": MPC_SETTINGS, "q": {"1 segment": "weighted",
-                                                           "2+ segments": "identity"},
-                           "models": "projected Δu, 2 delays (shape_control's)"},
+               "dynamics": args.dynamics,
+               "koopman": {"settings": MPC_SETTINGS,
+                           "q": {f"{n} segment{'s' if n > 1 else ''}": koopman_q(n, args.dynamics)
+                                 for n in segments},
+                           "models": {f"tendon_{n}seg": ensure_model(
+                               data, n, True, dynamics=args.dynamics).describe()
+                               for n in segments}},
                "nmpc": NMPC_SETTINGS, "table": summarize(list(done.values()))}
     write_results(folder, "koopman_vs_nmpc", results, plot)
     for robot, rows in results["table"].items():

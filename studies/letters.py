@@ -30,7 +30,14 @@ from rodocp.control import (
 )
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
+from common import (  # noqa: E402
+    command,
+    results_folder,
+    rollout_parser,
+    rrd_folder,
+    study_robot,
+    write_results,
+)
 from koopman_vs_nmpc import NMPC_SETTINGS  # noqa: E402
 from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
 
@@ -39,7 +46,7 @@ ROBOT = "tendon_4seg"
 
 def controllers(data: Path, robot):
     for name in ("projected, Q = 20 I", "projected, Q = 20 I, offset-free"):
-        yield f"Koopman MPC ({name})", make_mpc(data, robot.num_segments, name)
+        yield f"Koopman MPC ({name})", make_mpc(data, robot.num_segments, name, robot.dynamics)
     yield "quasi-static (IPOPT)", QuasiStaticController(robot)
     yield "NMPC (5 nodes/segment)", NonlinearMPC(robot, nodes_per_segment=5, **NMPC_SETTINGS)
 
@@ -49,9 +56,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     data = Path(args.data)
     rrd_dir = rrd_folder(args)
-    robot = rodocp.load_robot(ROBOT)
+    robot = study_robot(ROBOT, args.dynamics)
     sim = rodocp.Simulator(robot, dt=0.01)
-    results = {"command": command(argv), "robot": ROBOT, "mpc_settings": MPC_SETTINGS,
+    results = {"command": command(argv), "robot": ROBOT, "dynamics": args.dynamics,
+               "mpc_settings": MPC_SETTINGS,
                "nmpc_settings": NMPC_SETTINGS, "letters": {}}
     for name in ("R", "S"):
         ct = curve_target(robot, letter(name))
@@ -74,7 +82,7 @@ def main(argv=None) -> int:
                   f"(lowest {to_shape.min() * 1e3:.1f}), to the letter {to_letter[-1] * 1e3:.1f}"
                   f" mm; solve median {res.summary()['solve_ms_median']:.2f} ms", flush=True)
         results["letters"][name] = entry
-    write_results(args.results, "letters", results, plot)
+    write_results(results_folder(args), "letters", results, plot)
     return 0
 
 

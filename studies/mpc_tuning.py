@@ -24,13 +24,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
+    ensure_model,
     read_run_log,
     recorded_commands,
+    results_folder,
     run_logged,
     study_parser,
     write_results,
 )
-from shape_control import closed_loop, ensure_model  # noqa: E402
+from shape_control import closed_loop  # noqa: E402
 
 CONTROLLERS = ("projected, Q = 20 I", "projected, weighted Q")
 TUNING_SEED = 1000
@@ -44,8 +46,8 @@ def label(controller: str, r: float, horizon: int) -> str:
 
 def _run(item: tuple) -> dict:
     """One closed loop at one grid point (worker process)."""
-    data, segments, controller, r, horizon, seed, steps = item
-    res = closed_loop(Path(data), segments, controller, seed, steps,
+    data, segments, controller, r, horizon, seed, steps, dynamics = item
+    res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
                       settings={"r": r, "horizon": horizon, "blocks": "auto"})
     return {"segments": segments, "controller": label(controller, r, horizon),
             "base": controller, "r": r, "horizon": horizon, "seed": seed, **res.summary()}
@@ -114,7 +116,7 @@ def main(argv=None) -> int:
     parser.add_argument("--targets", type=int, default=8)
     add_logged_options(parser)
     args = parser.parse_args(argv)
-    data, folder = Path(args.data), Path(args.results)
+    data, folder = Path(args.data), results_folder(args)
     segments = [int(s) for s in args.segments.split(",")]
     rs = [float(r) for r in args.r.split(",")]
     horizons = [int(h) for h in args.horizons.split(",")]
@@ -125,18 +127,20 @@ def main(argv=None) -> int:
     done = read_run_log(log)
     if not args.plot_only:
         for n in segments:
-            ensure_model(data, n, True)
-        items = [(str(data), n, c, r, h, s, args.steps) for s in seeds for n in segments
+            ensure_model(data, n, True, dynamics=args.dynamics)
+        items = [(str(data), n, c, r, h, s, args.steps, args.dynamics)
+                 for s in seeds for n in segments
                  for c in CONTROLLERS for h in horizons for r in rs
                  if (n, label(c, r, h), s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, every=20, describe=lambda x: (
+        run_logged(_run, items, log, done, args.workers, every=20, scheduler=args.scheduler,
+                   describe=lambda x: (
             f"last: {x['segments']} seg, {x['controller']}, seed {x['seed']}: "
             f"reduction {x['reduction']:.3g}"))
     runs = [x for x in done.values() if x["seed"] >= TUNING_SEED]
     commands = recorded_commands(folder / "mpc_tuning.json", argv, args)
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
-               "seeds": sorted({x["seed"] for x in runs}),
+               "seeds": sorted({x["seed"] for x in runs}), "dynamics": args.dynamics,
                "models": "Δu input, 2 delays, least squares, 10 points per segment, projected",
                "blocks": "rodocp.control.default_blocks(H): 5, 5, 10, 20, 20, …",
                **summarize(runs)}

@@ -27,17 +27,28 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import read_run_log, recorded_commands, run_logged, write_results  # noqa: E402
-from shape_control import PAPER_CONTROLLERS, _run, ensure_model, protocol_parser  # noqa: E402
+from common import (  # noqa: E402
+    ensure_model,
+    read_run_log,
+    recorded_commands,
+    results_folder,
+    run_logged,
+    write_results,
+)
+from shape_control import PAPER_CONTROLLERS, _run, protocol_parser  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
 
 
 def row(runs: list[dict]) -> dict:
-    """Medians over runs of the final MSE, the lowest MSE along the run, and their ratio."""
+    """Medians over runs of the final MSE, the lowest MSE along the run, and their ratio
+    (runs a SimulationError stopped are counted apart: they have no final MSE)."""
+    errors = sum(1 for r in runs if r.get("error"))
+    runs = [r for r in runs if not r.get("error")] or runs
     final = np.array([r["mse"][-1] for r in runs])
     lowest = np.array([np.nanmin(r["mse"]) for r in runs])
-    return {"runs": len(runs), "median_initial_mse": float(np.median([r["mse"][0] for r in runs])),
+    return {"runs": len(runs), "simulation_errors": errors,
+            "median_initial_mse": float(np.median([r["mse"][0] for r in runs])),
             "median_final_mse": float(np.median(final)),
             "median_min_mse": float(np.median(lowest)),
             "median_final_over_min": float(np.median(final / np.maximum(lowest, 1e-300))),
@@ -102,26 +113,27 @@ def main(argv=None) -> int:
     if not args.plot_only:
         for n in segments:
             for projection in (False, True):
-                ensure_model(data, n, projection)
-        items = [(str(data), n, c, s, args.steps, None) for s in range(args.targets)
-                 for n in segments for c in (*PAPER_CONTROLLERS, *FIXES)
-                 if (n, c, s) not in done]
+                ensure_model(data, n, projection, dynamics=args.dynamics)
+        items = [(str(data), n, c, s, args.steps, None, args.dynamics)
+                 for s in range(args.targets) for n in segments
+                 for c in (*PAPER_CONTROLLERS, *FIXES) if (n, c, s) not in done]
         print(f"{len(items)} runs to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
-            f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
-            f"reduction {r['reduction']:.3g}"))
-    commands = recorded_commands(Path(args.results) / "offset_free.json", argv, args)
+        run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
+                   describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
+                                       f"{r['seed']}: reduction {r['reduction']:.3g}"))
+    commands = recorded_commands(results_folder(args) / "offset_free.json", argv, args)
     table = summarize(done, segments, args.targets)
     if not table:
         print("no robot has runs of every controller yet: nothing to summarize")
         return 1
     results = {"commands": commands, "log": str(log), "steps": args.steps,
+               "dynamics": args.dynamics,
                "fixes": {"offset-free": "LinearMPC(offset_free=0.02), Q = 20 I, projected",
                          "pregain": "LinearMPC(input_target_weight=300), input target = the "
                                     "target's tensions, Q = 20 I, projected"},
                "targets": {"final_ratio_best_over_fix": ">= 10", "median_final_over_min": "<= 2"},
                "table": table}
-    write_results(args.results, "offset_free", results, plot)
+    write_results(results_folder(args), "offset_free", results, plot)
     for robot, e in results["table"].items():
         print(f"{robot}: best paper controller '{e['best_paper_controller']}' "
               f"({len(e['seeds'])} targets)")

@@ -22,7 +22,14 @@ import rodocp
 from rodocp.control import random_target, run_closed_loop
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, rollout_parser, rrd_folder, write_results  # noqa: E402
+from common import (  # noqa: E402
+    command,
+    results_folder,
+    rollout_parser,
+    rrd_folder,
+    study_robot,
+    write_results,
+)
 from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
@@ -39,8 +46,8 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in args.seeds.split(",")]
     runs = []
     for n in segments:
-        robot = rodocp.load_robot(f"tendon_{n}seg")
-        mpc = make_mpc(data, n, CONTROLLER)
+        robot = study_robot(n, args.dynamics)
+        mpc = make_mpc(data, n, CONTROLLER, args.dynamics)
         sim = rodocp.Simulator(robot, dt=0.01)
         for seed in seeds:
             rrd = rrd_dir / f"sample_{robot.name}_seed{seed}.rrd"
@@ -54,9 +61,10 @@ def main(argv=None) -> int:
                          "snapshots": {str(k): res.points[k].tolist()
                                        for k in snapshot_steps(args.steps)},
                          "target": res.target.points.tolist()})
-    results = {"command": command(argv),
-               "controller": CONTROLLER, "mpc_settings": MPC_SETTINGS, "runs": runs}
-    write_results(args.results, "sample_trajectories", results, plot, indent=None)
+    results = {"command": command(argv), "dynamics": args.dynamics,
+               "controller": CONTROLLER, "mpc_settings": MPC_SETTINGS,
+               "model": mpc.model.describe(), "runs": runs}
+    write_results(results_folder(args), "sample_trajectories", results, plot, indent=None)
     return 0
 
 

@@ -39,12 +39,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    RESULTS,
+    RESULTS_BY_DYNAMICS,
     add_logged_options,
+    ensure_model,
+    model_path,
     read_run_log,
     recorded_commands,
+    results_folder,
     run_logged,
     study_parser,
+    study_robot,
     write_results,
 )
 
@@ -66,16 +70,22 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
 PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
 FEEDFORWARD = "open loop: target tensions"
 """Baseline without feedback (rodocp.control.TargetTensions): how fast the rod itself settles."""
-NAMES = [*CONTROLLERS, FEEDFORWARD]
+LASSO_SUFFIX = ", LASSO"
+"""A controller name ending in this uses the LASSO model instead of least squares."""
+LASSO_CONTROLLERS = [f"{c}{LASSO_SUFFIX}" for c in PAPER_CONTROLLERS[1:]]
+"""The projected paper controllers with the LASSO model (the paper's regression)."""
+NAMES = [*CONTROLLERS, *LASSO_CONTROLLERS, FEEDFORWARD]
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
 """Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
 2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
 
 
-TUNING_RESULTS = RESULTS / "mpc_tuning.json"
+def tuning_results(dynamics: str) -> Path:
+    """The mpc_tuning results of one rod dynamics (the "tuned R" controllers read them)."""
+    return RESULTS_BY_DYNAMICS[dynamics] / "mpc_tuning.json"
 
 
-def tuned_settings(segments: int, controller: str, results_file: Path = TUNING_RESULTS) -> dict:
+def tuned_settings(segments: int, controller: str, results_file: Path) -> dict:
     """The ``{"r", "horizon", "blocks"}`` that studies/mpc_tuning.py chose for one robot and
     projected paper controller (the best median reduction on its tuning targets)."""
     if not results_file.is_file():
@@ -89,29 +99,10 @@ def tuned_settings(segments: int, controller: str, results_file: Path = TUNING_R
     return {"r": row["r"], "horizon": row["horizon"], "blocks": "auto"}
 
 
-def model_path(data: Path, segments: int, projection: bool) -> Path:
-    return data / "models" / f"koopman_{segments}seg_{'on' if projection else 'off'}.npz"
-
-
-def ensure_model(data: Path, segments: int, projection: bool):
-    """Load (or fit and cache) the Δu model with 2 delays of one robot."""
-    from rodocp.dataset import TrajectoryDataset
-    from rodocp.koopman import KoopmanModel, Lifting
-
-    path = model_path(data, segments, projection)
-    if path.is_file():
-        return KoopmanModel.load(path)
-    ds = TrajectoryDataset(data / f"{segments}seg.zarr")
-    lifting = Lifting(segments, ds.settings["points_per_segment"], projection, 2, "delta")
-    model = KoopmanModel.fit(ds, lifting, alpha=0.0)
-    model.save(path)
-    return model
-
-
 _CACHE: dict = {}
 
 
-def mpc_settings(segments: int, controller: str, tuning: Path = TUNING_RESULTS,
+def mpc_settings(segments: int, controller: str, tuning: Path | None = None,
                  override: dict | None = None) -> tuple[bool, str, dict]:
     """(projection, Q preset, LinearMPC keyword settings) of a named controller on a robot:
     :data:`MPC_SETTINGS` with the controller's extras, then its R and H tuned in ``tuning``
@@ -119,54 +110,88 @@ def mpc_settings(segments: int, controller: str, tuning: Path = TUNING_RESULTS,
     projection, q, extra = CONTROLLERS[controller]
     extra = dict(extra)
     base = extra.pop("tuned_from", None)
+    if base and override is None and tuning is None:
+        raise ValueError(f"{controller!r} needs the tuning results (mpc_tuning.json)")
     tuned = tuned_settings(segments, base, tuning) if base and override is None else {}
     return projection, q, {**MPC_SETTINGS, **extra, **tuned, **(override or {})}
 
 
-def make_mpc(data: Path, segments: int, controller: str):
+def controller_fit(controller: str) -> tuple[str, str]:
+    """(base controller name, "least squares" | "LASSO") of a study controller name."""
+    if controller.endswith(LASSO_SUFFIX):
+        return controller[:-len(LASSO_SUFFIX)], "LASSO"
+    return controller, "least squares"
+
+
+def make_mpc(data: Path, segments: int, controller: str, dynamics: str):
     """The LinearMPC of a named controller on a robot, with its (cached or fitted) model."""
     from rodocp.control import LinearMPC
 
-    projection, q, settings = mpc_settings(segments, controller)
-    return LinearMPC(ensure_model(data, segments, projection), q=q, **settings)
+    base, fit = controller_fit(controller)
+    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics))
+    model = ensure_model(data, segments, projection, dynamics=dynamics, fit=fit)
+    return LinearMPC(model, q=q, **settings)
 
 
 def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
-                model_file: Path | None = None, settings: dict | None = None):
+                dynamics: str, model_file: Path | None = None, settings: dict | None = None):
     """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
-    MPCs are cached per process). ``model_file``: another model than the cached paper one;
+    MPCs are cached per process). ``model_file``: another model than the study's own;
     ``settings``: LinearMPC settings replacing the controller's (a "tuned R" controller's are
     then not read from the tuning file)."""
     import rodocp
     from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
 
-    robot = rodocp.load_robot(f"tendon_{segments}seg")
-    if ("sim", segments) not in _CACHE:
-        _CACHE["sim", segments] = rodocp.Simulator(robot, dt=0.01)
+    robot = study_robot(segments, dynamics)
+    if ("sim", segments, dynamics) not in _CACHE:
+        _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
+    sim = _CACHE["sim", segments, dynamics]
     target = random_target(robot, seed)
     if controller == FEEDFORWARD:
         return run_closed_loop(robot, TargetTensions(robot.num_tendons), target, steps,
-                               simulator=_CACHE["sim", segments])
-    projection, q, settings = mpc_settings(segments, controller, override=settings)
-    path = model_file or model_path(data, segments, projection)
+                               simulator=sim)
+    base, fit = controller_fit(controller)
+    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics),
+                                           override=settings)
+    path = model_file or model_path(data, segments, projection, fit=fit)
     key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
     if key not in _CACHE:
         _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **settings)
     _CACHE[key].input_target = target.tensions
-    return run_closed_loop(robot, _CACHE[key], target, steps, simulator=_CACHE["sim", segments])
+    return run_closed_loop(robot, _CACHE[key], target, steps, simulator=sim)
 
 
 def _run(item: tuple) -> dict:
     """One closed loop of the study, as a JSON-able record."""
-    data, segments, controller, seed, steps, settings = item  # settings: resolved by main()
-    res = closed_loop(Path(data), segments, controller, seed, steps, settings=settings)
+    # settings: resolved by main()
+    data, segments, controller, seed, steps, settings, dynamics = item
+    res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
+                      settings=settings)
     out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
            "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
            "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
     if settings:
         out["settings"] = settings
     return out
+
+
+def model_descriptions(data: Path, segments: list[int]) -> dict:
+    """How each cached model of the study was made, from its own provenance."""
+    from rodocp.koopman import KoopmanModel
+
+    out = {}
+    for n in segments:
+        for projection in (False, True):
+            for fit in ("least squares", "LASSO"):
+                path = model_path(data, n, projection, fit=fit)
+                if path.is_file():
+                    out[path.stem] = KoopmanModel.load(path).describe()
+    return out
+
+
+def _median(values: np.ndarray) -> float:
+    return float(np.median(values)) if values.size else float("nan")
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -180,18 +205,21 @@ def summarize(runs: list[dict]) -> dict:
             length = max(len(r["mse"]) for r in rs)
             # a run stopped by a simulation error ends early: NaN after its last good step
             mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
-            red = np.array([r["reduction"] for r in rs])
+            # runs a SimulationError stopped have no final MSE: counted apart, not medianed
+            ok = np.array([not r["error"] for r in rs])
+            red = np.array([r["reduction"] for r in rs])[ok]
             solve = np.concatenate([r["solve_seconds"] for r in rs]) * 1e3
-            final = np.array([r["mse"][-1] for r in rs])
-            minimum = np.nanmin(mse, axis=1)
+            final = np.array([r["mse"][-1] for r in rs])[ok]
+            minimum = np.nanmin(mse, axis=1)[ok]
             table.setdefault(f"tendon_{segments}seg", {})[controller] = {
                 "runs": len(rs),
+                "completed_runs": int(ok.sum()),
                 "median_initial_mse": float(np.median(mse[:, 0])),
-                "median_final_mse": float(np.median(final)),
-                "median_min_mse": float(np.median(minimum)),
-                "median_reduction": float(np.median(red)),
-                "fraction_reduced_100x": float(np.mean(red >= 100)),
-                "median_final_over_min": float(np.median(final / np.maximum(minimum, 1e-300))),
+                "median_final_mse": _median(final),
+                "median_min_mse": _median(minimum),
+                "median_reduction": _median(red),
+                "fraction_reduced_100x": float(np.mean(red >= 100)) if red.size else np.nan,
+                "median_final_over_min": _median(final / np.maximum(minimum, 1e-300)),
                 "solve_ms_median": float(np.median(solve)),
                 "solve_ms_p99": float(np.percentile(solve, 99)),
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),
@@ -253,11 +281,13 @@ def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
     parser.add_argument("--controllers", default="paper",
                         help="'paper' (the paper's three), 'all', or names separated by ';'")
-    parser.add_argument("--tuning", default=str(TUNING_RESULTS),
-                        help="mpc_tuning JSON with the 'tuned R' controllers' settings")
+    parser.add_argument("--tuning",
+                        help="mpc_tuning JSON with the 'tuned R' controllers' settings "
+                             "(default: mpc_tuning.json of the --dynamics' results)")
     args = parser.parse_args(argv)
-    data, folder = Path(args.data), Path(args.results)
+    data, folder = Path(args.data), results_folder(args)
     folder.mkdir(parents=True, exist_ok=True)
+    tuning = Path(args.tuning) if args.tuning else tuning_results(args.dynamics)
     log = data / "shape_control_runs.jsonl"
     segments = [int(s) for s in args.segments.split(",")]
     controllers = {"paper": PAPER_CONTROLLERS, "all": NAMES}.get(
@@ -267,19 +297,20 @@ def main(argv=None) -> int:
         parser.error(f"unknown controllers {unknown}; known: {NAMES}")
     done = read_run_log(log)
     if not args.plot_only:
+        fits = {controller_fit(c)[1] for c in controllers if c != FEEDFORWARD}
         for n in segments:
             for projection in (False, True):
-                ensure_model(data, n, projection)
-        settings = {(n, c): mpc_settings(n, c, Path(args.tuning))[2] for n in segments
+                for fit in fits:
+                    ensure_model(data, n, projection, dynamics=args.dynamics, fit=fit)
+        settings = {(n, c): mpc_settings(n, c, tuning)[2] for n in segments
                     for c in controllers if c in CONTROLLERS and "tuned_from" in CONTROLLERS[c][2]}
-        items = [(str(data), n, c, s, args.steps, settings.get((n, c)))
+        items = [(str(data), n, c, s, args.steps, settings.get((n, c)), args.dynamics)
                  for s in range(args.targets) for n in segments for c in controllers
                  if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-    if not args.plot_only:
-        run_logged(_run, items, log, done, args.workers, every=10, describe=lambda r: (
-            f"last: {r['segments']} seg, {r['controller']}, seed {r['seed']}: "
-            f"reduction {r['reduction']:.3g}"))
+        run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
+                   describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
+                                       f"{r['seed']}: reduction {r['reduction']:.3g}"))
     runs = list(done.values())  # every run in the log: robots may have different target counts
     # the runs in the log come from all of these
     commands = recorded_commands(folder / "shape_control.json", argv, args)
@@ -287,10 +318,9 @@ def main(argv=None) -> int:
     for r in runs:
         if "settings" in r:
             tuned.setdefault(f"tendon_{r['segments']}seg", {})[r["controller"]] = r["settings"]
-    results = {"commands": commands, "log": str(log),
+    results = {"commands": commands, "log": str(log), "dynamics": args.dynamics,
                "mpc_settings": MPC_SETTINGS, "tuned_settings": tuned,
-               "models": "Δu input, 2 delays, least squares, "
-               "10 points per segment, fitted on 480 × 250-step trajectories (seed 0)",
+               "models": model_descriptions(data, sorted({r["segments"] for r in runs})),
                "steps": args.steps, "table": summarize(runs)}
     write_results(folder, "shape_control", results, plot)
     for robot, rows in results["table"].items():

@@ -5,15 +5,14 @@ every model variant {u, Δu} × {projected, not projected} predicts open loop wi
 at zero; the figure shows how far the predicted world-frame shape drifts from the rest shape,
 ‖P̂_k − P_0‖_F (and the RMS point distance), over time.
 
-    python studies/steady_state_error.py --robot tendon_3seg --train /work/data/3seg.zarr \
-        [--steps 1000]
+    python studies/steady_state_error.py --data /work/data --segments 3 [--steps 1000]
+    python studies/steady_state_error.py --data /work/data_paper --dynamics paper --segments 3
 
 Writes studies/results/steady_state_error_<robot>.json and .png.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -21,11 +20,17 @@ import numpy as np
 
 import rodocp
 from rodocp.control import Measurement
-from rodocp.dataset import TrajectoryDataset
-from rodocp.koopman import KoopmanModel, Lifting
+from rodocp.koopman import KoopmanModel
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, command, write_results  # noqa: E402
+from common import (  # noqa: E402
+    command,
+    ensure_model,
+    results_folder,
+    study_parser,
+    study_robot,
+    write_results,
+)
 from koopman_accuracy import VARIANTS, label  # noqa: E402
 
 
@@ -40,26 +45,22 @@ def drift(model: KoopmanModel, rest: Measurement, steps: int) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--robot", required=True)
-    parser.add_argument("--train", required=True)
-    parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--alpha", type=float, default=0.0)
-    parser.add_argument("--results", default=str(RESULTS))
+    parser = study_parser(__doc__, "folder with <N>seg.zarr and the cached models")
+    parser.set_defaults(steps=1000)
+    parser.add_argument("--segments", type=int, default=3, help="robot: tendon_<N>seg")
     args = parser.parse_args(argv)
-    robot = rodocp.load_robot(args.robot)
-    train = TrajectoryDataset(args.train, robot)
-    pps = train.settings["points_per_segment"]
+    data, n = Path(args.data), args.segments
+    robot = study_robot(n, args.dynamics)
+    pps = 10
     rest = Measurement.from_shape(rodocp.solve_statics(robot, np.zeros(robot.num_tendons)), pps)
-    results = {"command": command(argv),
-               "robot": robot.name, "train": str(train.path), "steps": args.steps,
-               "alpha": args.alpha, "variants": {}}
+    results = {"command": command(argv), "dynamics": args.dynamics,
+               "robot": robot.name, "train": str(data / f"{n}seg.zarr"), "steps": args.steps,
+               "variants": {}}
     for inp, proj in VARIANTS:
-        lifting = Lifting(robot.num_segments, pps, projection=proj, delays=2, input=inp)
-        model = KoopmanModel.fit(train, lifting, alpha=args.alpha, validation_fraction=0.0)
+        model = ensure_model(data, n, proj, dynamics=args.dynamics, input=inp)
         d = drift(model, rest, args.steps)
         results["variants"][label(inp, proj)] = {
+            "model": model.describe(),
             "deviation_norm": d.tolist(), "spectral_radius": model.spectral_radius(),
             "deviation_at": {str(k): float(d[k - 1]) for k in (10, 50, 200, 1000)
                              if k <= args.steps},
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
         print(f"{label(inp, proj):>24}: ‖ΔP‖ after 50 steps {d[min(49, d.size - 1)]:.3e} m, "
               f"after {args.steps}: {d[-1]:.3e} m (ρ(A) = {model.spectral_radius():.4f})",
               flush=True)
-    write_results(args.results, f"steady_state_error_{robot.name}", results, plot)
+    write_results(results_folder(args), f"steady_state_error_{robot.name}", results, plot)
     return 0
 
 

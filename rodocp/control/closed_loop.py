@@ -122,6 +122,12 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     sim = simulator if simulator is not None else Simulator(robot, dt=dt)
     if abs(sim.dt - dt) > 1e-15:
         raise ValueError(f"simulator dt {sim.dt} differs from dt {dt}")
+    if sim.robot.spec_hash() != robot.spec_hash():
+        raise ValueError(f"the simulator is of robot {sim.robot.name!r} ({sim.robot.dynamics} "
+                         f"dynamics), not of {robot.name!r} ({robot.dynamics} dynamics)")
+    model = getattr(controller, "model", None)
+    if hasattr(model, "check_robot"):  # a Koopman model must come from this robot's data
+        model.check_robot(robot)
     if target.points.shape != (robot.num_segments * points_per_segment, 3):
         raise ValueError(f"target has {target.points.shape[0]} points, the robot is measured at "
                          f"{robot.num_segments * points_per_segment}")

@@ -24,7 +24,7 @@ import sys
 import casadi as ca
 import numpy as np
 
-__all__ = ["GramData", "least_squares_rows", "lasso_rows", "fit_koopman"]
+__all__ = ["GramData", "least_squares_rows", "lasso_rows", "lasso_rows_admm", "fit_koopman"]
 
 
 class GramData:
@@ -72,6 +72,9 @@ def least_squares_rows(gram: GramData, ridge: float = 0.0) -> np.ndarray:
 
 
 SOLVERS = ("qpoases", "osqp", "highs")
+AUTO_ADMM_FEATURES = 150
+"""``solver="auto"`` uses the batched ADMM above this many regressors (per-row active-set
+QPs grow with d³: 0.65 s a row at d = 213, ~13 s a row at d = 573, 40 min for 5 segments)."""
 
 
 @contextlib.contextmanager
@@ -102,10 +105,10 @@ def lasso_optimality_error(Gs: np.ndarray, cs: np.ndarray, k: np.ndarray, alpha:
     return float(err.max() / max(2 * np.abs(cs).max(), alpha, 1e-300))
 
 
-def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: float = 1e-10,
+def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float = 1e-10,
                max_iter: int = 200_000, optimality_tol: float = 1e-5,
                progress: bool = False) -> np.ndarray:
-    """LASSO rows (scaled features; α relative to the number of snapshots) via CasADi QPs.
+    """LASSO rows (scaled features; α relative to the number of snapshots).
 
     Parameters
     ----------
@@ -114,21 +117,42 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: fl
     alpha
         L1 weight per snapshot: the objective is ‖K Φ − Y‖²/T + α ‖K_scaled‖₁.
     solver
-        CasADi conic plugin tried first: ``"qpoases"``, ``"osqp"`` or ``"highs"``; the others
-        follow (in that order) for a row whose solution fails the optimality check.
+        ``"auto"`` (default): ``"admm"`` for more than :data:`AUTO_ADMM_FEATURES` regressors,
+        else ``"qpoases"``. ``"admm"``: all rows at once by :func:`lasso_rows_admm`, rows that
+        fail the optimality check then go to the CasADi QPs. Otherwise the CasADi conic
+        plugin tried first: ``"qpoases"``, ``"osqp"`` or ``"highs"``; the others follow (in
+        that order) for a row whose solution fails the optimality check.
     tol
         OSQP tolerance.
     optimality_tol
         Accepted violation of the optimality conditions (:func:`lasso_optimality_error`).
     progress
         Show a progress bar over the rows (one QP each).
+
+    Raises
+    ------
+    ValueError
+        For an unknown solver or a negative or non-finite α.
+    RuntimeError
+        If a row fails the optimality check with every solver.
     """
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if solver not in (*SOLVERS, "auto", "admm"):
+        raise ValueError(f"solver must be one of {('auto', 'admm', *SOLVERS)}, got {solver!r}")
     if not (np.isfinite(alpha) and alpha >= 0):
         raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
     Gs, Cs, D = gram.scaled()
     d = Gs.shape[0]
+    if solver == "auto":
+        solver = "admm" if d > AUTO_ADMM_FEATURES else "qpoases"
+    K = np.zeros_like(Cs)
+    rows = np.arange(Cs.shape[0])
+    if solver == "admm":
+        K = lasso_rows_admm(Gs, Cs, alpha)
+        errors = [lasso_optimality_error(Gs, Cs[i], K[i], alpha) for i in rows]
+        rows = rows[np.array(errors) > optimality_tol]  # left to the QPs
+        solver = "qpoases"
+        if rows.size == 0:
+            return K / D
     H = ca.DM(np.block([[2 * Gs, np.zeros((d, d))], [np.zeros((d, d)), np.zeros((d, d))]]))
     eye = np.eye(d)
     A = ca.DM(np.block([[eye, -eye], [eye, eye]]))
@@ -149,9 +173,7 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: fl
     qps: dict[str, ca.Function] = {}
     lba = np.concatenate([np.full(d, -np.inf), np.zeros(d)])
     uba = np.concatenate([np.zeros(d), np.full(d, np.inf)])
-    K = np.zeros_like(Cs)
     x0 = np.zeros(2 * d)
-    rows = range(Cs.shape[0])
     if progress:
         from tqdm import tqdm
 
@@ -173,6 +195,73 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "qpoases", tol: fl
         x0 = x
         K[i] = x[:d]
     return K / D
+
+
+def lasso_rows_admm(Gs: np.ndarray, Cs: np.ndarray, alpha: float, *, max_iter: int = 3000,
+                    tol: float = 1e-9, polish_rounds: int = 20) -> np.ndarray:
+    """All LASSO rows min kᵀ Gs k − 2 cᵀ k + α ‖k‖₁ at once (rows of ``Cs``), scaled units.
+
+    ADMM on the split k = z (Boyd et al. 2011, §6.4) shares one eigendecomposition
+    Gs = V Λ Vᵀ across rows, iterations and penalties: the k-update is
+    K = (2 C + ρ (Z − W)) V (2Λ + ρ)⁻¹ Vᵀ, a matrix product for all rows, and ρ adapts to
+    balance the primal and dual residuals. Each row's support and signs from ADMM are then
+    polished by an active-set refinement: solve the stationarity conditions on the support,
+    2 Gs_SS k_S = 2 c_S − α sign(k_S), add the inactive coordinates whose gradient exceeds α,
+    drop those whose sign flipped, repeat. A polished row satisfies the optimality conditions
+    exactly up to round-off; :func:`lasso_rows` checks every row and hands any that do not to
+    the CasADi QPs.
+    """
+    lam, V = np.linalg.eigh(Gs)
+    lam = np.maximum(lam, 0.0)
+    n, d = Cs.shape
+    rho = max(2.0 * float(np.median(lam)), 1e-12)
+    Z = np.zeros((n, d))
+    W = np.zeros((n, d))
+    C2 = 2.0 * Cs
+    scale = max(float(np.abs(C2).max()), 1e-300)
+    for _ in range(max_iter):
+        K = ((C2 + rho * (Z - W)) @ V) / (2.0 * lam + rho) @ V.T
+        Z_old = Z
+        Z = np.sign(K + W) * np.maximum(np.abs(K + W) - alpha / rho, 0.0)
+        W += K - Z
+        primal = float(np.abs(K - Z).max())
+        dual = rho * float(np.abs(Z - Z_old).max())
+        if primal < tol * max(float(np.abs(Z).max()), 1.0) and dual < tol * scale:
+            break
+        if primal > 10 * dual:  # residual balancing (Boyd et al. §3.4.1)
+            rho *= 2.0
+            W /= 2.0
+        elif dual > 10 * primal:
+            rho /= 2.0
+            W *= 2.0
+    return np.array([_polish_row(Gs, Cs[i], Z[i], alpha, polish_rounds) for i in range(n)])
+
+
+def _polish_row(Gs: np.ndarray, c: np.ndarray, z: np.ndarray, alpha: float,
+                rounds: int) -> np.ndarray:
+    """Active-set refinement of one LASSO row from an approximate solution ``z``."""
+    active = np.abs(z) > 0
+    sign = np.sign(z)
+    best, best_err = z, lasso_optimality_error(Gs, c, z, alpha)
+    for _ in range(rounds):
+        k = np.zeros_like(z)
+        if active.any():
+            S = np.flatnonzero(active)
+            rhs = c[S] - 0.5 * alpha * sign[S]
+            k[S] = np.linalg.lstsq(Gs[np.ix_(S, S)], rhs, rcond=None)[0]
+        err = lasso_optimality_error(Gs, c, k, alpha)
+        if err < best_err:
+            best, best_err = k, err
+        if err == 0.0:
+            break
+        g = 2.0 * (Gs @ k - c)
+        flipped = active & (np.sign(k) != sign)
+        entering = ~active & (np.abs(g) > alpha)
+        if not flipped.any() and not entering.any():
+            break
+        active = (active & ~flipped) | entering
+        sign = np.where(entering, -np.sign(g), np.where(active, np.sign(k), 0.0))
+    return best
 
 
 def fit_koopman(gram: GramData, *, alpha: float | None = 0.0, ridge: float = 0.0,

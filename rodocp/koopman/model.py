@@ -135,8 +135,9 @@ class KoopmanModel:
     @classmethod
     def fit(cls, dataset, lifting: Lifting, *, alpha: float | None = 0.0, ridge: float = 0.0,
             validation_fraction: float = 0.1, robot=None, progress: bool = False,
-            trajectories: int | None = None) -> KoopmanModel:
-        """Fit to a TrajectoryDataset (α = None: choose α on the last trajectories).
+            trajectories: int | None = None, alphas=None) -> KoopmanModel:
+        """Fit to a TrajectoryDataset (α = None: choose α among ``alphas`` on the last
+        ``validation_fraction`` of the trajectories).
 
         ``trajectories`` limits the fit to the first that many complete trajectories
         (training and validation together), e.g. to study how much data a model needs.
@@ -170,12 +171,48 @@ class KoopmanModel:
                 gram.add(np.hstack([theta, v]), y)
             grams.append(gram)
         K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge, progress=progress,
-                              validation=grams[1] if n_val else None)
+                              validation=grams[1] if n_val else None, alphas=alphas)
+        robot_desc = dataset.attrs["robot"]
         info.update(dataset=str(dataset.path), dataset_robot_hash=dataset.robot_hash,
-                    robot=dataset.attrs["robot"]["name"], trajectories=int(train_idx.size),
+                    robot=robot_desc["name"], dynamics=_dynamics_name(robot_desc),
+                    dataset_steps=int(dataset.settings["steps"]),
+                    dataset_seed=int(dataset.settings["seed"]),
+                    trajectories=int(train_idx.size),
                     validation_trajectories=int(val_idx.size), snapshots=grams[0].count,
                     fit_seconds=time.perf_counter() - t0)
         return cls.from_coefficients(lifting, K, info)
+
+    def check_robot(self, robot) -> None:
+        """Raise ValueError unless this model was fitted on data of ``robot`` (same physics,
+        including the rod dynamics); a model without a recorded data set passes."""
+        fitted = self.provenance.get("dataset_robot_hash")
+        if fitted is None or fitted == robot.spec_hash():
+            return
+        dyn = self.provenance.get("dynamics")
+        hint = (f"; it was fitted on the {dyn} dynamics and the robot has the "
+                f"{robot.dynamics} dynamics (--dynamics {dyn})"
+                if dyn and dyn != robot.dynamics else "")
+        raise ValueError(
+            f"Koopman model fitted on data of robot {self.provenance.get('robot')!r} (hash "
+            f"{fitted[:12]}), not of {robot.name!r} (hash {robot.spec_hash()[:12]}){hint}")
+
+    def describe(self) -> str:
+        """One line on how the model was made, from its own provenance."""
+        lif, p = self.lifting, self.provenance
+        inp = "Δu" if lif.input == "delta" else "u"
+        alpha = p.get("alpha", 0.0)
+        fit = "least squares" if not alpha else f"LASSO (α = {alpha:.3g})"
+        text = (f"{inp} input, {'projected' if lif.projection else 'not projected'}, "
+                f"{lif.delays} delays, {fit}, {lif.points_per_segment} points per segment")
+        if "trajectories" in p:
+            text += f", fitted on {p['trajectories']}"
+            if "dataset_steps" in p:
+                text += f" × {p['dataset_steps']}-step trajectories (seed {p['dataset_seed']})"
+            else:
+                text += " trajectories"
+        if "dynamics" in p:
+            text += f", {p['dynamics']} dynamics"
+        return text
 
     # -- files ---------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
@@ -205,3 +242,9 @@ class KoopmanModel:
         with np.load(path) as data:
             A, B = data["A"], data["B"]
         return cls(Lifting(**meta["lifting"]), A, B, meta.get("provenance", {}))
+
+
+def _dynamics_name(robot_description: dict) -> str:
+    """``"full"`` or ``"paper"`` from a stored robot description (older ones: full)."""
+    inertia = robot_description.get("dynamics", {}).get("translational_inertia", True)
+    return "full" if inertia else "paper"
