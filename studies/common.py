@@ -140,17 +140,26 @@ def ensure_model(data: Path, segments: int, projection: bool, *, dynamics: str,
     return model
 
 
-LASSO_ALPHAS = (1e-9, 1e-8, 1e-7, 1e-6)
+LASSO_ALPHAS = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
 """Candidate L1 weights (per snapshot, scaled features) of the LASSO models."""
+LASSO_SELECTION_HORIZON = 200
+"""α is chosen on the open-loop prediction error at this horizon, the closed loops' length.
+One-step residuals favour the smallest α, whose models can be unstable (ρ(A) = 1.46 on 1
+segment at α = 1e-9); at horizon 50 an unstable 3-segment model (ρ(A) = 1.12, α = 1e-8) still
+scored best and then diverged by horizon 197."""
 
 
 def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
-    """The LASSO weight of a robot: the candidate with the lowest one-step residual on the
-    validation split (the last 10 % of the training trajectories) of the projected Δu model,
-    fitted on the other 90 %; never the held-out test data or a study's targets. Cached in
-    ``<data>/models/lasso_alpha_<N>seg.json`` with every candidate's score."""
+    """The LASSO weight of a robot: the candidate whose projected Δu model, fitted on the
+    first 90 % of the training trajectories, predicts the other 10 % best at
+    :data:`LASSO_SELECTION_HORIZON` steps (world-frame MSE); never the held-out test data or a
+    study's targets. Cached in ``<data>/models/lasso_alpha_<N>seg.json`` with every
+    candidate's score, spectral radius and fit time."""
+    import time
+
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
+    from rodocp.koopman.evaluation import prediction_errors
 
     path = Path(data) / "models" / f"lasso_alpha_{segments}seg.json"
     if path.is_file():
@@ -158,13 +167,25 @@ def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
     robot = study_robot(segments, dynamics)
     ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
     lifting = Lifting(segments, ds.settings["points_per_segment"], True, 2, "delta")
-    model = KoopmanModel.fit(ds, lifting, alpha=None, alphas=LASSO_ALPHAS,
-                             validation_fraction=0.1)
-    p = model.provenance
+    val = ds.complete[-int(round(0.1 * ds.complete.size)):]
+    scores, t0 = {}, time.perf_counter()
+    for alpha in LASSO_ALPHAS:
+        model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.1)
+        err, _ = prediction_errors(model, ds, LASSO_SELECTION_HORIZON, indices=val)
+        scores[f"{alpha:g}"] = {"validation_mse_at_horizon": float(err[:, -1].mean()),
+                                "one_step_validation_mse": model.provenance["validation_mse"],
+                                "spectral_radius": model.spectral_radius(),
+                                "fit_seconds": model.provenance["fit_seconds"]}
+        print(f"tendon_{segments}seg LASSO α = {alpha:g}: validation MSE @"
+              f"{LASSO_SELECTION_HORIZON} {err[:, -1].mean():.3e}, ρ(A) = "
+              f"{model.spectral_radius():.4f}", flush=True)
+    best = min(scores, key=lambda a: scores[a]["validation_mse_at_horizon"])
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"alpha": p["alpha"], "validation_mse": p["candidates"],
-                                "seconds": p["fit_seconds"], "dataset": str(ds.path)}, indent=1))
-    return float(p["alpha"])
+    path.write_text(json.dumps({"alpha": float(best), "horizon": LASSO_SELECTION_HORIZON,
+                                "candidates": scores, "seconds": time.perf_counter() - t0,
+                                "dataset": str(ds.path), "validation_trajectories": len(val)},
+                               indent=1))
+    return float(best)
 
 
 def add_logged_options(parser, *, also_from: bool = False) -> None:

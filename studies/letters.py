@@ -41,34 +41,53 @@ from common import (  # noqa: E402
 from koopman_vs_nmpc import NMPC_SETTINGS  # noqa: E402
 from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
 
-ROBOT = "tendon_4seg"
+SEGMENTS = 4
+"""The paper draws the letters with the 4-segment robot."""
 
 
-def controllers(data: Path, robot):
-    for name in ("projected, Q = 20 I", "projected, Q = 20 I, offset-free"):
-        yield f"Koopman MPC ({name})", make_mpc(data, robot.num_segments, name, robot.dynamics)
-    yield "quasi-static (IPOPT)", QuasiStaticController(robot)
-    yield "NMPC (5 nodes/segment)", NonlinearMPC(robot, nodes_per_segment=5, **NMPC_SETTINGS)
+CONTROLLERS = ("Koopman MPC (projected, Q = 20 I)", "Koopman MPC (projected, Q = 20 I, "
+               "offset-free)", "quasi-static (IPOPT)", "NMPC (5 nodes/segment)")
+
+
+def controllers(data: Path, robot, wanted: list[str] | None = None):
+    """(label, controller) of every controller in ``wanted`` (default: all)."""
+    unknown = set(wanted or ()) - set(CONTROLLERS)
+    if unknown:
+        raise SystemExit(f"unknown controllers {sorted(unknown)}; known: {list(CONTROLLERS)}")
+    for label in CONTROLLERS:
+        if wanted is not None and label not in wanted:
+            continue
+        if label.startswith("Koopman"):
+            name = label[len("Koopman MPC ("):-1]
+            yield label, make_mpc(data, robot.num_segments, name, robot.dynamics)
+        elif label.startswith("quasi"):
+            yield label, QuasiStaticController(robot)
+        else:
+            yield label, NonlinearMPC(robot, nodes_per_segment=5, **NMPC_SETTINGS)
 
 
 def main(argv=None) -> int:
     parser = rollout_parser(__doc__)
+    parser.add_argument("--segments", type=int, default=SEGMENTS, help="robot: tendon_<N>seg")
+    parser.add_argument("--letters", default="R,S", help="comma-separated letters")
+    parser.add_argument("--controllers", help="names separated by ';' (default: all)")
     args = parser.parse_args(argv)
     data = Path(args.data)
     rrd_dir = rrd_folder(args)
-    robot = study_robot(ROBOT, args.dynamics)
+    robot = study_robot(args.segments, args.dynamics)
     sim = rodocp.Simulator(robot, dt=0.01)
-    results = {"command": command(argv), "robot": ROBOT, "dynamics": args.dynamics,
+    results = {"command": command(argv), "robot": robot.name, "dynamics": args.dynamics,
                "mpc_settings": MPC_SETTINGS,
                "nmpc_settings": NMPC_SETTINGS, "letters": {}}
-    for name in ("R", "S"):
+    wanted = args.controllers.split(";") if args.controllers else None
+    for name in args.letters.split(","):
         ct = curve_target(robot, letter(name))
         entry = {"tensions": ct.target.tensions.tolist(), "reachable_rms_to_letter":
                  ct.residual_rms, "letter_points": ct.curve_points.tolist(),
                  "reachable_points": ct.target.points.tolist(), "runs": {}}
         print(f"{name}: closest reachable shape {ct.residual_rms * 1e3:.1f} mm RMS from the "
               f"letter", flush=True)
-        for label, ctrl in controllers(data, robot):
+        for label, ctrl in controllers(data, robot, wanted):
             slug = re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")
             rrd = rrd_dir / f"letter_{name}_{slug}.rrd"
             res = run_closed_loop(robot, ctrl, ct.target, args.steps, simulator=sim, rrd=rrd)

@@ -157,7 +157,9 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
     path = model_file or model_path(data, segments, projection, fit=fit)
     key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
     if key not in _CACHE:
-        _CACHE[key] = LinearMPC(KoopmanModel.load(path), q=q, **settings)
+        model = (KoopmanModel.load(model_file) if model_file else
+                 ensure_model(data, segments, projection, dynamics=dynamics, fit=fit))
+        _CACHE[key] = LinearMPC(model, q=q, **settings)
     _CACHE[key].input_target = target.tensions
     return run_closed_loop(robot, _CACHE[key], target, steps, simulator=sim)
 

@@ -13,6 +13,7 @@ from rodocp.koopman.fit import (
     fit_koopman,
     lasso_optimality_error,
     lasso_rows,
+    lasso_rows_admm,
     least_squares_rows,
 )
 from rodocp.koopman.model import dataset_states
@@ -70,7 +71,7 @@ def test_lasso_is_optimal_on_a_singular_gram_matrix(rng):
     gram.add(phi, y)
     Gs, Cs, D = gram.scaled()
     objective = []
-    for solver in SOLVERS:
+    for solver in (*SOLVERS, "admm"):
         K = lasso_rows(gram, alpha, solver=solver) * D
         for i in range(2):
             assert lasso_optimality_error(Gs, Cs[i], K[i], alpha) <= 1e-5
@@ -81,6 +82,22 @@ def test_lasso_is_optimal_on_a_singular_gram_matrix(rng):
     assert lasso_optimality_error(Gs, Cs[0], wrong, alpha) > 1e-2
     with pytest.raises(RuntimeError, match="failed with every solver"):  # none is that exact
         lasso_rows(gram, alpha, optimality_tol=1e-30)
+
+
+def test_batched_admm_lasso_matches_the_casadi_qp(rng):
+    """All rows at once by ADMM + active-set polish: the same optimum as qpOASES (objective
+    and, where the solution is unique, the coefficients), with the optimality conditions met
+    without any fallback to the QPs."""
+    A, B, gram = linear_system_data(rng, n=6, m=3)
+    Gs, Cs, D = gram.scaled()
+    for alpha in (1e-4, 1e-2, 0.3):
+        K_admm = lasso_rows_admm(Gs, Cs, alpha)
+        K_qp = lasso_rows(gram, alpha, solver="qpoases") * D
+        for i in range(Cs.shape[0]):
+            assert lasso_optimality_error(Gs, Cs[i], K_admm[i], alpha) <= 1e-9
+        np.testing.assert_allclose(K_admm, K_qp, atol=1e-7)  # a well-posed problem
+        assert np.array_equal(K_admm == 0, np.abs(K_qp) < 1e-9)
+    assert np.count_nonzero(lasso_rows_admm(Gs, Cs, 0.3)) < K_admm.size
 
 
 def random_frames(rng, lead, S):

@@ -21,53 +21,68 @@ def run_study(name: str, argv: list[str], monkeypatch) -> None:
         assert exit_.code == 0
 
 
+PAPER = ["--dynamics", "paper"]
+
+
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory):
-    """A tiny 1-segment training set named as the control studies expect (<N>seg.zarr)."""
+    """Tiny 1-segment training and held-out sets of the paper's dynamics, named as the
+    studies expect (<N>seg.zarr, <N>seg_test.zarr): 24 × 100 steps and 6 × 60 steps."""
     path = tmp_path_factory.mktemp("data")
-    collect(rodocp.load_robot("tendon_1seg"), path / "1seg.zarr",
-            CollectionSettings(trajectories=6, steps=60, seed=0), progress=False)
+    robot = rodocp.load_robot("tendon_1seg", dynamics="paper")
+    collect(robot, path / "1seg.zarr", CollectionSettings(trajectories=24, steps=100, seed=0),
+            progress=False)
+    collect(robot, path / "1seg_test.zarr",
+            CollectionSettings(trajectories=6, steps=60, seed=1), progress=False)
     return path
 
 
-def test_koopman_accuracy_study_runs(tmp_path, monkeypatch):
-    robot = rodocp.load_robot("tendon_1seg")
-    for name, seed, n in (("train", 0, 5), ("test", 1, 2)):
-        collect(robot, tmp_path / f"{name}.zarr", CollectionSettings(
-            trajectories=n, steps=40, seed=seed, points_per_segment=5), progress=False)
-    argv = ["koopman_accuracy.py", "--robot", "tendon_1seg", "--train",
-            str(tmp_path / "train.zarr"), "--test", str(tmp_path / "test.zarr"),
-            "--horizon", "30", "--results", str(tmp_path / "results")]
-    monkeypatch.setattr(sys, "argv", argv)
-    try:
-        runpy.run_path(str(STUDIES / "koopman_accuracy.py"), run_name="__main__")
-    except SystemExit as exit_:
-        assert exit_.code == 0
-    out = json.loads((tmp_path / "results" / "koopman_accuracy_tendon_1seg.json").read_text())
-    assert len(out["variants"]) == 4
-    for v in out["variants"].values():
-        assert len(v["mse_mean"]) == 30 and v["mse_mean"][0] < 1e-2
-    assert (tmp_path / "results" / "koopman_accuracy_tendon_1seg.png").stat().st_size > 1000
+def test_koopman_accuracy_study_on_the_shared_models(data_dir, tmp_path, monkeypatch):
+    run_study("koopman_accuracy.py", ["--data", str(data_dir), *PAPER, "--segments", "1",
+                                      "--horizon", "40", "--results", str(tmp_path)],
+              monkeypatch)
+    out = json.loads((tmp_path / "koopman_accuracy_tendon_1seg.json").read_text())
+    assert out["dynamics"] == "paper" and out["train_trajectories"] == 24
+    v = out["variants"]
+    assert len(v) == 4 and all(len(x["mse_mean"]) == 40 for x in v.values())
+    for inp in ("u", "Δu"):  # on one segment the projection is the identity (base frame fixed)
+        a, b = v[f"{inp}, projected"]["mse_mean"], v[f"{inp}, not projected"]["mse_mean"]
+        assert a == pytest.approx(b, rel=1e-6)
+        assert a[0] < 1e-6 and a[0] < a[9] < a[-1]  # errors grow with the horizon
+    assert "fitted on 24 × 100-step trajectories (seed 0), paper dynamics" in (
+        v["Δu, projected"]["model"])
+    run_study("koopman_accuracy.py", ["--table", *PAPER, "--results", str(tmp_path)],
+              monkeypatch)
+    table = json.loads((tmp_path / "koopman_accuracy_table.json").read_text())
+    assert set(table["mse_at_horizon"]["tendon_1seg"]["Δu, projected"]) == {"1", "10", "40"}
 
 
 def test_steady_state_error_study_runs(data_dir, tmp_path, monkeypatch):
-    run_study("steady_state_error.py", ["--robot", "tendon_1seg", "--train",
-              str(data_dir / "1seg.zarr"), "--steps", "20", "--results", str(tmp_path)],
+    run_study("steady_state_error.py", ["--data", str(data_dir), *PAPER, "--segments", "1",
+                                        "--steps", "20", "--results", str(tmp_path)],
               monkeypatch)
     out = json.loads((tmp_path / "steady_state_error_tendon_1seg.json").read_text())
     assert len(out["variants"]) == 4
-    assert all(len(v["deviation_norm"]) == 20 for v in out["variants"].values())
+    for v in out["variants"].values():  # a least-squares model on rest data: tiny drift
+        assert len(v["deviation_norm"]) == 20 and 0 <= v["deviation_norm"][-1] < 0.1
 
 
-def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
-    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "5",
-            "--workers", "1", "--results", str(tmp_path)]
+def test_shape_control_study_reduces_the_error_and_resumes(data_dir, tmp_path, monkeypatch):
+    argv = ["--data", str(data_dir), *PAPER, "--segments", "1", "--targets", "2", "--steps",
+            "100", "--workers", "1", "--results", str(tmp_path), "--controllers",
+            "projected, Q = 20 I;projected, weighted Q;not projected, weighted Q;"
+            "open loop: target tensions"]
     run_study("shape_control.py", argv, monkeypatch)
     out = json.loads((tmp_path / "shape_control.json").read_text())
+    assert out["dynamics"] == "paper"
+    assert "paper dynamics" in out["models"]["koopman_1seg_delta_on_ls"]
     rows = out["table"]["tendon_1seg"]
-    assert set(rows) == {"not projected, weighted Q", "projected, Q = 20 I",
-                         "projected, weighted Q"}
-    assert all(r["runs"] == 1 and len(r["mse_mean"]) == 6 for r in rows.values())
+    assert all(r["runs"] == 2 and len(r["mse_mean"]) == 101 for r in rows.values())
+    # measured on these 24 trajectories: 235× / 1.1e4× (Q = 20 I), 7.7e4× / 7.5e3× (weighted)
+    assert rows["projected, Q = 20 I"]["median_reduction"] >= 100
+    assert rows["projected, weighted Q"]["median_reduction"] >= 1000
+    # the quasi-static rod lands on the target when it gets the target's tensions
+    assert rows["open loop: target tensions"]["median_reduction"] > 1e10
     log = data_dir / "shape_control_runs.jsonl"
     lines = log.read_text().splitlines()
     run_study("shape_control.py", argv, monkeypatch)  # nothing left to do: resumes, adds none
@@ -75,9 +90,34 @@ def test_shape_control_study_runs_and_resumes(data_dir, tmp_path, monkeypatch):
     assert (tmp_path / "shape_control.png").stat().st_size > 1000
 
 
+def test_study_runs_on_a_local_dask_cluster_give_the_pool_results(data_dir, tmp_path,
+                                                                  monkeypatch):
+    def runs(folder, extra):
+        argv = ["--data", str(folder), *PAPER, "--segments", "1", "--targets", "2", "--steps",
+                "8", "--results", str(tmp_path / folder.name), "--controllers",
+                "projected, Q = 20 I;open loop: target tensions", *extra]
+        run_study("shape_control.py", argv, monkeypatch)
+        log = [json.loads(line) for line in (folder / "shape_control_runs.jsonl").open()]
+        return {(r["controller"], r["seed"]): r["mse"] for r in log}
+
+    folders = []
+    for name in ("pool", "dask"):  # same data and cached models, separate run logs
+        folder = tmp_path / name
+        (folder / "models").mkdir(parents=True)
+        for f in ("1seg.zarr", "1seg_test.zarr"):
+            (folder / f).symlink_to(data_dir / f)
+        for f in (data_dir / "models").glob("koopman_1seg_delta_on_ls.*"):
+            (folder / "models" / f.name).symlink_to(f)
+        folders.append(folder)
+    pool = runs(folders[0], ["--workers", "1"])
+    dask = runs(folders[1], ["--workers", "2", "--scheduler", "local"])
+    assert pool.keys() == dask.keys() and len(pool) == 4
+    assert all(pool[k] == dask[k] for k in pool)  # bit-identical
+
+
 def test_mpc_tuning_picks_the_best_setting_and_shape_control_uses_it(data_dir, tmp_path,
                                                                      monkeypatch):
-    argv = ["--data", str(data_dir), "--segments", "1", "--r", "3,300", "--horizons", "10",
+    argv = ["--data", str(data_dir), *PAPER, "--segments", "1", "--r", "3,300", "--horizons", "10",
             "--targets", "2", "--steps", "8", "--workers", "1", "--results", str(tmp_path)]
     run_study("mpc_tuning.py", argv, monkeypatch)
     out = json.loads((tmp_path / "mpc_tuning.json").read_text())
@@ -90,7 +130,8 @@ def test_mpc_tuning_picks_the_best_setting_and_shape_control_uses_it(data_dir, t
     assert (tmp_path / "mpc_tuning.png").stat().st_size > 1000
 
     tuned = "projected, Q = 20 I, tuned R"
-    run_study("shape_control.py", ["--data", str(data_dir), "--segments", "1", "--targets", "1",
+    run_study("shape_control.py", ["--data", str(data_dir), *PAPER, "--segments", "1",
+                                   "--targets", "1",
                                    "--steps", "5", "--workers", "1", "--results", str(tmp_path),
                                    "--controllers", f"{tuned};open loop: target tensions",
                                    "--tuning", str(tmp_path / "mpc_tuning.json")], monkeypatch)
@@ -98,11 +139,11 @@ def test_mpc_tuning_picks_the_best_setting_and_shape_control_uses_it(data_dir, t
     assert out["tuned_settings"]["tendon_1seg"][tuned] == {
         "r": best["r"], "horizon": 10, "blocks": "auto", "u_max": 8.0}
     rows = out["table"]["tendon_1seg"]
-    assert rows[tuned]["runs"] == 1 and rows["open loop: target tensions"]["runs"] == 1
+    assert rows[tuned]["runs"] == 1 and rows["open loop: target tensions"]["runs"] >= 1
 
 
 def test_data_size_study_fits_on_the_first_trajectories(data_dir, tmp_path, monkeypatch):
-    argv = ["--data", str(data_dir), "--dataset", "1seg.zarr", "--segments", "1",
+    argv = ["--data", str(data_dir), *PAPER, "--dataset", "1seg.zarr", "--segments", "1",
             "--sizes", "4,6", "--targets", "1", "--steps", "5", "--workers", "1",
             "--results", str(tmp_path)]
     run_study("data_size.py", argv, monkeypatch)
@@ -115,21 +156,27 @@ def test_data_size_study_fits_on_the_first_trajectories(data_dir, tmp_path, monk
 
 
 def test_offset_free_study_runs_after_shape_control(data_dir, tmp_path, monkeypatch):
-    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "5",
-            "--workers", "1", "--results", str(tmp_path)]
+    argv = ["--data", str(data_dir), *PAPER, "--segments", "1", "--targets", "2", "--steps",
+            "100", "--workers", "1", "--results", str(tmp_path)]
     run_study("offset_free.py", argv, monkeypatch)  # runs what the shared log lacks
     out = json.loads((tmp_path / "offset_free.json").read_text())
     entry = out["table"]["tendon_1seg"]
-    assert entry["seeds"] == [0] and entry["best_paper_controller"] in entry["rows"]
+    assert entry["seeds"] == [0, 1] and entry["best_paper_controller"] in entry["rows"]
     assert len(entry["rows"]) == 5
-    for key in ("final_ratio_best_over_offset-free", "final_ratio_best_over_pregain"):
-        assert entry[key] > 0
+    rows = entry["rows"]
+    best = rows[entry["best_paper_controller"]]["median_final_mse"]
+    for fix in ("offset-free", "pregain"):
+        name = f"projected, Q = 20 I, {fix}"
+        assert entry[f"final_ratio_best_over_{fix}"] == pytest.approx(
+            best / rows[name]["median_final_mse"])
+        assert rows[name]["median_reduction"] >= 100  # both still reach the target
+    assert rows["projected, Q = 20 I"]["simulation_errors"] == 0
     assert (tmp_path / "offset_free.png").stat().st_size > 1000
 
 
 def test_koopman_vs_nmpc_study_runs_on_common_seeds(data_dir, tmp_path, monkeypatch):
-    argv = ["--data", str(data_dir), "--segments", "1", "--targets", "1", "--steps", "10",
-            "--workers", "1", "--results", str(tmp_path),
+    argv = ["--data", str(data_dir), *PAPER, "--segments", "1", "--targets", "1", "--steps",
+            "10", "--workers", "1", "--results", str(tmp_path),
             "--controllers", "Koopman MPC;NMPC, 5 nodes/segment"]
     run_study("koopman_vs_nmpc.py", argv, monkeypatch)
     out = json.loads((tmp_path / "koopman_vs_nmpc.json").read_text())
@@ -139,6 +186,37 @@ def test_koopman_vs_nmpc_study_runs_on_common_seeds(data_dir, tmp_path, monkeypa
     assert rows["Koopman MPC"]["final_mse_ratio_to_koopman"] == 1.0
     assert rows["NMPC, 5 nodes/segment"]["solve_ms_median"] > 0
     assert (tmp_path / "koopman_vs_nmpc.png").stat().st_size > 1000
+
+
+def test_sample_trajectories_study(data_dir, tmp_path, monkeypatch):
+    run_study("sample_trajectories.py", ["--data", str(data_dir), *PAPER, "--segments", "1",
+                                         "--seeds", "0,1", "--steps", "100", "--results",
+                                         str(tmp_path), "--rrd-dir", str(tmp_path / "rrd")],
+              monkeypatch)
+    out = json.loads((tmp_path / "sample_trajectories.json").read_text())
+    assert [r["seed"] for r in out["runs"]] == [0, 1]
+    for r in out["runs"]:
+        assert r["reduction"] >= 100 and sorted(map(int, r["snapshots"])) == [0, 25, 50, 75, 100]
+        assert Path(r["rrd"]).stat().st_size > 1000
+    assert (tmp_path / "sample_trajectories.png").stat().st_size > 1000
+
+
+def test_letters_study(data_dir, tmp_path, monkeypatch):
+    run_study("letters.py", ["--data", str(data_dir), *PAPER, "--segments", "1", "--letters",
+                             "S", "--steps", "60", "--controllers",
+                             "Koopman MPC (projected, Q = 20 I);quasi-static (IPOPT)",
+                             "--results", str(tmp_path), "--rrd-dir", str(tmp_path / "rrd")],
+              monkeypatch)
+    out = json.loads((tmp_path / "letters.json").read_text())
+    entry = out["letters"]["S"]
+    assert entry["reachable_rms_to_letter"] > 0
+    runs = entry["runs"]
+    assert all(len(r["rms_to_reachable"]) == 61 for r in runs.values())
+    # measured: 332 mm at the start; Koopman MPC 58.6 mm, quasi-static 2.1 mm after 60 steps
+    koopman = runs["Koopman MPC (projected, Q = 20 I)"]["rms_to_reachable"]
+    quasi = runs["quasi-static (IPOPT)"]["rms_to_reachable"]
+    assert koopman[-1] < 0.5 * koopman[0] and quasi[-1] < 0.02 * quasi[0]
+    assert (tmp_path / "letters.png").stat().st_size > 1000
 
 
 def test_koopman_vs_nmpc_summary_keeps_full_rows_when_a_controller_has_fewer_runs(monkeypatch):

@@ -161,6 +161,7 @@ class LinearMPC:
             raise ValueError("R weights must be finite and non-negative")
         self.r = r
         self._condense()
+        self._solver_settings = (solver, tol)
         self._build(solver, tol)
         self._b_pinv = np.linalg.pinv(model.B[:self.lifting.state_dim])
         self._history: np.ndarray | None = None
@@ -252,7 +253,12 @@ class LinearMPC:
     # -- controller interface ---------------------------------------------------------------------
     def reset(self, measurement: Measurement, target: Target,
               tensions: np.ndarray | None = None) -> None:
-        """Start a run: the robot at rest in ``measurement`` with ``tensions`` (default 0)."""
+        """Start a run: the robot at rest in ``measurement`` with ``tensions`` (default 0).
+
+        The QP solver is built anew (~20 ms): OSQP keeps state between calls (its adapted
+        step size), so a reused controller's run would otherwise depend on the runs before it
+        (1e-13 in the MSE, measured), and a study's results on which process ran what."""
+        self._build(*self._solver_settings)
         lif = self.lifting
         x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
         self._history = np.repeat(x[None, :], lif.delays + 1, axis=0)

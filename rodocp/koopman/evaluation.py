@@ -10,14 +10,22 @@ __all__ = ["prediction_errors"]
 
 
 def prediction_errors(model: KoopmanModel, test,  # test: a TrajectoryDataset
-                      horizon: int) -> tuple[np.ndarray, np.ndarray | None]:
+                      horizon: int, indices=None) -> tuple[np.ndarray, np.ndarray | None]:
     """World-frame MSE (n_traj, horizon) of predictions from step ``delays`` of every test
-    trajectory, with the recorded tensions: rebuilt from the model's own state, and (projected
-    models only) with the measured segment base frames instead of the predicted ones."""
+    trajectory (or those of ``indices``), with the recorded tensions: rebuilt from the
+    model's own state, and (projected models only) with the measured segment base frames
+    instead of the predicted ones."""
     lif = model.lifting
-    x, u = dataset_states(test, lif)
-    points = test.array("points")
-    base_p, base_R = test.array("base_positions"), test.array("base_rotations")
+    if indices is None:
+        x, u = dataset_states(test, lif)
+        points = test.array("points")
+        base_p, base_R = test.array("base_positions"), test.array("base_rotations")
+    else:
+        indices = [int(i) for i in indices]
+        x, u = dataset_states(test, lif, indices)
+        trajs = [test.trajectory(i) for i in indices]
+        points, base_p, base_R = (np.stack([t[k] for t in trajs]) for k in
+                                  ("points", "base_positions", "base_rotations"))
     d, S, M = lif.delays, lif.num_segments, lif.points_per_segment
     own = np.empty((x.shape[0], horizon))
     measured = np.empty_like(own) if lif.projection else None
