@@ -20,7 +20,10 @@ import numpy as np
 def add_parser(sub) -> None:
     """Register the ``demo`` sub-command."""
     p = sub.add_parser("demo", help="the whole pipeline end to end, with a report")
+    from rodocp.cli import add_dynamics_option
+
     p.add_argument("--model", default="tendon_2seg", help="robot (default: tendon_2seg)")
+    add_dynamics_option(p)
     p.add_argument("--out", default="rodocp-demo", help="report folder (default: rodocp-demo)")
     p.add_argument("--trajectories", type=int, default=60, help="training trajectories")
     p.add_argument("--targets", type=int, default=3, help="closed-loop targets")
@@ -59,11 +62,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    robot = rodocp.load_robot(args.model)
+    robot = rodocp.load_robot(args.model, dynamics=args.dynamics)
     timings: dict[str, float] = {}
 
     t0 = _stage(f"1/6 compile {robot.name} ({robot.num_segments} segments, "
-                f"{robot.num_tendons} tendons; cached after the first run)")
+                f"{robot.num_tendons} tendons, {robot.dynamics} dynamics; cached after the "
+                "first run)")
     sim = rodocp.Simulator(robot, dt=0.01)
     rodocp.solve_statics(robot, np.zeros(robot.num_tendons))
     timings["compile"] = time.perf_counter() - t0
@@ -161,7 +165,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     fig.savefig(out / "summary.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
     timings["total"] = time.perf_counter() - t_start
-    results = {"robot": robot.name, "trajectories": args.trajectories, "timings_s": timings,
+    results = {"robot": robot.name, "dynamics": robot.dynamics, "trajectories": args.trajectories, "timings_s": timings,
                "accuracy_mse_at": {k: {h: float(v[h - 1]) for h in (1, 10, 50, 150)}
                                    for k, v in accuracy.items()},
                "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs],

@@ -1,0 +1,35 @@
+"""The README: its results table is the one generated from the committed results, and its
+example runs as written."""
+
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import results_table  # noqa: E402
+
+
+def test_readme_results_table_is_generated_from_the_results_files():
+    text = (ROOT / "README.md").read_text()
+    assert results_table.readme_table(text) == results_table.table(), (
+        "README.md's results table is stale: run python tools/results_table.py --write")
+
+
+def test_readme_is_a_short_front_page():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    for link in re.findall(r"\]\(((?:docs|studies)/[^)]+)\)", text):
+        assert (ROOT / link).is_file(), link
+
+
+def test_readme_example_runs(tmp_path, monkeypatch):
+    text = (ROOT / "README.md").read_text()
+    example = text.split("## Example", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(example, "README.md example", "exec"), namespace)  # noqa: S102
+    assert namespace["result"].summary()["reduction"] > 100
+    assert namespace["nmpc"].mse[-1] < namespace["nmpc"].mse[0]
+    assert (tmp_path / "koopman.rrd").stat().st_size > 1000
