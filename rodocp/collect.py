@@ -296,6 +296,10 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
     todo_mask = status == 0 if on_failure == "skip" else status != 1
     todo = [int(i) for i in np.flatnonzero(todo_mask)]
     skipped = int(status.size - len(todo))
+    if todo and (workers > 1 or scheduler == "local"):
+        # compile (or load) the robot's code once here: local workers then load it from the
+        # cache instead of each generating and compiling the same C code at once
+        _simulator(robot, settings.dt)
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     done = failed = 0
     bar = tqdm(total=len(todo), desc=f"collect {robot.name}", unit="traj",

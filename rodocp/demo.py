@@ -165,7 +165,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     fig.savefig(out / "summary.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
     timings["total"] = time.perf_counter() - t_start
-    results = {"robot": robot.name, "dynamics": robot.dynamics, "trajectories": args.trajectories, "timings_s": timings,
+    results = {"robot": robot.name, "dynamics": robot.dynamics,
+               "trajectories": args.trajectories, "timings_s": timings,
                "accuracy_mse_at": {k: {h: float(v[h - 1]) for h in (1, 10, 50, 150)}
                                    for k, v in accuracy.items()},
                "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs],
