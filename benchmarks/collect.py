@@ -1,15 +1,19 @@
 """Benchmark: wall time of trajectory collection, and scaling from 1 to 2 workers.
 
 Run:  python benchmarks/collect.py [--trajectories 20] [--models tendon_1seg tendon_5seg]
+          [--dynamics full|paper]
 
 Times a reduced collection (default 20 × 250) with 1 and 2 local workers and extrapolates to
 the paper's 480 × 250 set. Targets (issue #4): the 5-segment set in <= 10 min on 2 cores, the
-1-segment set in <= 1 min. The full sets are made with `rodocp collect` (see README).
+1-segment set in <= 1 min (the paper's dynamics: the 5-segment set in <= 10 min, issue #19).
+The full sets are made with `rodocp collect` (see README). Writes the figures to
+benchmarks/results/collect_<dynamics>.json as well.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import tempfile
@@ -27,11 +31,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--trajectories", type=int, default=20)
     parser.add_argument("--models", nargs="+", default=["tendon_1seg", "tendon_5seg"])
+    parser.add_argument("--dynamics", choices=("full", "paper"), default="full")
     args = parser.parse_args()
+    out = {"command": "python benchmarks/collect.py " + " ".join(
+        f"--{k} {' '.join(v) if isinstance(v, list) else v}" for k, v in vars(args).items()),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores", "models": {}}
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
     for name in args.models:
-        robot = rodocp.load_robot(name)
+        robot = rodocp.load_robot(name, dynamics=args.dynamics)
         rodocp.sim.Simulator(robot)  # compile (or load) once, outside the timing
         walls = {}
         for workers in (1, 2):
@@ -47,6 +55,14 @@ def main() -> None:
         print(f"{name}: {args.trajectories} x 250 steps: 1 worker {walls[1]:.1f} s, 2 workers "
               f"{walls[2]:.1f} s (speed-up {walls[1] / walls[2]:.2f}x); 480 x 250 on 2 workers "
               f"~ {full:.1f} min{verdict}")
+        out["models"][name] = {"trajectories": args.trajectories, "wall_s_1_worker": walls[1],
+                               "wall_s_2_workers": walls[2], "full_set_min_2_workers": full,
+                               "target_min": target}
+    folder = Path(__file__).parent / "results"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"collect_{args.dynamics}.json"
+    path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
 from rodocp.rod.newton import NewtonResult, NewtonSolver
 from rodocp.rod.shooting import ShootingProblem
-from rodocp.rod.statics import statics_solver
+from rodocp.rod.statics import StaticsError, statics_solver
 from rodocp.shape import Shape, shape_from_nodes
 
 __all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats"]
@@ -101,8 +101,9 @@ class Simulator:
         is the same, since the residual decides convergence; the Jacobian costs a fraction.
         A step that fails with it is retried with exact Jacobians before any fallback.
 
-    A step whose Newton fails from the predicted start and from the last solution is retried
-    by continuation in the tensions: the same BDF-α step (same history and c0) is solved for
+    A step whose Newton fails from the predicted start, from the last solution and from the
+    static equilibrium of the new tensions (at rest) is retried by continuation in the
+    tensions: the same BDF-α step (same history and c0) is solved for
     tensions moved 1/n, 2/n, … of the way (n = 2, 4, 8), each from the solution before. Only
     the start changes, so the accepted solution is the exact BDF-α step.
 
@@ -245,6 +246,13 @@ class Simulator:
         if not result.converged:
             # fallback: from the last solution itself, with fresh exact Jacobians
             result = self._solve_step(st["x"], tau, hist, c0)
+        if not result.converged:
+            # fallback: from the static equilibrium of the new tensions, at rest. After a
+            # large tension step the last solution carries the jump's velocities (~1e2 in
+            # the unknowns), far from the next step's; the paper's quasi-static rod is near
+            # its static shape (measured: 3-segment steps to U(0, 8) N that failed from the
+            # last solution converged from here in 5 iterations)
+            result = self._solve_step(self._static_start(tau), tau, hist, c0)
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
         stages = 0
         if not result.converged:
@@ -269,6 +277,15 @@ class Simulator:
                                     result.residual, time.perf_counter() - t0, substeps,
                                     stages)
         return shape
+
+    def _static_start(self, tau: np.ndarray) -> np.ndarray:
+        """Unknowns of the static equilibrium at tensions ``tau`` with zero velocities (the
+        statics solver's own continuation makes this start robust)."""
+        try:
+            static = self.statics.solve(tau, self._require()["shape"])
+        except StaticsError:  # a start, not a result: then the last solution
+            return self._require()["x"]
+        return self._dynamic_unknowns(self._static_layout.unknowns_from_shape(static))
 
     def _solve_step(self, x0: np.ndarray, tau: np.ndarray, hist, c0) -> NewtonResult:
         """Newton on this step's residual at tensions ``tau`` (history ``hist``, ``c0``) from
