@@ -243,16 +243,19 @@ class Simulator:
         # iterations than it saves; only a far-off guess is aligned
         guess, F_guess = self.problem.aligned_start(guess, residual, max_gap=0.1)
         result = self.newton.solve(guess, residual, residual_jacobian, F0=F_guess)
-        if not result.converged:
-            # fallback: from the last solution itself, with fresh exact Jacobians
-            result = self._solve_step(st["x"], tau, hist, c0)
-        if not result.converged:
-            # fallback: from the static equilibrium of the new tensions, at rest. After a
-            # large tension step the last solution carries the jump's velocities (~1e2 in
-            # the unknowns), far from the next step's; the paper's quasi-static rod is near
-            # its static shape (measured: 3-segment steps to U(0, 8) N that failed from the
-            # last solution converged from here in 5 iterations)
-            result = self._solve_step(self._static_start(tau), tau, hist, c0)
+        # fallbacks, with fresh exact Jacobians: from the last solution itself, and from the
+        # static equilibrium of the new tensions at rest. After a large tension step the last
+        # solution carries the jump's velocities (~1e2 in the unknowns), far from the next
+        # step's, while the paper's quasi-static rod is near its static shape (measured:
+        # 3-segment steps to U(0, 8) N that failed from the last solution converged from the
+        # static start in 5 iterations): that start goes first for the paper's dynamics
+        starts = [lambda: st["x"], lambda: self._static_start(tau)]
+        if not self.robot.translational_inertia:
+            starts.reverse()
+        for start in starts:
+            if result.converged:
+                break
+            result = self._solve_step(start(), tau, hist, c0)
         substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
         stages = 0
         if not result.converged:
