@@ -16,6 +16,9 @@ def add_parser(sub) -> None:
                                                "chosen on held-out trajectories)")
     p.add_argument("--ridge", type=float, default=0.0)
     p.add_argument("--model", help="check the dataset belongs to this robot (name or .toml)")
+    from rodocp.cli import add_dynamics_option
+
+    add_dynamics_option(p)
     p.add_argument("--out", required=True, help="output .npz (a .json sidecar is written too)")
     p.set_defaults(func=cmd_fit)
 
@@ -29,7 +32,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     if not args.out.endswith(".npz"):
         raise UserError(f"--out: expected a file ending in .npz, got {args.out!r}")
     try:
-        data = TrajectoryDataset(args.data, load_robot(args.model) if args.model else None)
+        robot = load_robot(args.model, dynamics=args.dynamics) if args.model else None
+        data = TrajectoryDataset(args.data, robot)
         lifting = Lifting(num_segments=len(data.attrs["robot"]["segments"]),
                           points_per_segment=data.settings["points_per_segment"],
                           projection=args.projection == "on", delays=args.delays,
@@ -41,7 +45,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     model.save(args.out)
     p = model.provenance
     val = p.get("validation_mse")
-    print(f"fit {p['robot']} ({p['trajectories']} trajectories, {p['snapshots']} snapshots, "
+    print(f"fit {p['robot']} ({p['dynamics']} dynamics, {p['trajectories']} trajectories, {p['snapshots']} snapshots, "
           f"lifted dimension {lifting.lifted_dim}) in {p['fit_seconds']:.1f} s: "
           f"alpha = {p['alpha']:.3g}, one-step MSE train {p['train_mse']:.3e}"
           + (f", validation {val:.3e}" if val is not None else "")
