@@ -45,7 +45,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     model.save(args.out)
     p = model.provenance
     val = p.get("validation_mse")
-    print(f"fit {p['robot']} ({p['dynamics']} dynamics, {p['trajectories']} trajectories, {p['snapshots']} snapshots, "
+    print(f"fit {p['robot']} ({p['dynamics']} dynamics, {p['trajectories']} trajectories, "
+          f"{p['snapshots']} snapshots, "
           f"lifted dimension {lifting.lifted_dim}) in {p['fit_seconds']:.1f} s: "
           f"alpha = {p['alpha']:.3g}, one-step MSE train {p['train_mse']:.3e}"
           + (f", validation {val:.3e}" if val is not None else "")
