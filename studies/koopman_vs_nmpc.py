@@ -109,10 +109,13 @@ def _run(item: tuple[str, int, str, int, int, str]) -> dict:
 
 
 def summarize_runs(rs: list[dict]) -> dict:
-    """One results-table row from the runs of one controller on one robot."""
+    """One results-table row from the runs of one controller on one robot (final errors and
+    reductions over the runs no SimulationError stopped: those are counted apart)."""
+    errors = sum(1 for r in rs if r["error"])
+    all_runs, rs = rs, [r for r in rs if not r["error"]] or rs
     length = max(len(r["mse"]) for r in rs)
     mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
-    solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
+    solves = np.concatenate([r["solves_seconds"] for r in all_runs]) * 1e3
     final = np.array([r["mse"][-1] for r in rs])
 
     def reached(key):
@@ -120,7 +123,8 @@ def summarize_runs(rs: list[dict]) -> dict:
         return {"fraction": len(t) / len(rs), "median_s": float(np.median(t)) if t else None}
 
     return {
-        "runs": len(rs), "seeds": [r["seed"] for r in rs],
+        "runs": len(all_runs), "completed_runs": len(all_runs) - errors,
+        "seeds": [r["seed"] for r in all_runs],
         "median_initial_mse": float(np.median(mse[:, 0])),
         "median_final_mse": float(np.median(final)),
         "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
@@ -135,7 +139,7 @@ def summarize_runs(rs: list[dict]) -> dict:
         "failed_solves": int(sum(r["failed_solves"] for r in rs)),
         "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
         "model_resets": int(sum(r.get("model_resets", 0) for r in rs)),
-        "simulation_errors": int(sum(1 for r in rs if r["error"])),
+        "simulation_errors": errors,
         "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
         "final_mse": final.tolist(),
         "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"])) for r in rs],
