@@ -7,6 +7,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 RESULTS = Path(__file__).parent / "results"
 RESULTS_BY_DYNAMICS = {"full": RESULTS, "paper": RESULTS / "paper_dynamics"}
 """Where each rod dynamics' results go: the same file names and schema in both."""
@@ -171,7 +173,8 @@ def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
     scores, t0 = {}, time.perf_counter()
     for alpha in LASSO_ALPHAS:
         model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.1)
-        err, _ = prediction_errors(model, ds, LASSO_SELECTION_HORIZON, indices=val)
+        with np.errstate(over="ignore", invalid="ignore"):  # diverging candidates
+            err, _ = prediction_errors(model, ds, LASSO_SELECTION_HORIZON, indices=val)
         scores[f"{alpha:g}"] = {"validation_mse_at_horizon": float(err[:, -1].mean()),
                                 "one_step_validation_mse": model.provenance["validation_mse"],
                                 "spectral_radius": model.spectral_radius(),
@@ -179,7 +182,9 @@ def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
         print(f"tendon_{segments}seg LASSO α = {alpha:g}: validation MSE @"
               f"{LASSO_SELECTION_HORIZON} {err[:, -1].mean():.3e}, ρ(A) = "
               f"{model.spectral_radius():.4f}", flush=True)
-    best = min(scores, key=lambda a: scores[a]["validation_mse_at_horizon"])
+    # a diverging model's error overflows to inf or NaN: never the best
+    best = min(scores, key=lambda a: np.nan_to_num(scores[a]["validation_mse_at_horizon"],
+                                                   nan=np.inf))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"alpha": float(best), "horizon": LASSO_SELECTION_HORIZON,
                                 "candidates": scores, "seconds": time.perf_counter() - t0,

@@ -57,17 +57,18 @@ def row(runs: list[dict]) -> dict:
                                    axis=0).tolist()}
 
 
-def summarize(done: dict, segments: list[int], seeds: int) -> dict:
-    """Per robot: the best paper controller (lowest median final MSE on the common seeds) and
-    the fixes against it."""
+def summarize(done: dict, segments: list[int], seeds: int,
+              paper: list[str] = PAPER_CONTROLLERS) -> dict:
+    """Per robot: the best of the ``paper`` controllers (lowest median final MSE on the
+    common seeds) and the fixes against it."""
     table = {}
     for n in segments:
-        names = [*PAPER_CONTROLLERS, *FIXES]
+        names = [*paper, *FIXES]
         common = [s for s in range(seeds) if all((n, c, s) in done for c in names)]
         if not common:
             continue
         rows = {c: row([done[n, c, s] for s in common]) for c in names}
-        best = min(PAPER_CONTROLLERS, key=lambda c: rows[c]["median_final_mse"])
+        best = min(paper, key=lambda c: rows[c]["median_final_mse"])
         entry = {"seeds": common, "best_paper_controller": best, "rows": rows}
         for fix in FIXES:
             entry[f"final_ratio_best_over_{fix.split(', ')[-1]}"] = (
@@ -105,7 +106,14 @@ def plot(results: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
+    parser.add_argument("--paper-controllers", default=";".join(PAPER_CONTROLLERS),
+                        help="the paper controllers the fixes are compared with, separated by "
+                             "';' (default: all three)")
     args = parser.parse_args(argv)
+    paper = args.paper_controllers.split(";")
+    unknown = [c for c in paper if c not in PAPER_CONTROLLERS]
+    if unknown:
+        parser.error(f"unknown paper controllers {unknown}; known: {PAPER_CONTROLLERS}")
     data = Path(args.data)
     log = data / "shape_control_runs.jsonl"
     segments = [int(s) for s in args.segments.split(",")]
@@ -116,18 +124,18 @@ def main(argv=None) -> int:
                 ensure_model(data, n, projection, dynamics=args.dynamics)
         items = [(str(data), n, c, s, args.steps, None, args.dynamics)
                  for s in range(args.targets) for n in segments
-                 for c in (*PAPER_CONTROLLERS, *FIXES) if (n, c, s) not in done]
+                 for c in (*paper, *FIXES) if (n, c, s) not in done]
         print(f"{len(items)} runs to go", flush=True)
         run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
                    describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
                                        f"{r['seed']}: reduction {r['reduction']:.3g}"))
     commands = recorded_commands(results_folder(args) / "offset_free.json", argv, args)
-    table = summarize(done, segments, args.targets)
+    table = summarize(done, segments, args.targets, paper)
     if not table:
         print("no robot has runs of every controller yet: nothing to summarize")
         return 1
     results = {"commands": commands, "log": str(log), "steps": args.steps,
-               "dynamics": args.dynamics,
+               "dynamics": args.dynamics, "paper_controllers": paper,
                "fixes": {"offset-free": "LinearMPC(offset_free=0.02), Q = 20 I, projected",
                          "pregain": "LinearMPC(input_target_weight=300), input target = the "
                                     "target's tensions, Q = 20 I, projected"},
