@@ -265,6 +265,18 @@ def plot(results: dict, path: Path) -> None:
         ax.legend(fontsize=8)
     for ax in axes[:, 0]:
         ax.set_ylabel("world-frame shape MSE [m²]")
+    # the open loop of a quasi-static rod lands on its target to round-off (~1e-24 m²): the
+    # shared axis stops two decades below the controllers' lowest mean, so they stay legible
+    lowest = [min(r["mse_mean"]) for rows in table.values() for c, r in rows.items()
+              if c != FEEDFORWARD and min(r["mse_mean"]) > 0]
+    if lowest and FEEDFORWARD in names:
+        floor = 1e-2 * min(lowest)
+        axes.flat[0].set_ylim(bottom=floor)
+        ax = axes.flat[names.index(FEEDFORWARD)]
+        if any(min(rows[FEEDFORWARD]["mse_mean"]) < floor for rows in table.values()
+               if FEEDFORWARD in rows):
+            ax.text(0.5, 0.02, "below the axis: lands on the target to round-off",
+                    transform=ax.transAxes, ha="center", fontsize=8)
     fig.suptitle("Koopman MPC shape control: mean and ±0.25 std over seeded targets")
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)

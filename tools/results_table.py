@@ -57,8 +57,13 @@ def accuracy(dyn: str) -> str:
         return NOT_RUN
     v = r["variants"]
     u, dp = v["u, not projected"]["mse_at"]["50"], v["Δu, projected"]["mse_at"]["50"]
-    return (f"u, not projected {fmt(u)} m² vs Δu, projected {fmt(dp)} m²: "
+    text = (f"u, not projected {fmt(u)} m² vs Δu, projected {fmt(dp)} m²: "
             f"**{fmt(u / dp, '×')}** lower")
+    measured = r.get("with_measured_base_frames", {}).get("Δu, projected")
+    if measured:  # the projected model's shapes placed on the measured segment base frames
+        m = measured["mse_at"]["50"]
+        text += f"; on the measured base frames {fmt(m)} m² ({fmt(u / m, '×')})"
+    return text
 
 
 def lasso_accuracy(dyn: str) -> str:
@@ -69,7 +74,7 @@ def lasso_accuracy(dyn: str) -> str:
             continue
         ls, la = r["variants"]["Δu, projected"], r["variants"]["Δu, projected, LASSO"]
         cells.append(f"{n} seg. {fmt(la['mse_at']['50'])} vs {fmt(ls['mse_at']['50'])} m² "
-                     f"(α = {la['alpha']:g}, fit {fmt(la['fit_seconds'])} s)")
+                     f"(α = {fmt(la['alpha'])}, fit {fmt(la['fit_seconds'])} s)")
     return "; ".join(cells) if cells else NOT_RUN
 
 
