@@ -130,6 +130,17 @@ def nmpc(dyn: str) -> str:
     return "; ".join(cells)
 
 
+def samples(dyn: str) -> str:
+    r = load(dyn, "sample_trajectories")
+    if r is None:
+        return NOT_RUN
+    by: dict[int, list[float]] = {}
+    for run in r["runs"]:
+        by.setdefault(int(run["robot"].split("_")[1][0]), []).append(run["reduction"])
+    return "reductions " + "; ".join(
+        f"{n} seg. {' / '.join(fmt(x, '×') for x in v)}" for n, v in sorted(by.items()))
+
+
 ROWS = [
     ("projected Δu models predict better than unprojected u ones (3 seg., horizon 50; "
      "target ≥ 10×)", accuracy,
@@ -147,6 +158,8 @@ ROWS = [
      "same"),
     ("projected, weighted Q with the LASSO model", shape_control("projected, weighted Q, LASSO"),
      "same, `--controllers \"projected, weighted Q, LASSO\"`"),
+    ("sample closed loops (Fig. s5results: projected, Q = 20 I, targets 0–2)", samples,
+     "`python studies/sample_trajectories.py --data DATA`"),
     ("*baseline:* open-loop step to the target's own tensions",
      shape_control("open loop: target tensions"),
      "same, `--controllers \"open loop: target tensions\"`"),
