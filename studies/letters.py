@@ -46,7 +46,8 @@ SEGMENTS = 4
 
 
 CONTROLLERS = ("Koopman MPC (projected, Q = 20 I)", "Koopman MPC (projected, Q = 20 I, "
-               "offset-free)", "quasi-static (IPOPT)", "NMPC (5 nodes/segment)")
+               "offset-free)", "Koopman MPC (projected, weighted Q)", "quasi-static (IPOPT)",
+               "NMPC (5 nodes/segment)")
 
 
 def controllers(data: Path, robot, wanted: list[str] | None = None):
