@@ -91,9 +91,17 @@ def shape_control(controller: str) -> Callable[[str], str]:
         r = load(dyn, "shape_control")
         if r is None:
             return NOT_RUN
-        vals = {int(robot.split("_")[1][0]): rows[controller]["median_reduction"]
+        rows = {int(robot.split("_")[1][0]): rows[controller]
                 for robot, rows in r["table"].items() if controller in rows}
-        return per_robot(vals)
+        text = per_robot({n: row["median_reduction"] for n, row in rows.items()})
+        runs = sorted({row["runs"] for row in rows.values()})
+        if runs and text != NOT_RUN:
+            text += f"; {'/'.join(map(str, runs))} targets"
+        stopped = [f"{n} seg. {row['simulation_errors']} of {row['runs']}"
+                   for n, row in sorted(rows.items()) if row.get("simulation_errors")]
+        if stopped:  # medians are over the completed runs only
+            text += "; runs stopped by a simulation error: " + ", ".join(stopped)
+        return text
     return cell
 
 
