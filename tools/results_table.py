@@ -111,7 +111,9 @@ def offset_free(dyn: str) -> str:
         return NOT_RUN
     vals = {int(robot.split("_")[1][0]): e["final_ratio_best_over_offset-free"]
             for robot, e in r["table"].items()}
-    return "best paper controller's final MSE / offset-free's: " + per_robot(vals)
+    targets = sorted({len(e["seeds"]) for e in r["table"].values()})
+    return ("best paper controller's final MSE / offset-free's: " + per_robot(vals)
+            + f"; {'/'.join(map(str, targets))} targets")
 
 
 def letters(dyn: str) -> str:
@@ -134,7 +136,8 @@ def nmpc(dyn: str) -> str:
     for c in names:
         vals = {int(robot.split("_")[1][0]): rows[c]["median_reduction"]
                 for robot, rows in r["table"].items() if c in rows}
-        cells.append(f"{c}: {per_robot(vals)}")
+        runs = "/".join(str(rows[c]["runs"]) for rows in r["table"].values() if c in rows)
+        cells.append(f"{c}: {per_robot(vals)}, {runs} targets")
     return "; ".join(cells)
 
 
@@ -175,7 +178,7 @@ ROWS = [
      "`python studies/offset_free.py --data DATA --targets 200`"),
     ("*beyond:* letters R and S on 4 segments (target ≤ 1 mm)", letters,
      "`python studies/letters.py --data DATA`"),
-    ("*beyond:* Koopman MPC vs nonlinear MPC on the rod model (20 targets)", nmpc,
+    ("*beyond:* Koopman MPC vs nonlinear MPC on the rod model", nmpc,
      "`python studies/koopman_vs_nmpc.py --data DATA --targets 20`"),
 ]
 
