@@ -38,6 +38,15 @@ from common import (  # noqa: E402
 from shape_control import PAPER_CONTROLLERS, _run, protocol_parser  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
+EXTRA_FIXES = ("projected, weighted Q, offset-free",)
+"""Run with ``--extra``: the observer on the weighted-Q controller (the paper's dynamics'
+best), same gain, not tuned."""
+
+
+def ratio_key(fix: str) -> str:
+    """The summary key of a fix's final-MSE ratio (the original two keep their names)."""
+    tag = fix.split(", ")[-1]
+    return f"final_ratio_best_over_{'weighted_' if 'weighted' in fix else ''}{tag}"
 
 
 def row(runs: list[dict]) -> dict:
@@ -58,20 +67,20 @@ def row(runs: list[dict]) -> dict:
 
 
 def summarize(done: dict, segments: list[int], seeds: int,
-              paper: list[str] = PAPER_CONTROLLERS) -> dict:
+              paper: list[str] = PAPER_CONTROLLERS, fixes: tuple[str, ...] = FIXES) -> dict:
     """Per robot: the best of the ``paper`` controllers (lowest median final MSE on the
     common seeds) and the fixes against it."""
     table = {}
     for n in segments:
-        names = [*paper, *FIXES]
+        names = [*paper, *fixes]
         common = [s for s in range(seeds) if all((n, c, s) in done for c in names)]
         if not common:
             continue
         rows = {c: row([done[n, c, s] for s in common]) for c in names}
         best = min(paper, key=lambda c: rows[c]["median_final_mse"])
         entry = {"seeds": common, "best_paper_controller": best, "rows": rows}
-        for fix in FIXES:
-            entry[f"final_ratio_best_over_{fix.split(', ')[-1]}"] = (
+        for fix in fixes:
+            entry[ratio_key(fix)] = (
                 rows[best]["median_final_mse"] / rows[fix]["median_final_mse"])
         table[f"tendon_{n}seg"] = entry
     return table
@@ -89,9 +98,11 @@ def plot(results: dict, path: Path) -> None:
                              squeeze=False)
     for ax, (robot, entry) in zip(axes[0], table.items(), strict=True):
         best = entry["best_paper_controller"]
-        for name, style in ((best, "k-"), (FIXES[0], "C0-"), (FIXES[1], "C3--")):
+        styles = [(best, "k-"), (FIXES[0], "C0-"), (FIXES[1], "C3--"),
+                  *((f, "C2-.") for f in EXTRA_FIXES if f in entry["rows"])]
+        for name, style in styles:
             r = entry["rows"][name]
-            label = f"best paper: {best}" if name == best else name.split(", ")[-1]
+            label = f"best paper: {best}" if name == best else name[len("projected, "):]
             ax.semilogy(r["mse_mean"], style, label=f"{label} (final/min "
                         f"{r['median_final_over_min']:.3g})")
         ax.set_title(f"{robot} ({len(entry['seeds'])} targets)")
@@ -109,8 +120,11 @@ def main(argv=None) -> int:
     parser.add_argument("--paper-controllers", default=";".join(PAPER_CONTROLLERS),
                         help="the paper controllers the fixes are compared with, separated by "
                              "';' (default: all three)")
+    parser.add_argument("--extra", action="store_true",
+                        help=f"also run {', '.join(EXTRA_FIXES)}")
     args = parser.parse_args(argv)
     paper = args.paper_controllers.split(";")
+    fixes = (*FIXES, *EXTRA_FIXES) if args.extra else FIXES
     unknown = [c for c in paper if c not in PAPER_CONTROLLERS]
     if unknown:
         parser.error(f"unknown paper controllers {unknown}; known: {PAPER_CONTROLLERS}")
@@ -124,13 +138,13 @@ def main(argv=None) -> int:
                 ensure_model(data, n, projection, dynamics=args.dynamics)
         items = [(str(data), n, c, s, args.steps, None, args.dynamics)
                  for s in range(args.targets) for n in segments
-                 for c in (*paper, *FIXES) if (n, c, s) not in done]
+                 for c in (*paper, *fixes) if (n, c, s) not in done]
         print(f"{len(items)} runs to go", flush=True)
         run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
                    describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
                                        f"{r['seed']}: reduction {r['reduction']:.3g}"))
     commands = recorded_commands(results_folder(args) / "offset_free.json", argv, args)
-    table = summarize(done, segments, args.targets, paper)
+    table = summarize(done, segments, args.targets, paper, fixes)
     if not table:
         print("no robot has runs of every controller yet: nothing to summarize")
         return 1
@@ -138,7 +152,9 @@ def main(argv=None) -> int:
                "dynamics": args.dynamics, "paper_controllers": paper,
                "fixes": {"offset-free": "LinearMPC(offset_free=0.02), Q = 20 I, projected",
                          "pregain": "LinearMPC(input_target_weight=300), input target = the "
-                                    "target's tensions, Q = 20 I, projected"},
+                                    "target's tensions, Q = 20 I, projected",
+                         **({"weighted offset-free": "LinearMPC(offset_free=0.02), weighted Q, "
+                             "projected"} if args.extra else {})},
                "targets": {"final_ratio_best_over_fix": ">= 10", "median_final_over_min": "<= 2"},
                "table": table}
     write_results(results_folder(args), "offset_free", results, plot)

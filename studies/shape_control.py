@@ -58,6 +58,7 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "projected, weighted Q": (True, "weighted", {}),
     # beyond the paper (issue #8): the input-disturbance observer, gain chosen on seeds 1000+
     "projected, Q = 20 I, offset-free": (True, "identity", {"offset_free": 0.02}),
+    "projected, weighted Q, offset-free": (True, "weighted", {"offset_free": 0.02}),
     # an oracle pregain: the input reference is the target's own tensions (what a perfect
     # static map's inverse would give); w = r, not tuned
     "projected, Q = 20 I, pregain": (True, "identity", {"input_target_weight": 300.0}),

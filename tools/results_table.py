@@ -112,8 +112,14 @@ def offset_free(dyn: str) -> str:
     vals = {int(robot.split("_")[1][0]): e["final_ratio_best_over_offset-free"]
             for robot, e in r["table"].items()}
     targets = sorted({len(e["seeds"]) for e in r["table"].values()})
-    return ("best paper controller's final MSE / offset-free's: " + per_robot(vals)
-            + f"; {'/'.join(map(str, targets))} targets")
+    text = ("best paper controller's final MSE / offset-free's (on Q = 20 I): "
+            + per_robot(vals))
+    key = "final_ratio_best_over_weighted_offset-free"
+    weighted = {int(robot.split("_")[1][0]): e[key] for robot, e in r["table"].items()
+                if key in e}
+    if weighted:
+        text += "; on weighted Q: " + per_robot(weighted)
+    return text + f"; {'/'.join(map(str, targets))} targets"
 
 
 def letters(dyn: str) -> str:
