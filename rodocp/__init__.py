@@ -2,6 +2,7 @@
 
 from rodocp import _blas  # noqa: F401  (first: limits BLAS threads)
 from rodocp.robot import (
+    DYNAMICS,
     Material,
     Robot,
     RobotDefinitionError,
@@ -17,6 +18,7 @@ from rodocp.sim import SimulationError, Simulator
 __version__ = "0.1.0"
 
 __all__ = [
+    "DYNAMICS",
     "Material",
     "Robot",
     "RobotDefinitionError",
