@@ -91,10 +91,10 @@ class TrajectoryDataset:
     def check_robot(self, robot: Robot) -> None:
         """Raise DatasetError unless the dataset was collected for ``robot``."""
         if robot.spec_hash() != self.robot_hash:
-            stored = self.attrs["robot"].get("dynamics", {}).get("translational_inertia", True)
+            stored = Robot.dynamics_of(self.attrs["robot"])
             hint = ""
-            if stored != robot.translational_inertia:
-                hint = (f" (it holds the {'full' if stored else 'paper'} dynamics, the robot "
+            if stored != robot.dynamics:
+                hint = (f" (it holds the {stored} dynamics, the robot "
                         f"has the {robot.dynamics} dynamics: see --dynamics)")
             raise DatasetError(
                 f"{self.path} was collected for robot {self.attrs['robot']['name']!r} "

@@ -268,6 +268,12 @@ class Robot:
         """``"full"`` or ``"paper"``: which rod dynamics this robot uses (:data:`DYNAMICS`)."""
         return "full" if self.translational_inertia else "paper"
 
+    @staticmethod
+    def dynamics_of(description: Mapping[str, Any]) -> str:
+        """``"full"`` or ``"paper"`` of a stored :meth:`describe` (older ones: full)."""
+        inertia = description.get("dynamics", {}).get("translational_inertia", True)
+        return "full" if inertia else "paper"
+
     def with_dynamics(self, dynamics: str) -> Robot:
         """A copy with the named rod dynamics, ``"full"`` or ``"paper"`` (:data:`DYNAMICS`).
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from rodocp.koopman.fit import GramData, fit_koopman
 from rodocp.koopman.lifting import Lifting
+from rodocp.robot import Robot
 
 __all__ = ["KoopmanModel", "dataset_states"]
 
@@ -174,7 +175,7 @@ class KoopmanModel:
                               validation=grams[1] if n_val else None, alphas=alphas)
         robot_desc = dataset.attrs["robot"]
         info.update(dataset=str(dataset.path), dataset_robot_hash=dataset.robot_hash,
-                    robot=robot_desc["name"], dynamics=_dynamics_name(robot_desc),
+                    robot=robot_desc["name"], dynamics=Robot.dynamics_of(robot_desc),
                     dataset_steps=int(dataset.settings["steps"]),
                     dataset_seed=int(dataset.settings["seed"]),
                     trajectories=int(train_idx.size),
@@ -242,9 +243,3 @@ class KoopmanModel:
         with np.load(path) as data:
             A, B = data["A"], data["B"]
         return cls(Lifting(**meta["lifting"]), A, B, meta.get("provenance", {}))
-
-
-def _dynamics_name(robot_description: dict) -> str:
-    """``"full"`` or ``"paper"`` from a stored robot description (older ones: full)."""
-    inertia = robot_description.get("dynamics", {}).get("translational_inertia", True)
-    return "full" if inertia else "paper"
