@@ -22,6 +22,7 @@ import numpy as np
 
 from rodocp.data import RampHoldSchedule
 from rodocp.dataset import FORMAT_VERSION, DatasetError, open_store
+from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
 
 __all__ = ["CollectionSettings", "CollectionSummary", "collect", "simulate_trajectory"]
@@ -255,7 +256,7 @@ class _DaskPool:
 
 def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
             workers: int = 1, scheduler: str | None = None, resume: bool = False,
-            on_failure: str = "skip", progress: bool = True) -> CollectionSummary:
+            on_failure: str = "skip", progress: Progress = True) -> CollectionSummary:
     """Collect ramp-and-hold trajectories of ``robot`` into the Zarr store ``out``.
 
     Parameters
@@ -277,10 +278,9 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
         ``"skip"``: a trajectory whose simulation failed stays failed on resume;
         ``"retry"``: failed trajectories are simulated again.
     progress
-        Show a progress bar.
+        Progress report (see :func:`rodocp.progress.progress_bar`): a bar on a terminal,
+        a line per 10 % into a file, ``"bar"`` to force the bar.
     """
-    from tqdm import tqdm
-
     if on_failure not in FAILURE_POLICIES:
         raise ValueError(f"on_failure must be one of {FAILURE_POLICIES}, got {on_failure!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -302,8 +302,8 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
         _simulator(robot, settings.dt)
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     done = failed = 0
-    bar = tqdm(total=len(todo), desc=f"collect {robot.name}", unit="traj",
-               disable=not progress or None)
+    bar = progress_bar(total=len(todo), desc=f"collect {robot.name}", unit="traj",
+                       progress=progress)
     try:
         for rec in pool.run(robot, settings, todo):
             if "error" in rec:

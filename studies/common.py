@@ -70,7 +70,7 @@ def read_run_log(path: Path) -> dict[tuple, dict]:
 def add_dynamics_options(parser) -> None:
     """``--dynamics full|paper`` (as in every ``rodocp`` command) and ``--results``, whose
     default is the dynamics' own folder (:data:`RESULTS_BY_DYNAMICS`)."""
-    from rodocp.cli import add_dynamics_option
+    from rodocp.cli.common import add_dynamics_option
 
     add_dynamics_option(parser)
     parser.set_defaults(dynamics="full")

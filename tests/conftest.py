@@ -1,3 +1,8 @@
+import re
+import subprocess
+import sys
+from pathlib import Path
+
 import matplotlib
 import numpy as np
 import pytest
@@ -13,3 +18,30 @@ def _seed():
 @pytest.fixture
 def rng():
     return np.random.default_rng(2024)
+
+
+def verify_rrd(*paths: Path) -> None:
+    """Check ``paths`` with Rerun's own verifier (``rerun rrd verify``).
+
+    The verifier exits 0 also for a file it does not recognise as a recording ("0 files
+    verified"), so the count of verified files is checked as well.
+    """
+    proc = subprocess.run([sys.executable, "-m", "rerun_cli", "rrd", "verify",
+                           *map(str, paths)], capture_output=True, text=True, timeout=120)
+    output = proc.stdout + proc.stderr
+    verified = re.search(r"(\d+) files? verified without error", output)
+    assert proc.returncode == 0 and verified and int(verified.group(1)) == len(paths), (
+        f"rerun rrd verify failed on {[str(p) for p in paths]}:\n{output}")
+
+
+@pytest.fixture(autouse=True)
+def _verify_written_rrd_files(request):
+    """Every .rrd a test writes into its tmp_path must pass Rerun's verifier."""
+    yield
+    tmp = request.node.funcargs.get("tmp_path") if hasattr(request.node, "funcargs") else None
+    if tmp is None:
+        return
+    files = sorted(Path(tmp).rglob("*.rrd"))
+    if files:
+        verify_rrd(*files)
+

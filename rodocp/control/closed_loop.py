@@ -12,6 +12,7 @@ import numpy as np
 
 from rodocp.control.linear_mpc import ControlStep
 from rodocp.control.targets import Measurement, Target, shape_mse
+from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
 from rodocp.sim import SimulationError, Simulator
 
@@ -96,7 +97,7 @@ class ClosedLoopResult:
 def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps: int = 200, *,
                     dt: float = 0.01, points_per_segment: int = 10,
                     simulator: Simulator | None = None, rrd: str | Path | None = None,
-                    progress: bool = False) -> ClosedLoopResult:
+                    progress: Progress = False) -> ClosedLoopResult:
     """Drive the simulated ``robot`` from rest (zero tension) towards ``target``.
 
     Parameters
@@ -115,7 +116,8 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     rrd
         Log the rollout (backbone, target, tensions, error, solve time) to this Rerun file.
     progress
-        Show a progress bar.
+        Progress report (see :func:`rodocp.progress.progress_bar`): a bar on a terminal,
+        a line per 10 % into a file, ``"bar"`` to force the bar.
     """
     if int(steps) < 1:
         raise ValueError(f"steps must be >= 1, got {steps!r}")
@@ -147,11 +149,8 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     failed, error = 0, None
     if logger is not None:
         logger.log_shape(shape, 0, shape_error=mse[0])
-    rng = range(int(steps))
-    if progress:
-        from tqdm import tqdm
-
-        rng = tqdm(rng, desc="closed loop", unit="step", leave=False)
+    rng = progress_bar(range(int(steps)), desc="closed loop", unit="step", progress=progress,
+                       leave=False)
     try:
         for k in rng:
             step = controller.control(meas)

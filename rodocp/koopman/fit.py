@@ -24,6 +24,8 @@ import sys
 import casadi as ca
 import numpy as np
 
+from rodocp.progress import Progress, progress_bar
+
 __all__ = ["GramData", "least_squares_rows", "lasso_rows", "lasso_rows_admm", "fit_koopman"]
 
 
@@ -107,7 +109,7 @@ def lasso_optimality_error(Gs: np.ndarray, cs: np.ndarray, k: np.ndarray, alpha:
 
 def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float = 1e-10,
                max_iter: int = 200_000, optimality_tol: float = 1e-5,
-               progress: bool = False) -> np.ndarray:
+               progress: Progress = False) -> np.ndarray:
     """LASSO rows (scaled features; α relative to the number of snapshots).
 
     Parameters
@@ -127,7 +129,8 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float
     optimality_tol
         Accepted violation of the optimality conditions (:func:`lasso_optimality_error`).
     progress
-        Show a progress bar over the rows (one QP each).
+        Progress report (see :func:`rodocp.progress.progress_bar`): a bar on a terminal,
+        a line per 10 % into a file, ``"bar"`` to force the bar.
 
     Raises
     ------
@@ -174,10 +177,8 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float
     lba = np.concatenate([np.full(d, -np.inf), np.zeros(d)])
     uba = np.concatenate([np.zeros(d), np.full(d, np.inf)])
     x0 = np.zeros(2 * d)
-    if progress:
-        from tqdm import tqdm
-
-        rows = tqdm(rows, desc=f"LASSO rows (alpha={alpha:.3g})", unit="row", leave=False)
+    rows = progress_bar(rows, desc=f"LASSO rows (alpha={alpha:.3g})", unit="row",
+                        progress=progress, leave=False)
     for i in rows:
         g = np.concatenate([-2 * Cs[i], np.full(d, alpha)])
         tried = []
@@ -266,7 +267,7 @@ def _polish_row(Gs: np.ndarray, c: np.ndarray, z: np.ndarray, alpha: float,
 
 def fit_koopman(gram: GramData, *, alpha: float | None = 0.0, ridge: float = 0.0,
                 validation: GramData | None = None, alphas: np.ndarray | None = None,
-                progress: bool = False) -> tuple[np.ndarray, dict]:
+                progress: Progress = False) -> tuple[np.ndarray, dict]:
     """Fit K = [A₁ B₁] by least squares (α = 0) or LASSO; choose α on ``validation`` if None.
 
     Returns

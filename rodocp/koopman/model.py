@@ -12,6 +12,7 @@ import numpy as np
 
 from rodocp.koopman.fit import GramData, fit_koopman
 from rodocp.koopman.lifting import Lifting
+from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
 
 __all__ = ["KoopmanModel", "dataset_states"]
@@ -135,7 +136,7 @@ class KoopmanModel:
 
     @classmethod
     def fit(cls, dataset, lifting: Lifting, *, alpha: float | None = 0.0, ridge: float = 0.0,
-            validation_fraction: float = 0.1, robot=None, progress: bool = False,
+            validation_fraction: float = 0.1, robot=None, progress: Progress = False,
             trajectories: int | None = None, alphas=None) -> KoopmanModel:
         """Fit to a TrajectoryDataset (α = None: choose α among ``alphas`` on the last
         ``validation_fraction`` of the trajectories).
@@ -162,10 +163,8 @@ class KoopmanModel:
         for part in (train_idx, val_idx):
             gram = GramData(lifting.lifted_dim + dataset.group["tensions"].shape[-1],
                             lifting.state_dim)
-            if progress:
-                from tqdm import tqdm
-
-                part = tqdm(part, desc="Gram matrices", unit="traj", leave=False)
+            part = progress_bar(part, desc="Gram matrices", unit="traj", progress=progress,
+                                leave=False)
             for i in part:
                 x, u = dataset_states(dataset, lifting, [i])
                 theta, v, y = lifting.snapshot_pairs(x[0], u[0])

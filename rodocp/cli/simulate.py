@@ -7,12 +7,23 @@ import time
 
 import numpy as np
 
+from rodocp.cli.common import (
+    UserError,
+    add_command,
+    add_progress_option,
+    add_robot_arguments,
+    load_robot_from_args,
+    output_path,
+    parse_tensions,
+)
+from rodocp.progress import progress_bar
+
 
 def add_parser(sub) -> None:
     """Register the ``simulate`` sub-command."""
-    p = sub.add_parser("simulate", help="simulate a robot's dynamics under given tensions")
-    from rodocp.cli import add_robot_arguments
-
+    p = add_command(sub, "simulate", "simulate a robot's dynamics under given tensions", [
+        "rodocp simulate tendon_2seg --tensions 3,0,0,0,0,0 --duration 2 --plot tip.png",
+        "rodocp simulate tendon_3seg --ramp-hold 0 --dynamics paper --save rollout.rrd"])
     add_robot_arguments(p)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--tensions", help="constant comma-separated tensions in N")
@@ -22,19 +33,17 @@ def add_parser(sub) -> None:
     p.add_argument("--dt", type=float, default=0.01, help="time step in s")
     p.add_argument("--save", help="write the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="write a figure of the tip position over time (.png)")
+    add_progress_option(p)
     p.set_defaults(func=cmd_simulate)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from rodocp.cli import UserError, _output_path, load_robot_from_args, parse_tensions
     from rodocp.data import RampHoldSchedule
     from rodocp.sim import SimulationError, Simulator
 
     robot = load_robot_from_args(args)
-    save = _output_path(args.save, (".rrd",), "--save")
-    plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
+    save = output_path(args.save, (".rrd",), "--save")
+    plot = output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if not (np.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration must be > 0 s, got {args.duration}")
     if not (np.isfinite(args.dt) and 0 < args.dt <= args.duration):
@@ -61,8 +70,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     wall = 0.0
     failed = None
     try:
-        for k in tqdm(range(steps), desc=f"simulate {robot.name}", unit="step",
-                      disable=None, leave=False):
+        for k in progress_bar(range(steps), desc=f"simulate {robot.name}", unit="step",
+                              progress=args.progress, leave=False):
             try:
                 shape = sim.step(tension(k))
             except SimulationError as err:

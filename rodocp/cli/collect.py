@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import argparse
 
+from rodocp.cli.common import (
+    UserError,
+    add_command,
+    add_progress_option,
+    add_robot_arguments,
+    load_robot_from_args,
+)
+
 
 def add_parser(sub) -> None:
     """Register the ``collect`` sub-command."""
-    p = sub.add_parser("collect", help="collect ramp-and-hold trajectories into a Zarr store")
-    from rodocp.cli import add_robot_arguments
-
+    p = add_command(sub, "collect", "collect ramp-and-hold trajectories into a Zarr store", [
+        "rodocp collect tendon_3seg --trajectories 480 --workers 2 --out data/3seg.zarr",
+        "rodocp collect tendon_3seg --out data/3seg.zarr --workers 2 --resume",
+        "rodocp collect tendon_5seg --dynamics paper --scheduler tcp://10.0.0.1:8786 "
+        "--out 5seg.zarr"])
     add_robot_arguments(p)
     p.add_argument("--trajectories", type=int, default=480)
     p.add_argument("--steps", type=int, default=250)
@@ -26,11 +36,11 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     p.add_argument("--on-failure", choices=("skip", "retry"), default="skip",
                    help="on resume, skip or retry trajectories whose simulation failed")
+    add_progress_option(p)
     p.set_defaults(func=cmd_collect)
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
-    from rodocp.cli import UserError, load_robot_from_args
     from rodocp.collect import CollectionSettings, collect
     from rodocp.dataset import DatasetError
 
@@ -46,7 +56,8 @@ def cmd_collect(args: argparse.Namespace) -> int:
     workers = args.dask_workers if args.scheduler else args.workers
     try:
         summary = collect(robot, args.out, settings, workers=workers, scheduler=args.scheduler,
-                          resume=args.resume, on_failure=args.on_failure)
+                          resume=args.resume, on_failure=args.on_failure,
+                          progress=args.progress)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
     except KeyboardInterrupt:

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+from rodocp.cli.common import UserError, add_command, add_dynamics_option, add_progress_option
+
 
 def add_parser(sub) -> None:
     """Register the ``fit`` sub-command."""
-    p = sub.add_parser("fit", help="fit a Koopman model to a trajectory dataset")
+    p = add_command(sub, "fit", "fit a Koopman model to a trajectory dataset", [
+        "rodocp fit data/3seg.zarr --out koopman_3seg.npz",
+        "rodocp fit data/3seg.zarr --projection off --input u --alpha 0 --out plain.npz",
+        "rodocp fit data/3seg.zarr --model tendon_3seg --alpha 1e-6 --out lasso.npz"])
     p.add_argument("data", help="dataset (.zarr) written by `rodocp collect`")
     p.add_argument("--input", choices=("u", "delta"), default="delta")
     p.add_argument("--projection", choices=("on", "off"), default="on")
@@ -16,15 +21,13 @@ def add_parser(sub) -> None:
                                                "chosen on held-out trajectories)")
     p.add_argument("--ridge", type=float, default=0.0)
     p.add_argument("--model", help="check the dataset belongs to this robot (name or .toml)")
-    from rodocp.cli import add_dynamics_option
-
     add_dynamics_option(p)
     p.add_argument("--out", required=True, help="output .npz (a .json sidecar is written too)")
+    add_progress_option(p)
     p.set_defaults(func=cmd_fit)
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from rodocp.cli import UserError
     from rodocp.dataset import DatasetError, TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
     from rodocp.robot import load_robot
@@ -39,7 +42,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                           projection=args.projection == "on", delays=args.delays,
                           input=args.input)
         model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge,
-                                 progress=True)
+                                 progress=args.progress)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
     model.save(args.out)

@@ -6,12 +6,24 @@ import argparse
 
 import numpy as np
 
+from rodocp.cli.common import (
+    UserError,
+    add_command,
+    add_progress_option,
+    add_robot_arguments,
+    load_robot_from_args,
+    output_path,
+    parse_tensions,
+)
+
 
 def add_parser(sub) -> None:
     """Register the ``control`` sub-command."""
-    p = sub.add_parser("control", help="closed-loop shape control of a simulated robot")
-    from rodocp.cli import add_robot_arguments
-
+    p = add_command(sub, "control", "closed-loop shape control of a simulated robot", [
+        "rodocp control tendon_3seg --koopman koopman_3seg.npz --target-seed 4 --save run.rrd",
+        "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
+        "--plot nmpc.png",
+        "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R"])
     add_robot_arguments(p)
     p.add_argument("--controller", choices=("koopman", "nmpc", "quasistatic"),
                    default="koopman",
@@ -49,12 +61,11 @@ def add_parser(sub) -> None:
                         "(default when given without a value: 0.02)")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="figure of the MSE over time and final shape (.png)")
+    add_progress_option(p)
     p.set_defaults(func=cmd_control)
 
 
 def _blocks(text: str):
-    from rodocp.cli import UserError
-
     if text in ("auto", "none"):
         return None if text == "none" else "auto"
     try:
@@ -64,15 +75,14 @@ def _blocks(text: str):
 
 
 def cmd_control(args: argparse.Namespace) -> int:
-    from rodocp.cli import UserError, _output_path, load_robot_from_args, parse_tensions
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
     from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
     from rodocp.rod.statics import solve_statics
 
     robot = load_robot_from_args(args)
-    save = _output_path(args.save, (".rrd",), "--save")
-    plot = _output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
+    save = output_path(args.save, (".rrd",), "--save")
+    plot = output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
     points_per_segment = 10
@@ -148,7 +158,7 @@ def cmd_control(args: argparse.Namespace) -> int:
     else:
         target = random_target(robot, args.target_seed, points_per_segment=points_per_segment,
                                u_max=args.u_max)
-    res = run_closed_loop(robot, controller, target, args.steps, rrd=save, progress=True,
+    res = run_closed_loop(robot, controller, target, args.steps, rrd=save, progress=args.progress,
                           points_per_segment=points_per_segment)
     s = res.summary()
     print(f"{robot.name}: target tensions {np.round(target.tensions, 2).tolist()} N; "

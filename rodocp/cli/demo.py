@@ -16,12 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from rodocp.cli.common import UserError, add_command, add_dynamics_option, add_progress_option
+
 
 def add_parser(sub) -> None:
     """Register the ``demo`` sub-command."""
-    p = sub.add_parser("demo", help="the whole pipeline end to end, with a report")
-    from rodocp.cli import add_dynamics_option
-
+    p = add_command(sub, "demo", "the whole pipeline end to end, with a report", [
+        "rodocp demo",
+        "rodocp demo --model tendon_1seg --dynamics paper --out demo-paper --targets 5"])
     p.add_argument("--model", default="tendon_2seg", help="robot (default: tendon_2seg)")
     add_dynamics_option(p)
     p.add_argument("--out", default="rodocp-demo", help="report folder (default: rodocp-demo)")
@@ -33,6 +35,7 @@ def add_parser(sub) -> None:
     p.add_argument("--nmpc-nodes", type=int, default=5,
                    help="spatial steps per segment of the NMPC's prediction model (0: no NMPC "
                         "comparison)")
+    add_progress_option(p)
     p.set_defaults(func=cmd_demo)
 
 
@@ -48,7 +51,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
     import rodocp
-    from rodocp.cli import UserError
     from rodocp.collect import CollectionSettings, collect
     from rodocp.control import LinearMPC, random_target, run_closed_loop
     from rodocp.dataset import TrajectoryDataset
@@ -82,12 +84,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         settings = CollectionSettings(trajectories=n, steps=250, seed=seed)
         resume = path.exists()
         try:
-            collect(robot, path, settings, workers=args.workers, resume=resume)
+            collect(robot, path, settings, workers=args.workers, resume=resume,
+                    progress=args.progress)
         except ValueError:  # an old store with other settings: start over
             import shutil
 
             shutil.rmtree(path)
-            collect(robot, path, settings, workers=args.workers)
+            collect(robot, path, settings, workers=args.workers, progress=args.progress)
         data[name] = TrajectoryDataset(path, robot)
     timings["collect"] = time.perf_counter() - t0
     print(f"   collected in {timings['collect']:.1f} s")
@@ -114,7 +117,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         target = random_target(robot, args.seed + i)
         rrd = out / f"target_{i}.rrd"
         res = run_closed_loop(robot, mpc, target, args.steps, simulator=sim, rrd=rrd,
-                              progress=True)
+                              progress=args.progress)
         plot_closed_loop(res, out / f"target_{i}.png",
                          title=f"{robot.name}, target seed {args.seed + i}")
         s = res.summary()
@@ -136,7 +139,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=0.5)
         target = random_target(robot, args.seed)
         res = run_closed_loop(robot, nmpc, target, args.steps, simulator=sim,
-                              rrd=out / "nmpc_target_0.rrd", progress=True)
+                              rrd=out / "nmpc_target_0.rrd", progress=args.progress)
         plot_closed_loop(res, out / "nmpc_target_0.png",
                          title=f"{robot.name}, NMPC, target seed {args.seed}")
         s = res.summary()

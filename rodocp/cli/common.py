@@ -1,0 +1,80 @@
+"""What every ``rodocp`` command shares: the user-error type, argument parsing helpers and the
+checks of output paths.
+
+User errors (bad model, bad tensions, malformed files) print one line to stderr and exit with
+status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rodocp.robot import DYNAMICS, Robot, load_robot
+
+
+class UserError(Exception):
+    """An error in what the user asked for (printed as one line, exit status 2)."""
+
+
+def add_command(sub, name: str, help: str, examples: Sequence[str]) -> argparse.ArgumentParser:
+    """A sub-command parser whose ``--help`` ends with usage examples."""
+    epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples)
+    return sub.add_parser(name, help=help, description=help[:1].upper() + help[1:] + ".",
+                          epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def parse_tensions(text: str, robot: Robot) -> np.ndarray:
+    """Parse ``"2,0,0"`` into a validated tension vector for ``robot``."""
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise UserError(
+            f"--tensions: expected comma-separated numbers in N, got {text!r}") from None
+    try:
+        return robot.check_tensions(values)
+    except ValueError as err:
+        raise UserError(f"--tensions: {err}") from None
+
+
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """The robot positional argument and ``--dynamics`` (one name for it in every command)."""
+    parser.add_argument("model", help="shipped model name (e.g. tendon_3seg) or path to a "
+                                      ".toml file")
+    add_dynamics_option(parser)
+
+
+def add_dynamics_option(parser: argparse.ArgumentParser) -> None:
+    """``--dynamics full|paper``: override the robot definition's rod dynamics."""
+    parser.add_argument(
+        "--dynamics", choices=tuple(DYNAMICS), default=None,
+        help="rod dynamics: 'full' (translational and rotary inertia) or 'paper' (the "
+             "paper's model, no translational inertia: quasi-static shape); default: what "
+             "the robot definition says ([dynamics] translational_inertia, else full)")
+
+
+def add_progress_option(parser: argparse.ArgumentParser) -> None:
+    """``--progress``: a progress bar even when stderr is not a terminal."""
+    parser.add_argument(
+        "--progress", action="store_const", const="bar", default=True,
+        help="show a progress bar even when stderr is not a terminal (default: a bar on a "
+             "terminal, one line per 10 %% otherwise)")
+
+
+def load_robot_from_args(args: argparse.Namespace) -> Robot:
+    """The robot named by ``args.model`` with ``args.dynamics`` applied."""
+    return load_robot(args.model, dynamics=getattr(args, "dynamics", None))
+
+
+def output_path(path: str | None, suffixes: Sequence[str], option: str) -> Path | None:
+    """``path`` as a Path, after checking it ends in one of ``suffixes`` (None stays None)."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise UserError(
+            f"{option}: expected a file ending in {' or '.join(suffixes)}, got {path!r}")
+    return p

@@ -1,0 +1,100 @@
+"""The command-line package: version, help examples, progress output into files."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import shlex
+import sys
+
+import pytest
+
+import rodocp
+from rodocp.cli import build_parser, main
+from rodocp.progress import LineProgress, progress_bar
+
+
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"rodocp {rodocp.__version__}"
+
+
+@pytest.mark.parametrize("name", ["statics", "simulate", "collect", "fit", "control", "demo"])
+def test_every_command_has_examples_that_parse(name):
+    parser = subcommands()[name]
+    epilog = parser.epilog or ""
+    assert epilog.startswith("examples:"), f"{name} --help has no examples"
+    examples = [line.strip() for line in epilog.splitlines()[1:] if line.strip()]
+    assert examples
+    for example in examples:
+        argv = shlex.split(example)
+        assert argv[:2] == ["rodocp", name]
+        args = build_parser().parse_args(argv[1:])  # exits on an unknown option
+        assert args.command == name
+
+
+def test_line_progress_prints_at_most_one_line_per_ten_percent(monkeypatch):
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert sum(1 for _ in progress_bar(range(1000), desc="work", unit="step")) == 1000
+    lines = err.getvalue().splitlines()
+    assert len(lines) == 10
+    assert lines[0].startswith("work:  10% (100/1000 step")
+    assert lines[-1].startswith("work: 100% (1000/1000 step")
+    import numpy as np
+
+    assert list(progress_bar(np.arange(3), desc="array")) == [0, 1, 2]  # no truth test
+
+
+def test_line_progress_by_update_and_unknown_total(monkeypatch):
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    bar = progress_bar(total=3, desc="collect", unit="traj")
+    assert isinstance(bar, LineProgress)
+    for _ in range(3):
+        bar.update(1)
+    bar.close()
+    assert len(err.getvalue().splitlines()) == 3  # 33 %, 67 %, 100 %: each passes a 10 % mark
+    err.truncate(0)
+    err.seek(0)
+    with LineProgress(desc="rows", unit="row") as rows:
+        rows.update(5)
+    assert err.getvalue().splitlines() == [err.getvalue().splitlines()[0]]
+    assert "(5 row" in err.getvalue()
+
+
+def test_silent_and_forced_bar(monkeypatch):
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert list(progress_bar(range(5), progress=False)) == list(range(5))
+    assert err.getvalue() == ""
+    from tqdm import tqdm
+
+    bar = progress_bar(range(5), progress="bar")
+    assert isinstance(bar, tqdm)
+    bar.close()
+    with pytest.raises(ValueError, match="progress must be"):
+        progress_bar(range(5), progress="yes")
+
+
+def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
+    import subprocess
+
+    out = tmp_path / "d.zarr"
+    log = tmp_path / "log.txt"
+    with open(log, "w") as f:
+        rc = subprocess.run(
+            [sys.executable, "-m", "rodocp.cli", "collect", "tendon_1seg", "--trajectories",
+             "3", "--steps", "5", "--out", str(out)], stdout=f, stderr=subprocess.STDOUT).returncode
+    text = log.read_text()
+    assert rc == 0, text
+    assert "\r" not in text
+    assert "collect tendon_1seg: 100% (3/3 traj" in text
