@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -32,9 +33,15 @@ def add_provenance_options(parser, *, also_from: bool = False) -> None:
                                  "the log (e.g. offset_free.py)")
 
 
+#: wall time and number of the closed-loop runs this process did (``run_logged``), recorded
+#: by ``write_results`` under ``run_times`` with the command that did them
+_RUN_TIME = {"command": None, "seconds": 0.0, "runs": 0, "workers": 0}
+
+
 def recorded_commands(previous: Path, argv: list[str] | None, args) -> list[str]:
     """The commands behind a resumable study's log: those its previous results JSON lists,
     this one (unless ``--plot-only``), and those named by the provenance options."""
+    _RUN_TIME["command"] = command(argv)
     commands = json.loads(previous.read_text()).get("commands", []) if previous.is_file() else []
     if not args.plot_only and command(argv) not in commands:
         commands.append(command(argv))
@@ -50,10 +57,25 @@ def write_results(folder: str | Path, name: str, results: dict,
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = folder / f"{name}.json"
+    results = dict(results, run_times=_run_times(out))
     out.write_text(json.dumps(results, indent=indent))
     plot(results, out.with_suffix(".png"))
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return out
+
+
+def _run_times(out: Path) -> list[dict]:
+    """The ``run_times`` of ``out`` (a results JSON) with this process's runs added: one entry
+    per command, its wall time, runs, workers and the machine's cores and load."""
+    previous = json.loads(out.read_text()).get("run_times", []) if out.is_file() else []
+    if not _RUN_TIME["runs"]:
+        return previous
+    entry = {"command": _RUN_TIME["command"] or command(None),
+             "seconds": round(_RUN_TIME["seconds"], 1), "runs": _RUN_TIME["runs"],
+             "workers": _RUN_TIME["workers"], "cores": os.cpu_count(),
+             "load_average_1min": round(os.getloadavg()[0], 2)}
+    _RUN_TIME.update(seconds=0.0, runs=0)  # recorded once
+    return previous + [entry]
 
 
 def read_run_log(path: Path) -> dict[tuple, dict]:
@@ -195,7 +217,6 @@ def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
 
 def add_logged_options(parser, *, also_from: bool = False) -> None:
     """Options of a study that logs its runs: --workers, --plot-only and the provenance ones."""
-    import os
 
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--scheduler",
@@ -231,14 +252,19 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: Path, done
         return
     t0 = time.perf_counter()
     step = every if sys.stdout.isatty() else max(every, len(items) // 10)
-    with _results(run, items, workers, scheduler) as results, log.open("a") as fh:
-        for i, r in enumerate(results):
-            fh.write(json.dumps(r) + "\n")
-            fh.flush()
-            done[r["segments"], r["controller"], r["seed"]] = r
-            if (i + 1) % step == 0 or i + 1 == len(items):
-                print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
-                      f"{describe(r)}", flush=True)
+    _RUN_TIME["workers"] = workers
+    try:
+        with _results(run, items, workers, scheduler) as results, log.open("a") as fh:
+            for i, r in enumerate(results):
+                fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                _RUN_TIME["runs"] += 1
+                done[r["segments"], r["controller"], r["seed"]] = r
+                if (i + 1) % step == 0 or i + 1 == len(items):
+                    print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
+                          f"{describe(r)}", flush=True)
+    finally:
+        _RUN_TIME["seconds"] += time.perf_counter() - t0
 
 
 def _study_function(run: Callable) -> tuple[str, str]:

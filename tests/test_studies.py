@@ -85,8 +85,12 @@ def test_shape_control_study_reduces_the_error_and_resumes(data_dir, tmp_path, m
     assert rows["open loop: target tensions"]["median_reduction"] > 1e10
     log = data_dir / "shape_control_runs.jsonl"
     lines = log.read_text().splitlines()
+    (timed,) = out["run_times"]  # the wall time of the runs, with the command that did them
+    assert timed["runs"] == 8 and timed["seconds"] > 0 and timed["command"].endswith(
+        "open loop: target tensions")
     run_study("shape_control.py", argv, monkeypatch)  # nothing left to do: resumes, adds none
     assert log.read_text().splitlines() == lines
+    assert json.loads((tmp_path / "shape_control.json").read_text())["run_times"] == [timed]
     assert (tmp_path / "shape_control.png").stat().st_size > 1000
 
 

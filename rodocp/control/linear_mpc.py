@@ -4,7 +4,7 @@ The paper's cost (Eq. mpc_error) over a horizon H,
 
     Σ_{k=1..H} (C z_{k+1} − r)ᵀ Q (C z_{k+1} − r) + Δu_kᵀ R Δu_k,
 
-with 0 ≤ u ≤ u_max and optionally |Δu| ≤ Δu_max. The decision variables are the input moves
+with 0 ≤ u ≤ u_max and optionally ``|Δu| ≤ Δu_max``. The decision variables are the input moves
 D = [Δu_0; …; Δu_{H−1}] (so u_k = u_prev + Σ_{i≤k} Δu_i); the lifted states are eliminated
 numerically once (condensing), so the QP has H·m variables and H·m constraints and its Hessian
 is constant: every step only the linear term and the bounds change.
@@ -103,7 +103,7 @@ class LinearMPC:
     u_max
         Upper tension bound, N (lower bound 0: tendons only pull).
     du_max
-        Optional bound on |Δu_k| per step, N.
+        Optional bound on ``|Δu_k|`` per step, N.
     blocks
         Move-blocking lengths summing to ``horizon``; ``"auto"``: :func:`default_blocks`;
         None: every step free. The defaults (H = 60 = 0.6 s, about one period of the paper's
@@ -114,7 +114,7 @@ class LinearMPC:
         Gain β in (0, 1] of the input-disturbance observer; None: the paper's controller.
     input_target_weight
         Weight w of an input reference: adds Σ_k w ‖u_k − u_s‖² over the horizon, with u_s set
-        in :attr:`input_target` (e.g. the tensions of a static map's inverse: a pregain).
+        in ``input_target`` (e.g. the tensions of a static map's inverse: a pregain).
         None: no such term.
     solver
         CasADi conic plugin (``"osqp"`` by default; e.g. ``"qpoases"`` to cross-check).

@@ -4,7 +4,7 @@ The prediction model is the same symbolic rod (:mod:`rodocp.rod`) at a coarser r
 (``nodes_per_segment``) and a longer time step (``dt``). Each solve minimizes the linear MPC's
 cost (:class:`~rodocp.control.LinearMPC`: Q-weighted point errors over the horizon plus
 R-weighted input moves) over the input blocks, subject to 0 ≤ u ≤ u_max (and optionally
-|Δu| ≤ Δu_max), with CasADi ``Opti`` + IPOPT.
+``|Δu| ≤ Δu_max``), with CasADi ``Opti`` + IPOPT.
 
 Transcription: single shooting over the inputs. Every prediction step is the model's BDF-α
 boundary-value problem, solved by the compiled Newton of :class:`~rodocp.Simulator`; the exact
@@ -17,7 +17,7 @@ A multiple-shooting transcription with the BDF-α history as NLP variables was b
 measured first (a 10-node, 10-step horizon: 8 220 variables, 5·10⁵ Jacobian non-zeros, 190 s per
 solve with the exact Hessian): the history of a rod is a field along the arclength, which makes
 the sparse NLP large; the single-shooting problem has only m × blocks variables. IPOPT's
-variables are the block *moves* with |Δu| ≤ du_max as simple bounds, which IPOPT keeps at every
+variables are the block *moves* with ``|Δu| ≤ du_max`` as simple bounds, which IPOPT keeps at every
 trial point: the coarse model's Newton cannot follow arbitrary tension jumps, and with the
 tensions themselves as variables most trial points of a 2-segment solve made it fail.
 
@@ -343,7 +343,7 @@ class NonlinearMPC:
         ``"auto"``: :func:`nmpc_blocks` (5 free steps, then blocks of 5); None: every step free.
     q, r, u_max, du_max
         As in :class:`~rodocp.control.LinearMPC` (Q preset or diagonal, R = r I, tension bound,
-        |Δu| bound per block change), with Q and R per plant step.
+        ``|Δu|`` bound per block change), with Q and R per plant step.
         r = 30 (not the linear MPC's 300): on target seed 0 of the 1-segment robot
         r = 300 reached a 1.7e3× reduction in 200 steps, r = 30 5.2e3×. The moves are IPOPT's
         variables and du_max (default 1 N per prediction step) their simple bounds, which IPOPT
@@ -352,7 +352,7 @@ class NonlinearMPC:
         backtracked 130–150 rollouts per solve instead of ~10).
     max_iter, max_seconds
         IPOPT's iteration and wall-time caps per solve; a solve cut short by them still applies
-        its last iterate (within the bounds) and is counted in :attr:`cut_short`.
+        its last iterate (within the bounds) and is counted in ``cut_short``.
     intervals_per_segment
         Shooting intervals per segment of the model's boundary-value problem. With one, the
         coarse 2-segment model's Newton failed in 6, 2 and 5 of 6 random input walks (±2 N per

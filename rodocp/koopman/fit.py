@@ -5,7 +5,7 @@ memory stays O(d²) however many snapshots there are. LASSO,
 
     min_k  kᵀ G k − 2 cᵀ k + α ‖k‖₁      (one row k of [A₁ B₁] at a time),
 
-is a CasADi QP with slack variables t ≥ |k| solved by a CasADi conic plugin: qpOASES (dense
+is a CasADi QP with slack variables ``t ≥ |k|`` solved by a CasADi conic plugin: qpOASES (dense
 active set; default) or OSQP, and every row's solution is checked against the LASSO optimality
 conditions (a failed check moves to the next solver, then raises). The Gram matrices of the
 delay-embedded rod states are numerically singular (condition number ~1e17–1e18): there HiGHS
@@ -119,7 +119,7 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float
     alpha
         L1 weight per snapshot: the objective is ‖K Φ − Y‖²/T + α ‖K_scaled‖₁.
     solver
-        ``"auto"`` (default): ``"admm"`` for more than :data:`AUTO_ADMM_FEATURES` regressors,
+        ``"auto"`` (default): ``"admm"`` for more than ``AUTO_ADMM_FEATURES`` regressors,
         else ``"qpoases"``. ``"admm"``: all rows at once by :func:`lasso_rows_admm`, rows that
         fail the optimality check then go to the CasADi QPs. Otherwise the CasADi conic
         plugin tried first: ``"qpoases"``, ``"osqp"`` or ``"highs"``; the others follow (in
@@ -127,7 +127,7 @@ def lasso_rows(gram: GramData, alpha: float, *, solver: str = "auto", tol: float
     tol
         OSQP tolerance.
     optimality_tol
-        Accepted violation of the optimality conditions (:func:`lasso_optimality_error`).
+        Accepted violation of the optimality conditions (``lasso_optimality_error``).
     progress
         Progress report (see :func:`rodocp.progress.progress_bar`): a bar on a terminal,
         a line per 10 % into a file, ``"bar"`` to force the bar.

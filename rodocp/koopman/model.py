@@ -78,7 +78,7 @@ class KoopmanModel:
         return np.linalg.eigvals(self.A)
 
     def spectral_radius(self) -> float:
-        """max |λ(A)|."""
+        """The spectral radius ``max |λ(A)|``."""
         return float(np.max(np.abs(self.eigenvalues())))
 
     def steady_state(self, v: np.ndarray) -> np.ndarray:
