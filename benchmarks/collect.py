@@ -13,12 +13,13 @@ benchmarks/results/collect_<dynamics>.json as well.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import tempfile
 import time
 from pathlib import Path
+
+from _results import row, verdict, write
 
 import rodocp
 import rodocp.sim
@@ -33,9 +34,7 @@ def main() -> None:
     parser.add_argument("--models", nargs="+", default=["tendon_1seg", "tendon_5seg"])
     parser.add_argument("--dynamics", choices=("full", "paper"), default="full")
     args = parser.parse_args()
-    out = {"command": "python benchmarks/collect.py " + " ".join(
-        f"--{k} {' '.join(v) if isinstance(v, list) else v}" for k, v in vars(args).items()),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores", "models": {}}
+    rows, figures = [], {}
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
     for name in args.models:
@@ -50,19 +49,18 @@ def main() -> None:
                 walls[workers] = time.perf_counter() - t0
         full = walls[2] * 480 / args.trajectories / 60
         target = TARGET_MIN.get(name)
-        verdict = "" if target is None else (
+        note = "" if target is None else (
             f" (target <= {target:g} min, {'met' if full <= target else 'MISSED'})")
         print(f"{name}: {args.trajectories} x 250 steps: 1 worker {walls[1]:.1f} s, 2 workers "
               f"{walls[2]:.1f} s (speed-up {walls[1] / walls[2]:.2f}x); 480 x 250 on 2 workers "
-              f"~ {full:.1f} min{verdict}")
-        out["models"][name] = {"trajectories": args.trajectories, "wall_s_1_worker": walls[1],
-                               "wall_s_2_workers": walls[2], "full_set_min_2_workers": full,
-                               "target_min": target}
-    folder = Path(__file__).parent / "results"
-    folder.mkdir(exist_ok=True)
-    path = folder / f"collect_{args.dynamics}.json"
-    path.write_text(json.dumps(out, indent=1))
-    print(f"wrote {path}")
+              f"~ {full:.1f} min{note}")
+        figures[name] = {"trajectories": args.trajectories, "wall_s_1_worker": walls[1],
+                         "wall_s_2_workers": walls[2], "full_set_min_2_workers": full}
+        rows.append(row(f"collection 480 × 250, {name.removeprefix('tendon_')}, 2 workers, "
+                        f"{args.dynamics} dynamics (extrapolated from {args.trajectories})",
+                        f"{full:.1f} min (speed-up {walls[1] / walls[2]:.2f}× over 1 worker)",
+                        None if target is None else f"≤ {target:g} min ({verdict(full, target)})"))
+    write(f"collect_{args.dynamics}", rows, figures)
 
 
 if __name__ == "__main__":

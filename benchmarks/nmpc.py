@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from _results import row, write
 
 import rodocp
 from rodocp.control import NonlinearMPC, random_target, run_closed_loop
@@ -28,6 +29,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"{'robot':12s} {'nodes':>5s} {'variables':>9s} {'median':>9s} {'p99':>9s} "
           f"{'rollouts/solve':>14s} {'reduction':>9s} {'real time':>9s}")
+    rows, figures = [], {}
     for n in (int(s) for s in args.segments.split(",")):
         robot = rodocp.load_robot(f"tendon_{n}seg")
         for nodes in (int(s) for s in args.nodes.split(",")):
@@ -38,6 +40,16 @@ def main() -> None:
                   f"{np.median(solves):7.1f}ms {np.percentile(solves, 99):7.1f}ms "
                   f"{nmpc.rollouts / max(len(solves), 1):14.1f} "
                   f"{res.reduction:9.3g} {res.real_time_factor:8.3f}×", flush=True)
+            figures[f"{n}seg_{nodes}nodes"] = {
+                "variables": nmpc.prediction.nv, "solve_ms_median": float(np.median(solves)),
+                "solve_ms_p99": float(np.percentile(solves, 99)),
+                "rollouts_per_solve": nmpc.rollouts / max(len(solves), 1),
+                "reduction": float(res.reduction), "real_time_factor": res.real_time_factor}
+            rows.append(row(f"NMPC (IPOPT) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} "
+                            f"nodes/segment, {args.steps} steps, target seed 1000",
+                            f"median {np.median(solves):.0f} ms, p99 "
+                            f"{np.percentile(solves, 99):.0f} ms"))
+    write("nmpc", rows, figures)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import os
 import platform
 
 import numpy as np
+from _results import row, verdict, write
 
 import rodocp
 from rodocp.data import RampHoldSchedule
@@ -29,6 +30,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
+    rows, figures = [], {}
     for n in (1, 5):
         robot = rodocp.load_robot(f"tendon_{n}seg")
         sim = Simulator(robot, dt=0.01)
@@ -49,6 +51,13 @@ def main() -> None:
               f"(mean {1e3 * np.mean(times):.2f}), real-time factor {10.0 / ms:.1f}x; "
               f"target <= {target} ms ({'met' if ms <= target else 'MISSED'}); "
               f"Newton iterations {np.mean(iters):.2f}/step, Jacobians {np.mean(jacs):.2f}/step")
+        figures[f"{n}seg"] = {"ms_per_step_median": ms, "ms_per_step_mean": 1e3 * np.mean(times),
+                              "newton_iterations_mean": float(np.mean(iters)),
+                              "jacobians_mean": float(np.mean(jacs))}
+        rows.append(row(f"dynamics, {n}-segment, per 10 ms step (full physics, ramp-and-hold)",
+                        f"{ms:.2f} ms ({10.0 / ms:.1f}× real time)",
+                        f"≤ {target:g} ms ({verdict(ms, target)})"))
+    write("simulate", rows, figures)
 
 
 if __name__ == "__main__":

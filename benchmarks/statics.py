@@ -15,6 +15,7 @@ import tempfile
 import time
 
 import numpy as np
+from _results import row, verdict, write
 
 import rodocp
 from rodocp.rod.statics import StaticsSolver
@@ -60,9 +61,17 @@ def main() -> None:
     args = parser.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
+    rows, figures = [], {}
     with tempfile.TemporaryDirectory() as cache:
         for n in (1, 5):
             r = bench_robot(n, args.repeats, cache)
+            figures[f"{n}seg"] = r
+            rows.append(row(f"statics, {n}-segment, warm start", f"{r['warm_ms']:.2f} ms",
+                            f"≤ {TARGETS_MS[n]:g} ms ({verdict(r['warm_ms'], TARGETS_MS[n])})"))
+            rows.append(row(f"statics, {n}-segment, cold start", f"{r['cold_ms']:.1f} ms"))
+            rows.append(row(f"statics, {n}-segment: compile (empty cache) / cached start-up",
+                            f"{r['compile_cold_s']:.1f} s / {1e3 * r['startup_cached_s']:.0f} ms",
+                            f"— / ≤ 1 s ({verdict(r['startup_cached_s'], 1.0)})"))
             target = TARGETS_MS[n]
             print(f"{n}-segment: warm {r['warm_ms']:.3f} ms (target <= {target} ms, "
                   f"{'met' if r['warm_ms'] <= target else 'MISSED'}; median "
@@ -70,6 +79,7 @@ def main() -> None:
                   f"compile {r['compile_cold_s']:.1f} s, cached start-up "
                   f"{r['startup_cached_s'] * 1e3:.1f} ms (target <= 1000 ms, "
                   f"{'met' if r['startup_cached_s'] <= 1 else 'MISSED'})")
+    write("statics", rows, figures)
 
 
 if __name__ == "__main__":

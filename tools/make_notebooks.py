@@ -1,4 +1,12 @@
-"""Write the tutorial notebooks (source of truth: this file; run it after editing)."""
+"""Write the tutorial notebooks, executed, with their outputs (the source of truth is this
+file: run it after editing; the docs render the stored outputs).
+
+    python tools/make_notebooks.py              # write and execute all
+    python tools/make_notebooks.py --no-execute # write the cells only
+
+``tests/test_notebooks.py`` executes each notebook and fails when the committed copy's cells
+differ from this file's or it lacks the outputs a fresh run gives.
+"""
 
 from pathlib import Path
 
@@ -151,9 +159,32 @@ plt.xlabel("time step"); plt.ylabel("shape MSE [m²]"); plt.legend();''',
        "three on 20 targets per robot."),
 ]
 
+NOTEBOOKS = {"01_define_a_robot": ROBOT, "02_koopman_mpc": MPC, "03_koopman_vs_nmpc": COMPARE}
+
+
+def execute(nb, workdir: Path, timeout: int = 900):
+    """Run every cell of ``nb`` in a fresh kernel, in ``workdir``; returns ``nb`` with outputs."""
+    from nbclient import NotebookClient
+
+    NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                   resources={"metadata": {"path": str(workdir)}}).execute()
+    return nb
+
+
 if __name__ == "__main__":
+    import argparse
+    import tempfile
+
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--no-execute", action="store_true", help="write the cells only")
+    parser.add_argument("names", nargs="*", help="notebooks to write (default: all)")
+    args = parser.parse_args()
     HERE.mkdir(exist_ok=True)
-    for name, cells in (("01_define_a_robot", ROBOT), ("02_koopman_mpc", MPC),
-                        ("03_koopman_vs_nmpc", COMPARE)):
-        nbf.write(notebook(cells), HERE / f"{name}.ipynb")
+    for name in args.names or NOTEBOOKS:
+        nb = notebook(NOTEBOOKS[name])
+        if not args.no_execute:
+            with tempfile.TemporaryDirectory() as tmp:
+                execute(nb, Path(tmp))
+        nbf.write(nb, HERE / f"{name}.ipynb")
         print("wrote", HERE / f"{name}.ipynb")

@@ -1,0 +1,41 @@
+"""What every benchmark writes besides printing: ``benchmarks/results/<name>.json``.
+
+The file holds the command that produced it, the machine and its load, the raw figures, and
+``rows`` (what, measured, target) from which ``tools/docs_tables.py`` builds the performance
+table of the docs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+FOLDER = Path(__file__).resolve().parent / "results"
+
+
+def row(what: str, measured: str, target: str | None = None) -> dict:
+    """One line of the performance table."""
+    return {"what": what, "measured": measured, "target": target or "—"}
+
+
+def verdict(value: float, target: float) -> str:
+    """``"met"`` or ``"MISSED"`` for a figure whose target is an upper bound."""
+    return "met" if value <= target else "MISSED"
+
+
+def write(name: str, rows: list[dict], figures: dict) -> Path:
+    """Write ``benchmarks/results/<name>.json`` and say so."""
+    FOLDER.mkdir(exist_ok=True)
+    path = FOLDER / f"{name}.json"
+    out = {"command": " ".join(["python", f"benchmarks/{Path(sys.argv[0]).name}",
+                                *sys.argv[1:]]),
+           "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+           "load_average_1min": round(os.getloadavg()[0], 2),
+           "date": time.strftime("%Y-%m-%d"), "rows": rows, "figures": figures}
+    path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {path}")
+    return path

@@ -1,0 +1,152 @@
+"""The generated tables of the documentation: the studies (docs/reproducing.md) and the
+benchmarks (docs/performance.md).
+
+Every number comes from a committed results file: ``studies/results[/paper_dynamics]/*.json``
+(their ``commands`` and ``run_times``) and ``benchmarks/results/*.json``.
+``tests/test_docs.py`` fails when a page's block differs from what this script generates.
+
+    python tools/docs_tables.py            # print the blocks
+    python tools/docs_tables.py --write    # replace them in the pages
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from results_table import RESULTS, ROOT, fmt
+
+BENCHMARKS = ROOT / "benchmarks" / "results"
+
+#: study → (what it reproduces, the command, its outputs)
+STUDIES = {
+    "koopman_accuracy": ("Fig. koopman-accuracy: world-frame prediction MSE against the horizon "
+                         "for u / Δu × projected / not", "python studies/koopman_accuracy.py "
+                         "--data DATA --segments 1,2,3,4,5 [--lasso]",
+                         "koopman_accuracy_tendon_<N>seg.json/.png, koopman_accuracy_table.json"),
+    "steady_state_error": ("Fig. steady_err: drift of each model from an equilibrium",
+                           "python studies/steady_state_error.py --data DATA --segments 3",
+                           "steady_state_error_tendon_3seg.json/.png"),
+    "shape_control": ("Fig. convergence and the results table: 200 targets × 200 steps × 5 robots",
+                      "python studies/shape_control.py --data DATA --targets 200",
+                      "shape_control.json/.png"),
+    "sample_trajectories": ("Fig. s5results: three closed loops on 3–5 segments",
+                            "python studies/sample_trajectories.py --data DATA",
+                            "sample_trajectories.json/.png, .rrd rollouts in DATA/rrd"),
+    "offset_free": ("beyond the paper: its named limitation, the steady-state error",
+                    "python studies/offset_free.py --data DATA --targets 200",
+                    "offset_free.json/.png"),
+    "letters": ("the title figure: letters R and S on 4 segments",
+                "python studies/letters.py --data DATA", "letters.json/.png, .rrd rollouts"),
+    "koopman_vs_nmpc": ("beyond the paper: Koopman MPC against NMPC on the rod model",
+                        "python studies/koopman_vs_nmpc.py --data DATA --targets 20",
+                        "koopman_vs_nmpc.json/.png"),
+    "mpc_tuning": ("R and horizon per robot, on tuning seeds 1000+",
+                   "python studies/mpc_tuning.py --data DATA", "mpc_tuning.json/.png"),
+    "data_size": ("does more training data help the multi-segment Koopman MPC?",
+                  "python studies/data_size.py --data DATA", "data_size.json/.png"),
+}
+NOT_RECORDED = "not recorded"
+NO_CLOSED_LOOPS = "— (model fits and open-loop predictions only)"
+
+
+def _begin(name: str) -> str:
+    return f"<!-- generated: {name} (tools/docs_tables.py); do not edit by hand -->"
+
+
+END = "<!-- generated: end -->"
+
+
+def run_time(dynamics: str, study: str) -> str:
+    """The recorded wall time of a study's closed-loop runs (``run_times``)."""
+    path = RESULTS[dynamics] / f"{study}.json"
+    if not path.is_file():
+        return NO_CLOSED_LOOPS if any(RESULTS[dynamics].glob(f"{study}_*.json")) else "not run"
+    times = json.loads(path.read_text()).get("run_times", [])
+    if not times:
+        return NOT_RECORDED
+    seconds = sum(t["seconds"] for t in times)
+    runs = sum(t["runs"] for t in times)
+    workers = sorted({t["workers"] for t in times})
+    load = max(t["load_average_1min"] for t in times)
+    return (f"{fmt(seconds / 60)} min for {runs} runs ({'/'.join(map(str, workers))} workers, "
+            f"load ≤ {load:g})")
+
+
+def studies_table() -> str:
+    """The studies: what each reproduces, its command, outputs and recorded run time."""
+    lines = [_begin("studies"),
+             "| study | reproduces | command | outputs | run time, paper's dynamics | "
+             "run time, full physics |", "|---|---|---|---|---|---|"]
+    for study, (what, cmd, outputs) in STUDIES.items():
+        lines.append(f"| `{study}` | {what} | `{cmd}` | {outputs} | {run_time('paper', study)} "
+                     f"| {run_time('full', study)} |")
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def _benchmark(name: str) -> dict | None:
+    path = BENCHMARKS / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def performance_table() -> str:
+    """The benchmarks' figures: measured, target, command (from benchmarks/results/*.json)."""
+    lines = [_begin("performance"),
+             "| benchmark | measured | target | machine load (1 min) | command |",
+             "|---|---|---|---|---|"]
+    for name in sorted(p.stem for p in BENCHMARKS.glob("*.json")):
+        result = _benchmark(name)
+        for row in result.get("rows", []):
+            load = result.get("load_average_1min")
+            load = result.get("note", "not recorded") if load is None else (
+                f"{load} on {result.get('machine', '?')}")
+            lines.append(f"| {row['what']} | {row['measured']} | {row.get('target', '—')} | "
+                         f"{load} | `{result['command']}` |")
+    lines.append(END)
+    return "\n".join(lines)
+
+
+#: page → (block name, generator)
+BLOCKS: dict[Path, tuple[str, Callable[[], str]]] = {
+    ROOT / "docs" / "reproducing.md": ("studies", studies_table),
+    ROOT / "docs" / "performance.md": ("performance", performance_table),
+}
+
+
+def current_block(text: str, name: str) -> str | None:
+    """The generated block ``name`` in ``text``, or None."""
+    begin = _begin(name)
+    if begin not in text:
+        return None
+    start = text.index(begin)
+    return text[start:text.index(END, start) + len(END)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--write", action="store_true", help="replace the blocks in the pages")
+    args = parser.parse_args(argv)
+    status = 0
+    for page, (name, generate) in BLOCKS.items():
+        new = generate()
+        if not args.write:
+            print(new)
+            continue
+        text = page.read_text()
+        old = current_block(text, name)
+        if old is None:
+            print(f"{page} has no generated block {name!r}", file=sys.stderr)
+            status = 1
+            continue
+        page.write_text(text.replace(old, new))
+        print(f"updated {name} in {page}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
