@@ -6,6 +6,7 @@ from rodocp.control.feedforward import TargetTensions
 from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
 from rodocp.control.nmpc import NonlinearMPC
 from rodocp.control.quasi_static import QuasiStaticController, inverse_statics
+from rodocp.control.rti import RealTimeNMPC
 from rodocp.control.targets import (
     Measurement,
     Target,
@@ -16,7 +17,7 @@ from rodocp.control.targets import (
 
 __all__ = [
     "ClosedLoopResult", "ControlStep", "Controller", "CurveTarget", "LinearMPC", "Measurement",
-    "NonlinearMPC", "curve_target", "letter", "load_curve",
+    "NonlinearMPC", "RealTimeNMPC", "curve_target", "letter", "load_curve",
     "QuasiStaticController", "Target", "TargetTensions", "inverse_statics", "q_weights",
     "random_target", "run_closed_loop", "shape_mse", "target_from_shape",
 ]

@@ -53,6 +53,10 @@ class ClosedLoopResult:
     error: str | None = None
     """Set when the simulation stopped early (the arrays then end at the last good step)."""
     statuses: list[str] = field(default_factory=list)
+    preparation_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Real-time iteration controllers: preparation-phase wall time per re-plan, s."""
+    feedback_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Real-time iteration controllers: feedback-phase wall time per re-plan, s."""
 
     @property
     def initial_mse(self) -> float:
@@ -91,7 +95,17 @@ class ClosedLoopResult:
                 "failed_solves": self.failed_solves,
                 "solve_ms_median": 1e3 * float(np.median(solves)),
                 "solve_ms_p99": 1e3 * float(np.percentile(solves, 99)),
-                "real_time_factor": self.real_time_factor, "error": self.error}
+                "real_time_factor": self.real_time_factor, "error": self.error,
+                **_phase_summary("preparation", self.preparation_seconds),
+                **_phase_summary("feedback", self.feedback_seconds)}
+
+
+def _phase_summary(name: str, seconds: np.ndarray) -> dict:
+    """Median and p99 of a real-time iteration phase, ms (nothing for other controllers)."""
+    if not len(seconds):
+        return {}
+    return {f"{name}_ms_median": 1e3 * float(np.median(seconds)),
+            f"{name}_ms_p99": 1e3 * float(np.percentile(seconds, 99))}
 
 
 def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps: int = 200, *,
@@ -146,6 +160,7 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     mse = [shape_mse(meas.points, target.points)]
     points = [meas.points]
     tensions, solve_s, sim_s, statuses = [], [], [], []
+    phases: dict[str, list[float]] = {"preparation": [], "feedback": []}
     failed, error = 0, None
     if logger is not None:
         logger.log_shape(shape, 0, shape_error=mse[0])
@@ -165,16 +180,23 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
             solve_s.append(step.seconds)
             tensions.append(step.tensions)
             statuses.append(step.status)
+            timed = {}
+            if step.preparation_seconds is not None:
+                phases["preparation"].append(step.preparation_seconds)
+                phases["feedback"].append(step.feedback_seconds)
+                timed = {"preparation_time": step.preparation_seconds,
+                         "feedback_time": step.feedback_seconds}
             meas = Measurement.from_shape(shape, points_per_segment)
             mse.append(shape_mse(meas.points, target.points))
             points.append(meas.points)
             if logger is not None:
                 logger.log_shape(shape, k + 1, shape_error=mse[-1], solve_time=step.seconds,
-                                 solve_failed=float(not step.success))
+                                 solve_failed=float(not step.success), **timed)
     finally:
         if logger is not None:
             logger.close()
     m = controller.num_inputs
     return ClosedLoopResult(np.array(mse), np.array(tensions).reshape(-1, m), np.array(solve_s),
                             np.array(sim_s), failed, np.array(points), target, dt, error,
-                            statuses)
+                            statuses, np.array(phases["preparation"]),
+                            np.array(phases["feedback"]))

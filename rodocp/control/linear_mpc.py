@@ -85,6 +85,12 @@ class ControlStep:
     success: bool
     """False when the solve failed and the last input was held."""
     status: str = ""
+    preparation_seconds: float | None = None
+    """Real-time iteration only: wall time of the preparation phase (model step, rollout,
+    sensitivities, QP Hessian), which needs no measurement."""
+    feedback_seconds: float | None = None
+    """Real-time iteration only: wall time of the feedback phase (disturbance estimate, QP
+    gradient and solve), from the measurement to the input."""
 
 
 class LinearMPC:

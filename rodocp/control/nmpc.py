@@ -395,18 +395,28 @@ class NonlinearMPC:
         self.robot, self.model_robot = robot, coarse_robot(robot, nodes_per_segment)
         self.dt, self.plant_dt, self.substeps = float(dt), float(plant_dt), int(round(ratio))
         self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
-        self.num_inputs = m = robot.num_tendons
-        block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
+        self.num_inputs = robot.num_tendons
+        self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
         self.prediction = RodPrediction(self.model_robot, dt, block_of_step,
                                         points_per_segment=points_per_segment,
                                         intervals_per_segment=intervals_per_segment)
         P = self.prediction.ny // 3
         self.q = q_weights(q, P)
         self._cost = _TrackingCost(self.prediction, self.q, self.substeps)
-        nb = len(blocks)
         self.du_max = None if du_max is None else float(du_max)
         if self.du_max is not None and not (np.isfinite(self.du_max) and self.du_max > 0):
             raise ValueError(f"du_max must be a positive number, got {du_max!r}")
+        self.r = float(r)
+        self._build_solver(block_of_step, tol=tol, max_iter=int(max_iter),
+                           max_seconds=max_seconds)
+        self.cut_short = self.failed = self.model_resets = 0
+        self.solve_seconds: list[float] = []
+        self.reference: np.ndarray | None = None
+
+    def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
+                      max_seconds: float | None) -> None:
+        """The NLP over the block moves, as a CasADi Opti problem for IPOPT."""
+        m, nb, r = self.num_inputs, len(self.blocks), self.r
         opti = ca.Opti()
         # decision variables: the block moves; IPOPT keeps every trial point inside their
         # (simple) bounds, so no trial asks the model for a larger jump than du_max
@@ -421,7 +431,7 @@ class NonlinearMPC:
         opti.subject_to(opti.bounded(0.0, V, self.u_max))
         if self.du_max is not None:
             opti.subject_to(opti.bounded(-self.du_max, dV, self.du_max))
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(max_iter), "tol": tol,
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
                  "acceptable_tol": 100 * tol, "acceptable_iter": 2,
                  "mu_strategy": "adaptive", "warm_start_init_point": "yes"}
         if max_seconds is not None:
@@ -429,9 +439,6 @@ class NonlinearMPC:
         opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False,
                               "detect_simple_bounds": True}, ipopt)
         self._opti, self._dV, self._V, self._u_prev = opti, dV, V, u_prev
-        self.cut_short = self.failed = self.model_resets = 0
-        self.solve_seconds: list[float] = []
-        self.reference: np.ndarray | None = None
 
     # -- controller interface ---------------------------------------------------------------------
     def reset(self, measurement: Measurement, target: Target,

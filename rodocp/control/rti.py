@@ -1,0 +1,179 @@
+"""Real-time nonlinear MPC on the rod physics: the real-time iteration (RTI) scheme.
+
+The real-time iteration of Diehl, Bock and Schlöder (as in acados) replaces the converged
+solve of :class:`~rodocp.control.nmpc.NonlinearMPC` by one Gauss–Newton SQP step per sampling
+instant, split in two phases:
+
+* **preparation**, which needs no measurement: advance the prediction model with the input
+  just applied, roll it out along the shifted previous plan, and take the exact input
+  sensitivities S of the predicted points (:class:`~rodocp.control.nmpc.RodPrediction`); they
+  give the condensed QP's Hessian Lᵀ(SᵀWS + R)L in the block moves;
+* **feedback**, once the measurement arrives: the output-disturbance estimate, the QP's
+  gradient and one warm-started QP solve (OSQP through ``casadi.conic``), with 0 ≤ u ≤ u_max
+  and ``|Δu| ≤ Δu_max``.
+
+The cost, bounds, move blocks, prediction model and state estimate are those of
+:class:`~rodocp.control.nmpc.NonlinearMPC`: the same problem, solved approximately but in
+bounded time. With no active constraint, one step equals one Gauss–Newton step of the IPOPT
+problem (tested).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from rodocp.control.linear_mpc import ControlStep
+from rodocp.control.nmpc import NonlinearMPC
+from rodocp.control.targets import Measurement, Target
+
+__all__ = ["RealTimeNMPC"]
+
+
+class RealTimeNMPC(NonlinearMPC):
+    """Real-time iteration NMPC on a coarse copy of the rod dynamics.
+
+    Takes the parameters of :class:`~rodocp.control.nmpc.NonlinearMPC` (``max_iter`` and
+    ``max_seconds`` do not apply: one QP per re-plan), plus:
+
+    Parameters
+    ----------
+    solver
+        CasADi conic plugin for the QP: ``"osqp"`` (default) or ``"qpoases"``.
+    solver_options
+        Options of that plugin (merged over rodocp's defaults).
+    **kwargs
+        The parameters of :class:`~rodocp.control.nmpc.NonlinearMPC`.
+
+    Attributes
+    ----------
+    preparation_seconds, feedback_seconds : list of float
+        Wall time of the two phases at every re-plan.
+    """
+
+    def __init__(self, robot, *, solver: str = "osqp", solver_options: dict | None = None,
+                 **kwargs):
+        self._qp_solver, self._qp_options = solver, dict(solver_options or {})
+        super().__init__(robot, **kwargs)
+
+    def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
+                      max_seconds: float | None) -> None:
+        """The condensed QP's constant parts: the maps from block moves to block tensions (L)
+        and to the moves of every prediction step (M L), and the conic solver."""
+        m, nb, H = self.num_inputs, len(self.blocks), self.horizon
+        self.L = np.kron(np.tril(np.ones((nb, nb))), np.eye(m))  # dV ↦ V − tile(u_prev)
+        E = np.zeros((H * m, nb * m))  # block tensions ↦ step tensions
+        for k, b in enumerate(block_of_step):
+            E[k * m:(k + 1) * m, b * m:(b + 1) * m] = np.eye(m)
+        D = np.eye(H * m) - np.eye(H * m, k=-m)  # step tensions ↦ their moves (u_prev: 0)
+        ML = D @ E @ self.L
+        # the input-move penalty r/n Σ |Δu_k|², as Hessian of ½ dVᵀ R dV
+        self.R_moves = 2.0 * self.r / self.substeps * ML.T @ ML
+        nv = nb * m
+        options = {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                            "max_iter": 4000, "polish": False},
+                   "qpoases": {"printLevel": "none", "sparse": False}}.get(self._qp_solver)
+        if options is None:
+            raise ValueError(f"solver must be 'osqp' or 'qpoases', got {self._qp_solver!r}")
+        plugin = {"osqp": {"osqp": dict(options, **self._qp_options),
+                           "warm_start_primal": True, "warm_start_dual": True},
+                  "qpoases": dict(options, **self._qp_options)}[self._qp_solver]
+        self._qp = ca.conic("rti_qp", self._qp_solver,
+                            {"h": ca.Sparsity.dense(nv, nv), "a": ca.DM(self.L).sparsity()},
+                            dict(plugin, error_on_fail=False))
+        self._A = ca.DM(self.L)
+        self.preparation_seconds: list[float] = []
+        self.feedback_seconds: list[float] = []
+
+    def reset(self, measurement: Measurement, target: Target,
+              tensions: np.ndarray | None = None) -> None:
+        """Start a run: the plant at rest in the static equilibrium of ``tensions`` (default 0)."""
+        super().reset(measurement, target, tensions)
+        self.preparation_seconds, self.feedback_seconds = [], []
+        self._qp_warm: tuple | None = None
+
+    # -- the two phases ---------------------------------------------------------------------------
+    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Preparation: rollout along the block tensions ``V0`` from ``state``, with
+        sensitivities. Returns (Y0, S, V0) or None if the model cannot follow ``V0`` nor the
+        held input."""
+        for V in (V0, np.tile(u_prev, len(self.blocks))):
+            Y, S = self.prediction.rollout(state, V)
+            self._cost.rollouts += 1
+            if np.all(np.isfinite(Y)):
+                return Y, S, np.asarray(V, float)
+        return None
+
+    def qp_data(self, prepared: tuple, u_prev: np.ndarray, offset: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The condensed QP ½ dVᵀ H dV + gᵀ dV in the block moves, from a preparation and the
+        output offset d − r (3P,): H = Lᵀ(SᵀWS)L + R, g = (SL)ᵀ W e₀, e₀ the linearized
+        error at dV = 0 (the held input)."""
+        Y0, S, V0 = prepared
+        W = self._cost.weights
+        SL = S @ self.L
+        e0 = Y0 + np.tile(offset, self.horizon) + S @ (np.tile(u_prev, len(self.blocks)) - V0)
+        WSL = W[:, None] * SL
+        return SL.T @ WSL + self.R_moves, WSL.T @ e0
+
+    def feedback(self, Hqp: np.ndarray, g: np.ndarray, u_prev: np.ndarray
+                 ) -> tuple[np.ndarray, bool, str]:
+        """Feedback: one warm-started QP solve; the block tensions (num_blocks·m,)."""
+        tiled = np.tile(u_prev, len(self.blocks))
+        big = 1e20
+        du = big if self.du_max is None else self.du_max
+        args = {"h": Hqp, "g": g, "a": self._A, "lba": -tiled, "uba": self.u_max - tiled,
+                "lbx": np.full(g.size, -du), "ubx": np.full(g.size, du)}
+        if self._qp_warm is not None:
+            args.update(x0=self._qp_warm[0], lam_x0=self._qp_warm[1], lam_a0=self._qp_warm[2])
+        sol = self._qp(**args)
+        stats = self._qp.stats()
+        status = str(stats.get("return_status", ""))
+        dV = np.asarray(sol["x"], float).ravel()
+        if not stats.get("success", False) or not np.all(np.isfinite(dV)):
+            self._qp_warm = None
+            return np.asarray(u_prev, float).copy(), False, status or "QP failed"
+        self._qp_warm = (sol["x"], sol["lam_x"], sol["lam_a"])
+        return np.clip(tiled + self.L @ dV, 0.0, self.u_max), True, status
+
+    def control(self, measurement: Measurement) -> ControlStep:
+        """Re-plan every ``dt``: preparation (model step, rollout, sensitivities, Hessian),
+        then feedback (disturbance estimate, gradient, QP); hold the input in between."""
+        if self.reference is None:
+            raise RuntimeError("call reset(measurement, target) before control()")
+        t0 = time.perf_counter()
+        k, self._calls = self._calls, self._calls + 1
+        if k % self.substeps:
+            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
+        if k > 0:
+            self._advance_model()
+        model = self.prediction.sim
+        prepared = self.prepare(model.save_state(), self.u_prev, self._V0)
+        t1 = time.perf_counter()
+        offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
+        if self.disturbance is None:
+            self.disturbance = offset
+        self.disturbance += self.disturbance_gain * (offset - self.disturbance)
+        m = self.num_inputs
+        if prepared is None:
+            V, ok, status = self.u_prev.copy(), False, "model failed"
+        else:
+            Hqp, g = self.qp_data(prepared, self.u_prev, self.disturbance - self.reference)
+            V, ok, status = self.feedback(Hqp, g, self.u_prev)
+        if ok:
+            u = V[:m].copy()
+            self.last_plan = V
+            self._V0 = np.concatenate([V[m:], V[-m:]]) if self.blocks[0] == 1 else V
+        else:
+            self.failed += 1
+            u = self.u_prev.copy()
+        self.u_prev = u
+        t2 = time.perf_counter()
+        self.preparation_seconds.append(t1 - t0)
+        self.feedback_seconds.append(t2 - t1)
+        self.solve_seconds.append(t2 - t0)
+        return ControlStep(u, t2 - t0, ok, status, preparation_seconds=t1 - t0,
+                           feedback_seconds=t2 - t1)

@@ -1,0 +1,104 @@
+"""Real-time iteration NMPC: one Gauss–Newton step of the NMPC problem per re-plan."""
+
+import numpy as np
+import pytest
+
+from rodocp.control import (
+    Measurement,
+    RealTimeNMPC,
+    random_target,
+    run_closed_loop,
+    target_from_shape,
+)
+from rodocp.control.nmpc import coarse_robot
+from rodocp.robot import load_robot
+from rodocp.rod.statics import solve_statics
+from rodocp.sim import Simulator
+
+
+def small_rti(**kwargs):
+    robot = load_robot("tendon_2seg")  # the demo's NMPC model (5 nodes): compiled code shared
+    return robot, RealTimeNMPC(robot, nodes_per_segment=5, dt=0.05, horizon=4, blocks=(1, 3),
+                               **kwargs)
+
+
+def test_move_penalty_matrix_is_the_nmpc_problem_s_input_move_term():
+    _, rti = small_rti(r=7.0)
+    rng = np.random.default_rng(0)
+    u_prev, dV = rng.uniform(0, 4, rti.num_inputs), rng.normal(0, 0.3, rti.prediction.nv)
+    V = np.tile(u_prev, len(rti.blocks)) + rti.L @ dV
+    U = rti.planned_tensions(V)
+    moves = np.diff(np.vstack([u_prev, U]), axis=0)
+    # the NMPC's objective term: r / substeps · Σ |Δu_k|²
+    assert 0.5 * dV @ rti.R_moves @ dV == pytest.approx(7.0 / rti.substeps * np.sum(moves**2),
+                                                         rel=1e-12)
+
+
+def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem():
+    robot, rti = small_rti(solver="qpoases", r=3.0)
+    pred, cost = rti.prediction, rti._cost
+    u_prev = np.full(robot.num_tendons, 2.0)
+    pred.sim.reset(u_prev)
+    state = pred.sim.save_state()
+    rng = np.random.default_rng(1)
+    offset = rng.normal(0.0, 0.01, pred.ny)  # d − r: a small error, no bound becomes active
+    dV0 = rng.normal(0.0, 0.05, pred.nv)  # the shifted plan, away from holding the input
+    V0 = np.tile(u_prev, len(rti.blocks)) + rti.L @ dV0
+    prepared = rti.prepare(state, u_prev, V0)
+    Hqp, g = rti.qp_data(prepared, u_prev, offset)
+    # the IPOPT problem's gradient and Gauss–Newton Hessian at V0 (its own callbacks)
+    cost.start(state, offset)
+    _, grad_V, hess_V = cost.terms(V0)
+    grad = rti.L.T @ grad_V + rti.R_moves @ dV0
+    hess = rti.L.T @ hess_V @ rti.L + rti.R_moves
+    np.testing.assert_allclose(Hqp, hess, rtol=1e-12, atol=1e-12 * np.abs(hess).max())
+    np.testing.assert_allclose(Hqp @ dV0 + g, grad, rtol=1e-9, atol=1e-9 * np.abs(grad).max())
+    gauss_newton = dV0 - np.linalg.solve(hess, grad)
+    rti._qp_warm = None
+    V, ok, _ = rti.feedback(Hqp, g, u_prev)
+    assert ok
+    dV = np.linalg.solve(rti.L, V - np.tile(u_prev, len(rti.blocks)))
+    assert np.all(np.abs(dV) < rti.du_max - 1e-3) and 0.05 < V.min() < V.max() < 7.95
+    np.testing.assert_allclose(dV, gauss_newton, atol=1e-8 * np.abs(gauss_newton).max())
+
+
+def test_rti_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
+    plant = coarse_robot(load_robot("tendon_1seg"), 10)
+    rti = RealTimeNMPC(plant, nodes_per_segment=10, dt=0.01, plant_dt=0.01, horizon=6,
+                       intervals_per_segment=2, r=1.0)
+    start = np.array([2.0, 2.0, 2.0])
+    target = target_from_shape(solve_statics(plant, [3.0, 1.5, 2.5]), 10)
+    sim = Simulator(plant, dt=0.01, intervals_per_segment=2)
+    meas = Measurement.from_shape(sim.reset(start), 10)
+    rti.reset(meas, target, tensions=start)
+    step = rti.control(meas)
+    assert step.success and step.preparation_seconds > 0 and step.feedback_seconds > 0
+    V = rti.last_plan
+    predicted = rti.predicted_points(V)
+    for k, u in enumerate(rti.planned_tensions(V)):
+        np.testing.assert_allclose(predicted[k], sim.step(u).subsample(10), atol=1e-6)
+    assert np.max(np.abs(predicted[-1] - predicted[0])) > 1e-3  # the rod really moved
+
+
+def test_rti_closed_loop_on_one_segment_reduces_the_error_100x_within_the_bounds():
+    robot = load_robot("tendon_1seg")
+    rti = RealTimeNMPC(robot, nodes_per_segment=5)
+    res = run_closed_loop(robot, rti, random_target(robot, 0), 200)
+    assert res.error is None and res.failed_solves == 0
+    assert res.reduction >= 100, res.summary()
+    assert np.all((res.tensions >= 0) & (res.tensions <= 8.0))
+    moves = np.abs(np.diff(res.tensions[::2], axis=0))
+    assert moves.max() <= rti.du_max + 1e-6
+    s = res.summary()
+    assert len(res.preparation_seconds) == len(res.feedback_seconds) == 100  # every 0.02 s
+    assert s["feedback_ms_median"] < s["preparation_ms_median"]
+    assert rti.rollouts == 100  # one rollout per re-plan: the model always followed the plan
+
+
+@pytest.mark.slow
+def test_rti_closed_loop_on_three_segments_reduces_the_error_100x():
+    robot = load_robot("tendon_3seg")
+    rti = RealTimeNMPC(robot, nodes_per_segment=5)
+    res = run_closed_loop(robot, rti, random_target(robot, 1000), 200)
+    assert res.error is None and rti.model_resets == 0
+    assert res.reduction >= 100, res.summary()
