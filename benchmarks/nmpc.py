@@ -1,54 +1,134 @@
-"""Benchmark: nonlinear MPC solve time per re-plan, and where a rollout's time goes.
+"""Benchmark: nonlinear MPC time per re-plan, IPOPT and real-time iteration, and where the
+real-time iteration's preparation time goes.
 
 For each robot, one closed loop of ``--steps`` plant steps (re-planning every 0.02 s) to a
 tuning target (seed 1000, disjoint from the studies'), with the prediction model at
-``--nodes`` spatial steps per segment. Prints the median and p99 of the solve time per
-re-plan, IPOPT iterations, rollouts per solve and the closed loop's real-time factor. There is
-no target in the issues; the Koopman MPC (``benchmarks/mpc.py``) is the reference.
+``--nodes`` spatial steps per segment.
 
-    python benchmarks/nmpc.py [--segments 1,2] [--nodes 5,10] [--steps 100]
+* IPOPT (``NonlinearMPC``): median and p99 of the solve time per re-plan, rollouts per solve.
+* RTI (``RealTimeNMPC``): preparation, feedback and total time per re-plan, and the
+  preparation split into the model's Newton steps, the tangent (sensitivity) evaluations, the
+  exact step Jacobians and the rest (numpy, Python). Targets (issue #20): 1–2 segments total
+  ≤ 10 ms, 3 segments ≤ 20 ms median and ≤ 40 ms p99, feedback ≤ 2 ms.
+
+    python benchmarks/nmpc.py [--segments 1,2,3] [--nodes 5] [--schemes ipopt,rti]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import time
 
 import numpy as np
-from _results import row, write
+from _results import row, verdict, write
 
 import rodocp
-from rodocp.control import NonlinearMPC, random_target, run_closed_loop
+from rodocp.control import NonlinearMPC, RealTimeNMPC, random_target, run_closed_loop
+
+RTI_TARGET_MS = {1: (10.0, None), 2: (10.0, None), 3: (20.0, 40.0)}
+FEEDBACK_TARGET_MS = 2.0
+
+
+def timed(obj, name: str, totals: collections.Counter, label: str) -> None:
+    """Wrap ``obj.name`` so that its wall time adds to ``totals[label]``."""
+    function = getattr(obj, name)
+
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            totals[label] += time.perf_counter() - t0
+
+    setattr(obj, name, wrapper)
+
+
+def bench_ipopt(robot, nodes: int, steps: int) -> tuple[dict, dict]:
+    nmpc = NonlinearMPC(robot, nodes_per_segment=nodes)
+    res = run_closed_loop(robot, nmpc, random_target(robot, 1000), steps)
+    solves = np.asarray(nmpc.solve_seconds) * 1e3
+    fig = {"variables": nmpc.prediction.nv, "solve_ms_median": float(np.median(solves)),
+           "solve_ms_p99": float(np.percentile(solves, 99)),
+           "rollouts_per_solve": nmpc.rollouts / max(len(solves), 1),
+           "reduction": float(res.reduction), "real_time_factor": res.real_time_factor}
+    print(f"{robot.name} IPOPT, {nodes} nodes/segment: solve {fig['solve_ms_median']:.0f} ms "
+          f"median, {fig['solve_ms_p99']:.0f} ms p99, {fig['rollouts_per_solve']:.1f} "
+          f"rollouts/solve, reduction {res.reduction:.3g}, {res.real_time_factor:.3f}× real "
+          "time", flush=True)
+    n = robot.num_segments
+    return fig, row(f"NMPC (IPOPT) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} "
+                    f"nodes/segment, {steps} steps, target seed 1000",
+                    f"median {fig['solve_ms_median']:.0f} ms, p99 {fig['solve_ms_p99']:.0f} ms")
+
+
+def bench_rti(robot, nodes: int, steps: int) -> tuple[dict, dict]:
+    rti = RealTimeNMPC(robot, nodes_per_segment=nodes)
+    pred = rti.prediction
+    parts: collections.Counter = collections.Counter()
+    timed(pred.sim, "step", parts, "newton")
+    timed(pred, "_residual_tangent", parts, "tangents")
+    timed(pred, "_output_tangent", parts, "tangents")
+    timed(pred.sim, "residual_jacobian", parts, "exact_jacobian")
+    res = run_closed_loop(robot, rti, random_target(robot, 1000), steps)
+    prep, feed = res.preparation_seconds * 1e3, res.feedback_seconds * 1e3
+    total = prep + feed
+    replans = len(prep)
+    split = {k: 1e3 * parts[k] / replans for k in ("newton", "tangents", "exact_jacobian")}
+    split["other"] = float(np.mean(prep)) - sum(split.values())
+    fig = {"variables": pred.nv, "total_ms_median": float(np.median(total)),
+           "total_ms_p99": float(np.percentile(total, 99)),
+           "preparation_ms_median": float(np.median(prep)),
+           "preparation_ms_p99": float(np.percentile(prep, 99)),
+           "feedback_ms_median": float(np.median(feed)),
+           "feedback_ms_p99": float(np.percentile(feed, 99)),
+           "preparation_ms_mean_split": split, "reduction": float(res.reduction),
+           "real_time_factor": res.real_time_factor}
+    print(f"{robot.name} RTI, {nodes} nodes/segment: total {fig['total_ms_median']:.1f} ms "
+          f"median ({fig['total_ms_p99']:.1f} p99) = preparation "
+          f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
+          "preparation (mean) " + ", ".join(f"{k} {v:.1f}" for k, v in split.items())
+          + f" ms; reduction {res.reduction:.3g}, {res.real_time_factor:.3f}× real time",
+          flush=True)
+    n = robot.num_segments
+    median_target, p99_target = RTI_TARGET_MS.get(n, (None, None))
+    target = None
+    if median_target is not None:
+        target = f"≤ {median_target:g} ms ({verdict(fig['total_ms_median'], median_target)})"
+        if p99_target is not None:
+            target += f", p99 ≤ {p99_target:g} ms ({verdict(fig['total_ms_p99'], p99_target)})"
+        target += (f"; feedback ≤ {FEEDBACK_TARGET_MS:g} ms "
+                   f"({verdict(fig['feedback_ms_median'], FEEDBACK_TARGET_MS)})")
+    return fig, row(
+        f"NMPC (RTI) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} nodes/segment, {steps} "
+        "steps, target seed 1000",
+        f"total {fig['total_ms_median']:.1f} ms (p99 {fig['total_ms_p99']:.1f}) = preparation "
+        f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
+        "preparation: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in split.items())
+        + " ms", target)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--segments", default="1,2")
-    parser.add_argument("--nodes", default="5,10")
+    parser.add_argument("--nodes", default="5")
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--schemes", default="ipopt,rti", help="ipopt, rti or both")
     args = parser.parse_args()
-    print(f"{'robot':12s} {'nodes':>5s} {'variables':>9s} {'median':>9s} {'p99':>9s} "
-          f"{'rollouts/solve':>14s} {'reduction':>9s} {'real time':>9s}")
+    benches = {"ipopt": bench_ipopt, "rti": bench_rti}
+    schemes = args.schemes.split(",")
+    unknown = set(schemes) - set(benches)
+    if unknown:
+        parser.error(f"unknown schemes {sorted(unknown)}; known: ipopt, rti")
     rows, figures = [], {}
     for n in (int(s) for s in args.segments.split(",")):
         robot = rodocp.load_robot(f"tendon_{n}seg")
         for nodes in (int(s) for s in args.nodes.split(",")):
-            nmpc = NonlinearMPC(robot, nodes_per_segment=nodes)
-            res = run_closed_loop(robot, nmpc, random_target(robot, 1000), args.steps)
-            solves = np.asarray(nmpc.solve_seconds) * 1e3
-            print(f"{robot.name:12s} {nodes:5d} {nmpc.prediction.nv:9d} "
-                  f"{np.median(solves):7.1f}ms {np.percentile(solves, 99):7.1f}ms "
-                  f"{nmpc.rollouts / max(len(solves), 1):14.1f} "
-                  f"{res.reduction:9.3g} {res.real_time_factor:8.3f}×", flush=True)
-            figures[f"{n}seg_{nodes}nodes"] = {
-                "variables": nmpc.prediction.nv, "solve_ms_median": float(np.median(solves)),
-                "solve_ms_p99": float(np.percentile(solves, 99)),
-                "rollouts_per_solve": nmpc.rollouts / max(len(solves), 1),
-                "reduction": float(res.reduction), "real_time_factor": res.real_time_factor}
-            rows.append(row(f"NMPC (IPOPT) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} "
-                            f"nodes/segment, {args.steps} steps, target seed 1000",
-                            f"median {np.median(solves):.0f} ms, p99 "
-                            f"{np.percentile(solves, 99):.0f} ms"))
+            for scheme in schemes:
+                fig, line = benches[scheme](robot, nodes, args.steps)
+                figures[f"{scheme}_{n}seg_{nodes}nodes"] = fig
+                rows.append(line)
     write("nmpc", rows, figures)
 
 

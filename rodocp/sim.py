@@ -224,8 +224,12 @@ class Simulator:
         tau_ex = 3.0 * t0 - 3.0 * t1 + t2
         return self.problem.predict_for_tensions(x_ex, tau_ex, tau)
 
-    def step(self, tensions: Any) -> Shape:
+    def step(self, tensions: Any, guess: np.ndarray | None = None) -> Shape:
         """Advance one ``dt`` with the given tendon tensions and return the new Shape.
+
+        ``guess``: a start for Newton (the step's shooting unknowns, e.g. from an earlier
+        rollout of similar inputs); default: the extrapolation of the last steps. Only the
+        start changes, not the solution.
 
         Raises
         ------
@@ -238,7 +242,7 @@ class Simulator:
         hist = st["hist"]
         residual, residual_jacobian = self._newton_functions(tau, hist, c0)
         t0 = time.perf_counter()
-        guess = self._predict(st, tau)
+        guess = self._predict(st, tau) if guess is None else np.asarray(guess, float)
         # the extrapolation is consistent (pose gaps ~1e-2): aligning it costs more Newton
         # iterations than it saves; only a far-off guess is aligned
         guess, F_guess = self.problem.aligned_start(guess, residual, max_gap=0.1)

@@ -8,6 +8,8 @@ U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
 - NMPC at two resolutions of its prediction model (10 and 5 spatial steps per segment; both
   with prediction step 0.02 s, horizon 25 = 0.5 s in 9 move blocks, re-planning every
   0.02 s; ``NMPC_SETTINGS``),
+- the real-time iteration NMPC (``RealTimeNMPC``, "NMPC, RTI, 5 nodes/segment"): the same
+  problem as the 5-node NMPC, one Gauss–Newton QP per re-plan instead of IPOPT's solve;
 - the quasi-static controller (inverse statics by IPOPT every step).
 
 Recorded per run: the MSE over time, final and lowest MSE (and the mean over the last 0.5 s:
@@ -26,6 +28,7 @@ MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -51,8 +54,11 @@ NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r"
 """NonlinearMPC's defaults, written out so the results record them: 0.5 s horizon of 0.02 s
 steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, |Δu| ≤ 1 N per step (simple bounds IPOPT keeps at
 its trial points), r = 30 (see NonlinearMPC for the measurements behind each choice)."""
-CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment",
+RTI = "NMPC, RTI, 5 nodes/segment"
+CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
                "quasi-static")
+RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
+"""The real-time iteration's settings: the NMPC's problem, one QP per re-plan (OSQP)."""
 
 
 def koopman_q(segments: int, dynamics: str) -> str:
@@ -63,13 +69,15 @@ def koopman_q(segments: int, dynamics: str) -> str:
 
 
 def make_controller(data: Path, segments: int, name: str, robot):
-    from rodocp.control import LinearMPC, QuasiStaticController
+    from rodocp.control import LinearMPC, QuasiStaticController, RealTimeNMPC
     from rodocp.control.nmpc import NonlinearMPC
     from rodocp.koopman import KoopmanModel
 
     if name == "Koopman MPC":
         model = KoopmanModel.load(model_path(data, segments, True))
         return LinearMPC(model, q=koopman_q(segments, robot.dynamics), **MPC_SETTINGS)
+    if name == RTI:
+        return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_SETTINGS)
     if name.startswith("NMPC"):
         nodes = int(name.split(",")[1].split()[0])
         return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)
@@ -105,7 +113,9 @@ def _run(item: tuple[str, int, str, int, int, str]) -> dict:
             "time_to_100x": time_to(res.mse, 100, res.dt),
             "cut_short": int(getattr(ctrl, "cut_short", 0)),
             "model_resets": int(getattr(ctrl, "model_resets", 0)),
-            "sim_seconds": float(np.sum(res.sim_seconds))}
+            "sim_seconds": float(np.sum(res.sim_seconds)),
+            "preparation_seconds": res.preparation_seconds.tolist(),
+            "feedback_seconds": res.feedback_seconds.tolist()}
 
 
 def summarize_runs(rs: list[dict]) -> dict:
@@ -144,7 +154,21 @@ def summarize_runs(rs: list[dict]) -> dict:
         "final_mse": final.tolist(),
         "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"])) for r in rs],
         "mse_median": np.nanmedian(mse, axis=0).tolist(),
+        **phase_times(all_runs),
     }
+
+
+def phase_times(rs: list[dict]) -> dict:
+    """Real-time iteration rows: median and p99 of the preparation, feedback and total time
+    per re-plan, ms (over all runs' re-plans); nothing for the other controllers."""
+    prep = np.concatenate([r.get("preparation_seconds") or [] for r in rs]) * 1e3
+    if not prep.size:
+        return {}
+    feed = np.concatenate([r["feedback_seconds"] for r in rs]) * 1e3
+    return {"preparation_ms_median": float(np.median(prep)),
+            "preparation_ms_p99": float(np.percentile(prep, 99)),
+            "feedback_ms_median": float(np.median(feed)),
+            "feedback_ms_p99": float(np.percentile(feed, 99))}
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -175,6 +199,28 @@ def summarize(runs: list[dict]) -> dict:
     return table
 
 
+def keep_earlier_rows(table: dict, earlier: dict, earlier_log: str | None) -> dict:
+    """``table`` with the rows of an earlier results file whose runs are not in this log (a
+    log on another machine): they keep their numbers and say where they came from, and the
+    new rows on the same seeds get their ratios to an earlier Koopman MPC row."""
+    for robot, rows in earlier.items():
+        new = table.setdefault(robot, {})
+        for name, row in rows.items():
+            if name not in new:
+                new[name] = dict(row, from_earlier_log=row.get("from_earlier_log", earlier_log))
+        base = new.get("Koopman MPC")
+        if base is None or not base.get("from_earlier_log"):
+            continue
+        for row in new.values():
+            if row.get("from_earlier_log") or row.get("seeds") != base.get("seeds"):
+                continue
+            row["final_mse_ratio_to_koopman"] = row["median_final_mse"] / base["median_final_mse"]
+            row["last_50_steps_mse_ratio_to_koopman"] = (
+                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
+            row["solve_time_ratio_to_koopman"] = row["solve_ms_median"] / base["solve_ms_median"]
+    return {robot: table[robot] for robot in sorted(table)}
+
+
 def plot(results: dict, path: Path) -> None:
     """Median MSE over time (one panel per robot) and final MSE vs solve time (log–log)."""
     import matplotlib
@@ -183,7 +229,7 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C2"], strict=True))
+    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C4", "C2"], strict=True))
     markers = dict(zip(sorted(table), "os^D", strict=False))
     fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.6 * (len(table) + 1), 4.2),
                              squeeze=False)
@@ -232,9 +278,10 @@ def main(argv=None) -> int:
         parser.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
     done = read_run_log(log)
     items = []
-    if not args.plot_only:
+    if not args.plot_only and "Koopman MPC" in controllers:
         for n in segments:
             ensure_model(data, n, True, dynamics=args.dynamics)
+    if not args.plot_only:
         # interleaved (seed-major) so a partial run covers every robot and controller
         items = [(str(data), n, c, s, args.steps, args.dynamics) for s in range(args.targets)
                  for n in segments for c in controllers if (n, c, s) not in done]
@@ -243,16 +290,21 @@ def main(argv=None) -> int:
                describe=lambda r: (
         f"{r['segments']} seg, {r['controller']}, seed {r['seed']}: reduction "
         f"{r['reduction']:.3g}, solve median {r['solve_ms_median']:.1f} ms"))
-    commands = recorded_commands(folder / "koopman_vs_nmpc.json", argv, args)
+    out = folder / "koopman_vs_nmpc.json"
+    previous = json.loads(out.read_text()) if out.is_file() else {}
+    commands = recorded_commands(out, argv, args)
+    models = dict(previous.get("koopman", {}).get("models", {}))
+    models.update({f"tendon_{n}seg": ensure_model(data, n, True, dynamics=args.dynamics)
+                   .describe() for n in segments if model_path(data, n, True).is_file()})
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
                "dynamics": args.dynamics,
                "koopman": {"settings": MPC_SETTINGS,
                            "q": {f"{n} segment{'s' if n > 1 else ''}": koopman_q(n, args.dynamics)
                                  for n in segments},
-                           "models": {f"tendon_{n}seg": ensure_model(
-                               data, n, True, dynamics=args.dynamics).describe()
-                               for n in segments}},
-               "nmpc": NMPC_SETTINGS, "table": summarize(list(done.values()))}
+                           "models": models},
+               "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
+               "table": keep_earlier_rows(summarize(list(done.values())),
+                                          previous.get("table", {}), previous.get("log"))}
     write_results(folder, "koopman_vs_nmpc", results, plot)
     for robot, rows in results["table"].items():
         for name, row in rows.items():

@@ -181,14 +181,17 @@ def test_offset_free_study_runs_after_shape_control(data_dir, tmp_path, monkeypa
 def test_koopman_vs_nmpc_study_runs_on_common_seeds(data_dir, tmp_path, monkeypatch):
     argv = ["--data", str(data_dir), *PAPER, "--segments", "1", "--targets", "1", "--steps",
             "10", "--workers", "1", "--results", str(tmp_path),
-            "--controllers", "Koopman MPC;NMPC, 5 nodes/segment"]
+            "--controllers", "Koopman MPC;NMPC, 5 nodes/segment;NMPC, RTI, 5 nodes/segment"]
     run_study("koopman_vs_nmpc.py", argv, monkeypatch)
     out = json.loads((tmp_path / "koopman_vs_nmpc.json").read_text())
     rows = out["table"]["tendon_1seg"]
-    assert set(rows) == {"Koopman MPC", "NMPC, 5 nodes/segment"}
+    assert set(rows) == {"Koopman MPC", "NMPC, 5 nodes/segment", "NMPC, RTI, 5 nodes/segment"}
     assert all(r["runs"] == 1 for r in rows.values())
     assert rows["Koopman MPC"]["final_mse_ratio_to_koopman"] == 1.0
     assert rows["NMPC, 5 nodes/segment"]["solve_ms_median"] > 0
+    rti = rows["NMPC, RTI, 5 nodes/segment"]
+    assert 0 < rti["feedback_ms_median"] < rti["preparation_ms_median"]
+    assert "preparation_ms_median" not in rows["NMPC, 5 nodes/segment"]
     assert (tmp_path / "koopman_vs_nmpc.png").stat().st_size > 1000
 
 
@@ -243,3 +246,23 @@ def test_koopman_vs_nmpc_summary_keeps_full_rows_when_a_controller_has_fewer_run
     # against the Koopman MPC on seeds 0 and 1 (median final 0.15), not on all four (0.25)
     assert nmpc["final_mse_ratio_to_koopman"] == pytest.approx(0.01 / 0.15)
     assert rows["quasi-static"]["final_mse_ratio_to_koopman"] == pytest.approx(0.5 / 0.25)
+
+
+def test_koopman_vs_nmpc_keeps_the_rows_of_an_earlier_log(monkeypatch):
+    monkeypatch.syspath_prepend(str(STUDIES))
+    from koopman_vs_nmpc import keep_earlier_rows
+
+    earlier = {"tendon_1seg": {
+        "Koopman MPC": {"seeds": [0, 1], "median_final_mse": 2.0,
+                        "median_last_50_steps_mse": 4.0, "solve_ms_median": 0.5},
+        "quasi-static": {"seeds": [0, 1], "median_final_mse": 3.0}}}
+    new = {"tendon_1seg": {"NMPC, RTI, 5 nodes/segment": {
+        "seeds": [0, 1], "median_final_mse": 1e-3, "median_last_50_steps_mse": 2e-3,
+        "solve_ms_median": 5.0}}}
+    rows = keep_earlier_rows(new, earlier, "/elsewhere/log.jsonl")["tendon_1seg"]
+    assert set(rows) == {"Koopman MPC", "quasi-static", "NMPC, RTI, 5 nodes/segment"}
+    assert rows["Koopman MPC"]["from_earlier_log"] == "/elsewhere/log.jsonl"
+    rti = rows["NMPC, RTI, 5 nodes/segment"]
+    assert "from_earlier_log" not in rti
+    assert rti["final_mse_ratio_to_koopman"] == pytest.approx(5e-4)
+    assert rti["solve_time_ratio_to_koopman"] == pytest.approx(10.0)

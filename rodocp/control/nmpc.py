@@ -156,10 +156,14 @@ class RodPrediction:
         """Measured points of the model's current state, flattened (3P,)."""
         return (self.W @ self.sim.shape.positions).ravel()
 
-    def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True
+    def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True,
+                guesses: list[np.ndarray] | None = None
                 ) -> tuple[np.ndarray, np.ndarray | None]:
         """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
-        (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails."""
+        (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails.
+
+        ``guesses``: Newton starts for the H steps (e.g. the states of an earlier rollout);
+        the steps' solutions are kept in :attr:`last_states`."""
         bdf, sim, m = self.sim.bdf, self.sim, self.m
         # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
@@ -169,10 +173,12 @@ class RodPrediction:
         S = np.zeros((self.horizon, self.ny, self.nv)) if sensitivities else None
         Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
         Sa_prev = np.zeros_like(Sh)
+        self.last_states: list[np.ndarray] = []
         try:
             for k, b in enumerate(self.block_of_step):
                 hist = sim.save_state()["hist"]
-                sim.step(V[b])
+                sim.step(V[b], None if guesses is None else guesses[k])
+                self.last_states.append(sim.save_state()["x"])
                 if not sensitivities:
                     Y[k] = self.points()
                     continue

@@ -86,6 +86,8 @@ class RealTimeNMPC(NonlinearMPC):
         self._A = ca.DM(self.L)
         self.preparation_seconds: list[float] = []
         self.feedback_seconds: list[float] = []
+        self._qp_warm: tuple | None = None
+        self._shifted_states: list[np.ndarray] | None = None
 
     def reset(self, measurement: Measurement, target: Target,
               tensions: np.ndarray | None = None) -> None:
@@ -93,6 +95,7 @@ class RealTimeNMPC(NonlinearMPC):
         super().reset(measurement, target, tensions)
         self.preparation_seconds, self.feedback_seconds = [], []
         self._qp_warm: tuple | None = None
+        self._shifted_states: list[np.ndarray] | None = None
 
     # -- the two phases ---------------------------------------------------------------------------
     def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray
@@ -100,11 +103,17 @@ class RealTimeNMPC(NonlinearMPC):
         """Preparation: rollout along the block tensions ``V0`` from ``state``, with
         sensitivities. Returns (Y0, S, V0) or None if the model cannot follow ``V0`` nor the
         held input."""
+        # Newton starts: the last rollout's states, shifted by the one step the model advanced
+        shifted = self._shifted_states
         for V in (V0, np.tile(u_prev, len(self.blocks))):
-            Y, S = self.prediction.rollout(state, V)
+            Y, S = self.prediction.rollout(state, V, guesses=shifted)
             self._cost.rollouts += 1
             if np.all(np.isfinite(Y)):
+                states = self.prediction.last_states
+                self._shifted_states = states[1:] + states[-1:]
                 return Y, S, np.asarray(V, float)
+            shifted = None
+        self._shifted_states = None
         return None
 
     def qp_data(self, prepared: tuple, u_prev: np.ndarray, offset: np.ndarray
