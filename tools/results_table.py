@@ -143,7 +143,9 @@ def nmpc(dyn: str) -> str:
         vals = {int(robot.split("_")[1][0]): rows[c]["median_reduction"]
                 for robot, rows in r["table"].items() if c in rows}
         runs = "/".join(str(rows[c]["runs"]) for rows in r["table"].values() if c in rows)
-        cells.append(f"{c}: {per_robot(vals)}, {runs} targets")
+        ms = " / ".join(fmt(rows[c]["solve_ms_median"]) for rows in r["table"].values()
+                        if c in rows)
+        cells.append(f"{c}: {per_robot(vals)}, {runs} targets, {ms} ms per solve")
     return "; ".join(cells)
 
 
