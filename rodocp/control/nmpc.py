@@ -524,11 +524,23 @@ class NonlinearMPC:
         model = self.prediction.sim
         if k > 0:
             self._advance_model()
+        self._update_disturbance(measurement)
+        V, ok, status = self.solve(model.save_state(), self.u_prev, self.disturbance)
+        u = self._accept(V, ok)
+        seconds = time.perf_counter() - t0
+        self.solve_seconds.append(seconds)
+        return ControlStep(u, seconds, ok, status)
+
+    def _update_disturbance(self, measurement: Measurement) -> None:
+        """Filter the output disturbance: the measured points minus the model's."""
         offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
         if self.disturbance is None:
             self.disturbance = offset
         self.disturbance += self.disturbance_gain * (offset - self.disturbance)
-        V, ok, status = self.solve(model.save_state(), self.u_prev, self.disturbance)
+
+    def _accept(self, V: np.ndarray, ok: bool) -> np.ndarray:
+        """The input to apply: the plan's first block (the plan, shifted by one step, is the
+        next warm start), or the held input when the solve failed (counted)."""
         m = self.num_inputs
         if ok:
             u = V[:m].copy()
@@ -538,9 +550,7 @@ class NonlinearMPC:
             self.failed += 1
             u = self.u_prev.copy()
         self.u_prev = u
-        seconds = time.perf_counter() - t0
-        self.solve_seconds.append(seconds)
-        return ControlStep(u, seconds, ok, status)
+        return u
 
     @property
     def rollouts(self) -> int:

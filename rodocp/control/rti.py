@@ -162,24 +162,13 @@ class RealTimeNMPC(NonlinearMPC):
         model = self.prediction.sim
         prepared = self.prepare(model.save_state(), self.u_prev, self._V0)
         t1 = time.perf_counter()
-        offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
-        if self.disturbance is None:
-            self.disturbance = offset
-        self.disturbance += self.disturbance_gain * (offset - self.disturbance)
-        m = self.num_inputs
+        self._update_disturbance(measurement)
         if prepared is None:
             V, ok, status = self.u_prev.copy(), False, "model failed"
         else:
             Hqp, g = self.qp_data(prepared, self.u_prev, self.disturbance - self.reference)
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
-        if ok:
-            u = V[:m].copy()
-            self.last_plan = V
-            self._V0 = np.concatenate([V[m:], V[-m:]]) if self.blocks[0] == 1 else V
-        else:
-            self.failed += 1
-            u = self.u_prev.copy()
-        self.u_prev = u
+        u = self._accept(V, ok)
         t2 = time.perf_counter()
         self.preparation_seconds.append(t1 - t0)
         self.feedback_seconds.append(t2 - t1)
