@@ -14,6 +14,7 @@ Writes studies/results/letters.json and .png.
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from pathlib import Path
@@ -77,15 +78,24 @@ def main(argv=None) -> int:
     rrd_dir = rrd_folder(args)
     robot = study_robot(args.segments, args.dynamics)
     sim = rodocp.Simulator(robot, dt=0.01)
+    out = results_folder(args) / "letters.json"
+    earlier = json.loads(out.read_text()) if out.is_file() else {}
+    if earlier.get("robot") != robot.name or earlier.get("dynamics") != args.dynamics:
+        earlier = {}
     results = {"command": command(argv), "robot": robot.name, "dynamics": args.dynamics,
                "mpc_settings": MPC_SETTINGS,
                "nmpc_settings": NMPC_SETTINGS, "letters": {}}
+    if earlier:  # runs of controllers not re-run now are kept, with the commands behind them
+        results["earlier_commands"] = earlier.get("earlier_commands", []) + [earlier["command"]]
     wanted = args.controllers.split(";") if args.controllers else None
     for name in args.letters.split(","):
         ct = curve_target(robot, letter(name))
+        before = earlier.get("letters", {}).get(name, {})
+        same_target = np.allclose(before.get("tensions", np.nan), ct.target.tensions)
         entry = {"tensions": ct.target.tensions.tolist(), "reachable_rms_to_letter":
                  ct.residual_rms, "letter_points": ct.curve_points.tolist(),
-                 "reachable_points": ct.target.points.tolist(), "runs": {}}
+                 "reachable_points": ct.target.points.tolist(),
+                 "runs": dict(before.get("runs", {})) if same_target else {}}
         print(f"{name}: closest reachable shape {ct.residual_rms * 1e3:.1f} mm RMS from the "
               f"letter", flush=True)
         for label, ctrl in controllers(data, robot, wanted):

@@ -224,6 +224,15 @@ def test_letters_study(data_dir, tmp_path, monkeypatch):
     quasi = runs["quasi-static (IPOPT)"]["rms_to_reachable"]
     assert koopman[-1] < 0.5 * koopman[0] and quasi[-1] < 0.02 * quasi[0]
     assert (tmp_path / "letters.png").stat().st_size > 1000
+    # a later run of another controller adds its row and keeps the earlier ones
+    run_study("letters.py", ["--data", str(data_dir), *PAPER, "--segments", "1", "--letters",
+                             "S", "--steps", "20", "--controllers", "NMPC (5 nodes/segment)",
+                             "--results", str(tmp_path), "--rrd-dir", str(tmp_path / "rrd")],
+              monkeypatch)
+    again = json.loads((tmp_path / "letters.json").read_text())
+    assert set(again["letters"]["S"]["runs"]) == set(runs) | {"NMPC (5 nodes/segment)"}
+    assert again["letters"]["S"]["runs"]["quasi-static (IPOPT)"] == runs["quasi-static (IPOPT)"]
+    assert again["earlier_commands"] == [out["command"]]
 
 
 def test_koopman_vs_nmpc_summary_keeps_full_rows_when_a_controller_has_fewer_runs(monkeypatch):
