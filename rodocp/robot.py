@@ -244,6 +244,10 @@ class Robot:
     """Full physics (True): the linear-momentum balance carries ρA(q_t + ω×q) and the air
     drag, as in Till et al. 2019. The paper's model (False): it is static at every instant;
     rotary inertia and damping stay, statics is unchanged (see :data:`DYNAMICS`)."""
+    shear_coupling: bool = True
+    """Keep the shear coupling e3 × n in the dynamic moment balance (True, consistent with the
+    statics, which needs it). False drops it, as the paper's printed equation does: an option
+    for measuring what that omission changes; statics always keeps the term."""
 
     def __post_init__(self) -> None:
         where = f"robot {self.name!r}"
@@ -262,6 +266,9 @@ class Robot:
         if not isinstance(self.translational_inertia, bool):
             _fail(where, "translational_inertia", self.translational_inertia,
                   "expected true (full physics) or false (the paper's dynamics)")
+        if not isinstance(self.shear_coupling, bool):
+            _fail(where, "shear_coupling", self.shear_coupling,
+                  "expected true (keep e3 × n, default) or false (drop it from the dynamics)")
 
     @property
     def dynamics(self) -> str:
@@ -285,6 +292,11 @@ class Robot:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r}; allowed: {', '.join(DYNAMICS)}")
         return replace(self, translational_inertia=dynamics == "full")
+
+    def for_statics(self) -> Robot:
+        """This robot with the dynamics options at their defaults: statics does not depend on
+        them, so one compiled statics solver serves every variant."""
+        return replace(self, translational_inertia=True, shear_coupling=True)
 
     @property
     def num_segments(self) -> int:
@@ -350,7 +362,10 @@ class Robot:
             "gravity": list(self.gravity),
             "tip_load": {"force": list(self.tip_force), "moment": list(self.tip_moment)},
             "options": {"alpha": self.alpha, "air_drag": self.air_drag},
-            "dynamics": {"translational_inertia": self.translational_inertia},
+            # shear_coupling only when dropped: the descriptions (and hashes) of every robot
+            # that keeps the term are those of the data sets and models made before it existed
+            "dynamics": {"translational_inertia": self.translational_inertia,
+                         **({} if self.shear_coupling else {"shear_coupling": False})},
             "segments": [
                 {
                     "length": s.length,
@@ -382,7 +397,7 @@ _SEGMENT_KEYS = ("length", "nodes", "tendons", "material") + _MATERIAL_KEYS
 _TENDON_KEYS = ("offset", "angle", "routing", "turns_per_meter", "span")
 _TIP_KEYS = ("force", "moment")
 _OPTION_KEYS = ("alpha", "air_drag")
-_DYNAMICS_KEYS = ("translational_inertia",)
+_DYNAMICS_KEYS = ("translational_inertia", "shear_coupling")
 
 
 def _check_keys(where: str, table: Mapping[str, Any], allowed: Sequence[str]) -> None:

@@ -113,6 +113,7 @@ def test_toml_schema_page_gives_the_code_s_defaults():
     defaults[("[options]", "alpha")] = robot_fields["alpha"]
     defaults[("[options]", "air_drag")] = robot_fields["air_drag"]
     defaults[("[dynamics]", "translational_inertia")] = robot_fields["translational_inertia"]
+    defaults[("[dynamics]", "shear_coupling")] = robot_fields["shear_coupling"]
     for key, value in defaults.items():
         shown = documented[key]
         parsed = {"true": True, "false": False}.get(shown, shown.strip('"'))

@@ -29,6 +29,31 @@ def test_option_in_toml_python_api_and_hash():
     assert paper.with_dynamics("full") == full
 
 
+def test_shear_coupling_option_changes_the_dynamics_but_not_statics_or_old_hashes():
+    paper = one_segment("paper")
+    dropped = paper.with_changes(shear_coupling=False)
+    # robots that keep the term describe (and hash) as before the option existed
+    assert "shear_coupling" not in paper.describe()["dynamics"]
+    assert dropped.describe()["dynamics"]["shear_coupling"] is False
+    assert dropped.spec_hash() != paper.spec_hash()
+    assert dropped.for_statics().spec_hash() == paper.for_statics().spec_hash()
+    data = {"segments": [{"length": 1.0, "tendons": [{"offset": 0.04}]}],
+            "dynamics": {"translational_inertia": False, "shear_coupling": False}}
+    assert robot_from_dict(data).shear_coupling is False
+    with pytest.raises(RobotDefinitionError, match="shear_coupling = 'off'"):
+        robot_from_dict(dict(data, dynamics={"shear_coupling": "off"}))
+    # a tip force sideways makes the internal force non-tangent: then the term matters
+    load = {"tip_force": (0.05, 0.0, 0.0)}
+    tips = []
+    for robot in (paper.with_changes(**load), dropped.with_changes(**load)):
+        sim = rodocp.Simulator(robot)
+        sim.reset()
+        for _ in range(3):
+            shape = sim.step([1.0, 0.0, 0.0])
+        tips.append(shape.tip_position)
+    assert np.linalg.norm(tips[0] - tips[1]) > 1e-4
+
+
 @pytest.mark.parametrize("dynamics, match", [
     ({"translational_inertia": "no"}, "translational_inertia = 'no'.*true.*false"),
     ({"translational_inertia_": False}, "did you mean 'translational_inertia'"),

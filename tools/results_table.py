@@ -86,6 +86,18 @@ def drift(dyn: str) -> str:
     return f"‖ΔP‖ after 50 steps {fmt(min(d))}–{fmt(max(d))} m (four variants)"
 
 
+def shear(dyn: str) -> str:
+    r = load(dyn, "shear_coupling")
+    if r is None:
+        return NOT_RUN
+    steps = r["steps_to_targets"].values()
+    after = {k: max(v[f"after_{k}_steps_m"] for v in steps) for k in (5, 30)}
+    return (f"backbones at most {fmt(1e3 * r['ramp_hold']['max_m'])} mm apart along "
+            f"ramp-and-hold input 0; after steps to targets 0–2 ≤ {fmt(1e3 * after[5])} mm "
+            f"(5 steps) and ≤ {fmt(1e3 * after[30])} mm (30 steps); ‖e3 × n‖ ≤ "
+            f"{fmt(r['max_shear_term_ratio'])} of max ‖n‖")
+
+
 def shape_control(controller: str) -> Callable[[str], str]:
     def cell(dyn: str) -> str:
         r = load(dyn, "shape_control")
@@ -166,6 +178,8 @@ ROWS = [
      "`python studies/koopman_accuracy.py --data DATA --segments 3`"),
     ("the paper fits by LASSO: projected Δu, horizon-50 MSE, LASSO vs least squares",
      lasso_accuracy, "`python studies/koopman_accuracy.py --data DATA --segments N --lasso`"),
+    ("the paper's moment balance drops e3 × n: what dropping it changes (3 seg.; rodocp keeps "
+     "it)", shear, "`python studies/shear_coupling.py`"),
     ("Koopman models drift from an equilibrium under zero input (3 seg.)", drift,
      "`python studies/steady_state_error.py --data DATA --segments 3`"),
     ("projected MPC, Q = 20 I: median error reduction after 200 steps (200 targets; "

@@ -126,6 +126,7 @@ class SegmentPhysics:
                         self.robot.tension_slices()[self.k].stop))
         return repr((self.dynamic, seg.length, seg.nodes, seg.material, self.robot.gravity,
                      self.robot.air_drag, self.robot.translational_inertia,
+                     self.robot.shear_coupling,
                      [(t.tendon.describe(), t.lead, t.index in own) for t in self.tendons]))
 
     # -- pointwise quantities ------------------------------------------------------------------
@@ -157,7 +158,9 @@ class SegmentPhysics:
             G -= ca.mtimes(A_i, r_hat)
             H -= ca.mtimes(r_hat, ca.mtimes(A_i, r_hat))
         nb = ca.mtimes(R.T, n)
-        moment_rhs = -ca.cross(u, m) - ca.cross(E3, nb) - b_sum
+        moment_rhs = -ca.cross(u, m) - b_sum
+        if not self.dynamic or self.robot.shear_coupling:
+            moment_rhs -= ca.cross(E3, nb)
         f_ext = self.rho_a * self.gravity
         if self.dynamic:
             q, w = x["q"], x["w"]

@@ -37,7 +37,7 @@ class StaticsSolver:
         self.robot = robot
         self.problem = ShootingProblem(robot, dynamic=False, per_segment=intervals_per_segment)
         # statics is the same for both rod dynamics: one compiled solver serves both
-        key = {"robot": robot.with_dynamics("full").describe(), "kind": "statics",
+        key = {"robot": robot.for_statics().describe(), "kind": "statics",
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
             key, self.problem.build, label=f"statics_{robot.name}")
@@ -119,7 +119,7 @@ _SOLVERS: dict[str, StaticsSolver] = {}
 
 def statics_solver(robot: Robot) -> StaticsSolver:
     """The (process-wide, cached) default StaticsSolver of a robot."""
-    key = robot.with_dynamics("full").spec_hash()
+    key = robot.for_statics().spec_hash()
     if key not in _SOLVERS:
         _SOLVERS[key] = StaticsSolver(robot)
     return _SOLVERS[key]
