@@ -163,7 +163,7 @@ class RodPrediction:
         (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails.
 
         ``guesses``: Newton starts for the H steps (e.g. the states of an earlier rollout);
-X
+        the steps' solutions are kept in ``last_states``."""
         bdf, sim, m = self.sim.bdf, self.sim, self.m
         # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
