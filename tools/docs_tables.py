@@ -110,10 +110,35 @@ def performance_table() -> str:
     return "\n".join(lines)
 
 
+ACCURACY_VARIANTS = ("u, not projected", "Δu, not projected", "Δu, projected",
+                     "Δu, projected (measured base frames)", "Δu, projected, LASSO")
+
+
+def accuracy_table() -> str:
+    """World-frame prediction MSE at horizons 10 / 50 of every robot and variant, for both
+    dynamics (koopman_accuracy_table.json)."""
+    lines = [_begin("accuracy"),
+             "| dynamics | robot | " + " | ".join(ACCURACY_VARIANTS) + " |",
+             "|---|---|" + "---|" * len(ACCURACY_VARIANTS)]
+    for dynamics, label in (("paper", "paper's"), ("full", "full")):
+        path = RESULTS[dynamics] / "koopman_accuracy_table.json"
+        if not path.is_file():
+            lines.append(f"| {label} | not run | " + " | ".join("" for _ in ACCURACY_VARIANTS)
+                         + " |")
+            continue
+        for robot, variants in json.loads(path.read_text())["mse_at_horizon"].items():
+            cells = [f"{fmt(v['10'])} / {fmt(v['50'])}" if (v := variants.get(name)) else "–"
+                     for name in ACCURACY_VARIANTS]
+            lines.append(f"| {label} | {robot} | " + " | ".join(cells) + " |")
+    lines.append(END)
+    return "\n".join(lines)
+
+
 #: page → (block name, generator)
 BLOCKS: dict[Path, tuple[str, Callable[[], str]]] = {
     ROOT / "docs" / "reproducing.md": ("studies", studies_table),
     ROOT / "docs" / "performance.md": ("performance", performance_table),
+    ROOT / "docs" / "koopman.md": ("accuracy", accuracy_table),
 }
 
 
