@@ -293,9 +293,11 @@ def main(argv=None) -> int:
     out = folder / "koopman_vs_nmpc.json"
     previous = json.loads(out.read_text()) if out.is_file() else {}
     commands = recorded_commands(out, argv, args)
-    models = dict(previous.get("koopman", {}).get("models", {}))
-    models.update({f"tendon_{n}seg": ensure_model(data, n, True, dynamics=args.dynamics)
-                   .describe() for n in segments if model_path(data, n, True).is_file()})
+    models = previous.get("koopman", {}).get("models", {})  # older files: one description
+    fitted = {f"tendon_{n}seg": ensure_model(data, n, True, dynamics=args.dynamics).describe()
+              for n in segments if model_path(data, n, True).is_file()}
+    if isinstance(models, dict) or fitted:
+        models = dict(models if isinstance(models, dict) else {}, **fitted)
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,
                "dynamics": args.dynamics,
                "koopman": {"settings": MPC_SETTINGS,

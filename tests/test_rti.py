@@ -45,7 +45,7 @@ def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem():
     dV0 = rng.normal(0.0, 0.05, pred.nv)  # the shifted plan, away from holding the input
     V0 = np.tile(u_prev, len(rti.blocks)) + rti.L @ dV0
     prepared = rti.prepare(state, u_prev, V0)
-    Hqp, g = rti.qp_data(prepared, u_prev, offset)
+    Hqp, g = rti.qp_data(prepared, offset)
     # the IPOPT problem's gradient and Gauss–Newton Hessian at V0 (its own callbacks)
     cost.start(state, offset)
     _, grad_V, hess_V = cost.terms(V0)

@@ -21,6 +21,7 @@ problem (tested).
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -29,7 +30,24 @@ from rodocp.control.linear_mpc import ControlStep
 from rodocp.control.nmpc import NonlinearMPC
 from rodocp.control.targets import Measurement, Target
 
-__all__ = ["RealTimeNMPC"]
+__all__ = ["Prepared", "RealTimeNMPC"]
+
+
+class Prepared(NamedTuple):
+    """What the preparation phase leaves for the feedback phase."""
+
+    Y0: np.ndarray
+    """Predicted points along the linearization's inputs, (H·3P,)."""
+    S: np.ndarray
+    """Their sensitivities to the block tensions, (H·3P, num_blocks·m)."""
+    V0: np.ndarray
+    """The block tensions of the linearization (the shifted previous plan)."""
+    H: np.ndarray
+    """The QP's Hessian in the block moves."""
+    g0: np.ndarray
+    """The QP's gradient without the output offset."""
+    G: np.ndarray
+    """The gradient's part per unit output offset: g = g0 + G d."""
 
 
 class RealTimeNMPC(NonlinearMPC):
@@ -98,11 +116,10 @@ class RealTimeNMPC(NonlinearMPC):
         self._shifted_states: list[np.ndarray] | None = None
 
     # -- the two phases ---------------------------------------------------------------------------
-    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """Preparation: rollout along the block tensions ``V0`` from ``state``, with
-        sensitivities. Returns (Y0, S, V0) or None if the model cannot follow ``V0`` nor the
-        held input."""
+    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
+        """Preparation: rollout along the block tensions ``V0`` from ``state`` with
+        sensitivities, and everything of the QP that needs no measurement. None if the model
+        can follow neither ``V0`` nor the held input."""
         # Newton starts: the last rollout's states, shifted by the one step the model advanced
         shifted = self._shifted_states
         for V in (V0, np.tile(u_prev, len(self.blocks))):
@@ -111,22 +128,26 @@ class RealTimeNMPC(NonlinearMPC):
             if np.all(np.isfinite(Y)):
                 states = self.prediction.last_states
                 self._shifted_states = states[1:] + states[-1:]
-                return Y, S, np.asarray(V, float)
+                return self._condense(Y, S, np.asarray(V, float), u_prev)
             shifted = None
         self._shifted_states = None
         return None
 
-    def qp_data(self, prepared: tuple, u_prev: np.ndarray, offset: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """The condensed QP ½ dVᵀ H dV + gᵀ dV in the block moves, from a preparation and the
-        output offset d − r (3P,): H = Lᵀ(SᵀWS)L + R, g = (SL)ᵀ W e₀, e₀ the linearized
-        error at dV = 0 (the held input)."""
-        Y0, S, V0 = prepared
+    def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
+                  ) -> Prepared:
+        """H = Lᵀ(SᵀWS)L + R and the gradient's parts: g = g₀ + G d for an output offset d."""
         W = self._cost.weights
         SL = S @ self.L
-        e0 = Y0 + np.tile(offset, self.horizon) + S @ (np.tile(u_prev, len(self.blocks)) - V0)
         WSL = W[:, None] * SL
-        return SL.T @ WSL + self.R_moves, WSL.T @ e0
+        e0 = Y0 + S @ (np.tile(u_prev, len(self.blocks)) - V0)  # at dV = 0, without d
+        G = WSL.reshape(self.horizon, -1, WSL.shape[1]).sum(axis=0).T  # d is held over H
+        return Prepared(Y0, S, V0, SL.T @ WSL + self.R_moves, WSL.T @ e0, G)
+
+    @staticmethod
+    def qp_data(prepared: Prepared, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The condensed QP ½ dVᵀ H dV + gᵀ dV in the block moves for the output offset
+        d − r (3P,): g = (SL)ᵀ W e₀, e₀ the linearized error at dV = 0 (the held input)."""
+        return prepared.H, prepared.g0 + prepared.G @ offset
 
     def feedback(self, Hqp: np.ndarray, g: np.ndarray, u_prev: np.ndarray
                  ) -> tuple[np.ndarray, bool, str]:
@@ -166,7 +187,7 @@ class RealTimeNMPC(NonlinearMPC):
         if prepared is None:
             V, ok, status = self.u_prev.copy(), False, "model failed"
         else:
-            Hqp, g = self.qp_data(prepared, self.u_prev, self.disturbance - self.reference)
+            Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
         u = self._accept(V, ok)
         t2 = time.perf_counter()
