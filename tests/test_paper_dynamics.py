@@ -43,9 +43,13 @@ def test_shear_coupling_option_changes_the_dynamics_but_not_statics_or_old_hashe
     with pytest.raises(RobotDefinitionError, match="shear_coupling = 'off'"):
         robot_from_dict(dict(data, dynamics={"shear_coupling": "off"}))
     # a tip force sideways makes the internal force non-tangent: then the term matters
+    # (a 10-node copy: two robots of their own to compile, quickly)
+    from rodocp.control.nmpc import coarse_robot
+
     load = {"tip_force": (0.05, 0.0, 0.0)}
     tips = []
-    for robot in (paper.with_changes(**load), dropped.with_changes(**load)):
+    for robot in (coarse_robot(paper, 10).with_changes(**load),
+                  coarse_robot(dropped, 10).with_changes(**load)):
         sim = rodocp.Simulator(robot)
         sim.reset()
         for _ in range(3):
