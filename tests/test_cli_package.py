@@ -98,3 +98,12 @@ def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
     assert rc == 0, text
     assert "\r" not in text
     assert "collect tendon_1seg: 100% (3/3 traj" in text
+
+
+def test_control_with_the_real_time_iteration(tmp_path, capsys):
+    rrd = tmp_path / "rti.rrd"
+    assert main(["control", "tendon_1seg", "--controller", "rti", "--nmpc-nodes", "5",
+                 "--steps", "20", "--save", str(rrd)]) == 0
+    out = capsys.readouterr().out
+    assert "NMPC (real-time iteration, 5 nodes/segment" in out and "+ feedback" in out
+    assert rrd.stat().st_size > 1000  # and, as every .rrd of a test, rerun rrd verify passes

@@ -23,13 +23,16 @@ def add_parser(sub) -> None:
         "rodocp control tendon_3seg --koopman koopman_3seg.npz --target-seed 4 --save run.rrd",
         "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
         "--plot nmpc.png",
-        "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R"])
+        "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R",
+        "rodocp control tendon_2seg --controller rti --nmpc-nodes 5 --target-seed 3"])
     add_robot_arguments(p)
-    p.add_argument("--controller", choices=("koopman", "nmpc", "quasistatic"),
+    p.add_argument("--controller", choices=("koopman", "nmpc", "rti", "quasistatic"),
                    default="koopman",
                    help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
-                        "of the rod dynamics, or the quasi-static baseline (inverse statics by "
-                        "IPOPT each step)")
+                        "of the rod dynamics (IPOPT), the same NMPC by the real-time "
+                        "iteration (one Gauss-Newton QP per re-plan; the --nmpc-* options "
+                        "apply), or the quasi-static baseline (inverse statics by IPOPT each "
+                        "step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
@@ -93,12 +96,13 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
-    elif args.controller == "nmpc":
-        from rodocp.control.nmpc import NonlinearMPC
+    elif args.controller in ("nmpc", "rti"):
+        from rodocp.control import NonlinearMPC, RealTimeNMPC
 
         blocks = _blocks(args.blocks)
+        kind = NonlinearMPC if args.controller == "nmpc" else RealTimeNMPC
         try:
-            controller = NonlinearMPC(
+            controller = kind(
                 robot, nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
                 horizon=25 if args.horizon is None else args.horizon, blocks=blocks, q=args.q,
                 r=30.0 if args.r is None else args.r, u_max=args.u_max,
@@ -106,7 +110,8 @@ def cmd_control(args: argparse.Namespace) -> int:
                 max_iter=args.max_iter)
         except ValueError as err:
             raise UserError(str(err)) from None
-        name = f"NMPC ({args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
+        scheme = "" if args.controller == "nmpc" else "real-time iteration, "
+        name = f"NMPC ({scheme}{args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
     else:
         if not args.koopman:
             raise UserError("--koopman is required with --controller koopman")
@@ -164,7 +169,10 @@ def cmd_control(args: argparse.Namespace) -> int:
     print(f"{robot.name}: target tensions {np.round(target.tensions, 2).tolist()} N; "
           f"MSE {s['initial_mse']:.3e} -> {s['final_mse']:.3e} m² (reduction "
           f"{s['reduction']:.3g}×, lowest {s['min_mse']:.3e}) in {res.tensions.shape[0]} steps; "
-          f"{name} solve median {s['solve_ms_median']:.2f} ms, p99 {s['solve_ms_p99']:.2f} ms; "
+          f"{name} solve median {s['solve_ms_median']:.2f} ms, p99 {s['solve_ms_p99']:.2f} ms"
+          + (f" (preparation {s['preparation_ms_median']:.2f} + feedback "
+             f"{s['feedback_ms_median']:.2f} ms)" if "preparation_ms_median" in s else "")
+          + "; "
           f"{s['failed_solves']} failed solves; {s['real_time_factor']:.2f}× real time")
     if curve is not None:
         final = np.sqrt(np.mean(np.sum((res.points[-1] - curve.curve_points) ** 2, axis=1)))
