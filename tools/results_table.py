@@ -106,9 +106,10 @@ def shape_control(controller: str) -> Callable[[str], str]:
         rows = {int(robot.split("_")[1][0]): rows[controller]
                 for robot, rows in r["table"].items() if controller in rows}
         text = per_robot({n: row["median_reduction"] for n, row in rows.items()})
-        runs = sorted({row["runs"] for row in rows.values()})
-        if runs and text != NOT_RUN:
-            text += f"; {'/'.join(map(str, runs))} targets"
+        runs = [rows[n]["runs"] for n in sorted(rows)]
+        if runs and text != NOT_RUN:  # one count, or one per robot when they differ
+            counts = runs[:1] if len(set(runs)) == 1 else runs
+            text += f"; {'/'.join(map(str, counts))} targets"
         stopped = [f"{n} seg. {row['simulation_errors']} of {row['runs']}"
                    for n, row in sorted(rows.items()) if row.get("simulation_errors")]
         if stopped:  # medians are over the completed runs only
