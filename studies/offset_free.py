@@ -41,12 +41,16 @@ FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
 EXTRA_FIXES = ("projected, weighted Q, offset-free",)
 """Run with ``--extra``: the observer on the weighted-Q controller (the paper's dynamics'
 best), same gain, not tuned."""
+TUNED_FIXES = ("projected, weighted Q, tuned R, offset-free",)
+"""Run with ``--tuned``: the observer on the weighted-Q controller with R and H chosen per
+robot on tuning seeds (studies/mpc_tuning.py), same gain."""
 
 
 def ratio_key(fix: str) -> str:
     """The summary key of a fix's final-MSE ratio (the original two keep their names)."""
     tag = fix.split(", ")[-1]
-    return f"final_ratio_best_over_{'weighted_' if 'weighted' in fix else ''}{tag}"
+    tuned = "tuned_" if "tuned R" in fix else ""
+    return f"final_ratio_best_over_{tuned}{'weighted_' if 'weighted' in fix else ''}{tag}"
 
 
 def row(runs: list[dict]) -> dict:
@@ -99,7 +103,8 @@ def plot(results: dict, path: Path) -> None:
     for ax, (robot, entry) in zip(axes[0], table.items(), strict=True):
         best = entry["best_paper_controller"]
         styles = [(best, "k-"), (FIXES[0], "C0-"), (FIXES[1], "C3--"),
-                  *((f, "C2-.") for f in EXTRA_FIXES if f in entry["rows"])]
+                  *((f, "C2-.") for f in EXTRA_FIXES if f in entry["rows"]),
+                  *((f, "C1:") for f in TUNED_FIXES if f in entry["rows"])]
         for name, style in styles:
             r = entry["rows"][name]
             label = f"best paper: {best}" if name == best else name[len("projected, "):]
@@ -122,9 +127,11 @@ def main(argv=None) -> int:
                              "';' (default: all three)")
     parser.add_argument("--extra", action="store_true",
                         help=f"also run {', '.join(EXTRA_FIXES)}")
+    parser.add_argument("--tuned", action="store_true",
+                        help=f"also run {', '.join(TUNED_FIXES)} (needs mpc_tuning.json)")
     args = parser.parse_args(argv)
     paper = args.paper_controllers.split(";")
-    fixes = (*FIXES, *EXTRA_FIXES) if args.extra else FIXES
+    fixes = (*FIXES, *(EXTRA_FIXES if args.extra else ()), *(TUNED_FIXES if args.tuned else ()))
     unknown = [c for c in paper if c not in PAPER_CONTROLLERS]
     if unknown:
         parser.error(f"unknown paper controllers {unknown}; known: {PAPER_CONTROLLERS}")
@@ -154,7 +161,10 @@ def main(argv=None) -> int:
                          "pregain": "LinearMPC(input_target_weight=300), input target = the "
                                     "target's tensions, Q = 20 I, projected",
                          **({"weighted offset-free": "LinearMPC(offset_free=0.02), weighted Q, "
-                             "projected"} if args.extra else {})},
+                             "projected"} if args.extra else {}),
+                         **({"tuned weighted offset-free": "LinearMPC(offset_free=0.02), "
+                             "weighted Q, projected, R and H from mpc_tuning.json (seeds "
+                             "1000+)"} if args.tuned else {})},
                "targets": {"final_ratio_best_over_fix": ">= 10", "median_final_over_min": "<= 2"},
                "table": table}
     write_results(results_folder(args), "offset_free", results, plot)

@@ -67,6 +67,9 @@ CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
     "projected, Q = 20 I, tuned R": (True, "identity", {"tuned_from": "projected, Q = 20 I"}),
     "projected, weighted Q, tuned R": (True, "weighted",
                                        {"tuned_from": "projected, weighted Q"}),
+    # both: the tuned controller with the observer (gain as above, not re-tuned)
+    "projected, weighted Q, tuned R, offset-free": (
+        True, "weighted", {"tuned_from": "projected, weighted Q", "offset_free": 0.02}),
 }
 PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
 FEEDFORWARD = "open loop: target tensions"

@@ -132,6 +132,10 @@ def offset_free(dyn: str) -> str:
                 if key in e}
     if weighted:
         text += "; on weighted Q: " + per_robot(weighted)
+    key = "final_ratio_best_over_tuned_weighted_offset-free"
+    tuned = {int(robot.split("_")[1][0]): e[key] for robot, e in r["table"].items() if key in e}
+    if tuned:
+        text += "; on weighted Q with R tuned on seeds 1000+: " + per_robot(tuned)
     return text + f"; {'/'.join(map(str, targets))} targets"
 
 
