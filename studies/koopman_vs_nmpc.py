@@ -171,6 +171,15 @@ def phase_times(rs: list[dict]) -> dict:
             "feedback_ms_p99": float(np.percentile(feed, 99))}
 
 
+def ratios_to(base: dict, row: dict) -> dict:
+    """A row's final MSE, last-0.5-s MSE and solve time over those of ``base`` (a Koopman MPC
+    row on the same seeds)."""
+    return {"final_mse_ratio_to_koopman": row["median_final_mse"] / base["median_final_mse"],
+            "last_50_steps_mse_ratio_to_koopman": (
+                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"]),
+            "solve_time_ratio_to_koopman": row["solve_ms_median"] / base["solve_ms_median"]}
+
+
 def summarize(runs: list[dict]) -> dict:
     """Per robot, every controller on the same seeds: those that all controllers with the most
     runs have run. A controller with fewer runs (a study still going, or stopped) gets its row
@@ -192,10 +201,7 @@ def summarize(runs: list[dict]) -> dict:
             if not set(seeds) <= set(by.get("Koopman MPC", {})):
                 continue
             base = summarize_runs([by["Koopman MPC"][s] for s in seeds])
-            row["final_mse_ratio_to_koopman"] = row["median_final_mse"] / base["median_final_mse"]
-            row["last_50_steps_mse_ratio_to_koopman"] = (
-                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
-            row["solve_time_ratio_to_koopman"] = row["solve_ms_median"] / base["solve_ms_median"]
+            row.update(ratios_to(base, row))
     return table
 
 
@@ -214,10 +220,7 @@ def keep_earlier_rows(table: dict, earlier: dict, earlier_log: str | None) -> di
         for row in new.values():
             if row.get("from_earlier_log") or row.get("seeds") != base.get("seeds"):
                 continue
-            row["final_mse_ratio_to_koopman"] = row["median_final_mse"] / base["median_final_mse"]
-            row["last_50_steps_mse_ratio_to_koopman"] = (
-                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"])
-            row["solve_time_ratio_to_koopman"] = row["solve_ms_median"] / base["solve_ms_median"]
+            row.update(ratios_to(base, row))
     return {robot: table[robot] for robot in sorted(table)}
 
 

@@ -515,21 +515,29 @@ class NonlinearMPC:
 
     def control(self, measurement: Measurement) -> ControlStep:
         """Re-plan every ``dt`` (advancing the model with the input applied since), else hold."""
-        if self.reference is None:
-            raise RuntimeError("call reset(measurement, target) before control()")
         t0 = time.perf_counter()
-        k, self._calls = self._calls, self._calls + 1
-        if k % self.substeps:
-            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
+        hold = self._hold_or_advance(t0)
+        if hold is not None:
+            return hold
         model = self.prediction.sim
-        if k > 0:
-            self._advance_model()
         self._update_disturbance(measurement)
         V, ok, status = self.solve(model.save_state(), self.u_prev, self.disturbance)
         u = self._accept(V, ok)
         seconds = time.perf_counter() - t0
         self.solve_seconds.append(seconds)
         return ControlStep(u, seconds, ok, status)
+
+    def _hold_or_advance(self, t0: float) -> ControlStep | None:
+        """Between re-plans the held input; at a re-plan None, after advancing the model with
+        the input applied since the last one (not at the first call)."""
+        if self.reference is None:
+            raise RuntimeError("call reset(measurement, target) before control()")
+        k, self._calls = self._calls, self._calls + 1
+        if k % self.substeps:
+            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
+        if k > 0:
+            self._advance_model()
+        return None
 
     def _update_disturbance(self, measurement: Measurement) -> None:
         """Filter the output disturbance: the measured points minus the model's."""

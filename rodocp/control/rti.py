@@ -102,16 +102,18 @@ class RealTimeNMPC(NonlinearMPC):
                             {"h": ca.Sparsity.dense(nv, nv), "a": ca.DM(self.L).sparsity()},
                             dict(plugin, error_on_fail=False))
         self._A = ca.DM(self.L)
-        self.preparation_seconds: list[float] = []
-        self.feedback_seconds: list[float] = []
-        self._qp_warm: tuple | None = None
-        self._shifted_states: list[np.ndarray] | None = None
+        self._clear_run()
 
     def reset(self, measurement: Measurement, target: Target,
               tensions: np.ndarray | None = None) -> None:
         """Start a run: the plant at rest in the static equilibrium of ``tensions`` (default 0)."""
         super().reset(measurement, target, tensions)
-        self.preparation_seconds, self.feedback_seconds = [], []
+        self._clear_run()
+
+    def _clear_run(self) -> None:
+        """Forget the phase times, the QP warm start and the last rollout's states."""
+        self.preparation_seconds: list[float] = []
+        self.feedback_seconds: list[float] = []
         self._qp_warm: tuple | None = None
         self._shifted_states: list[np.ndarray] | None = None
 
@@ -172,14 +174,10 @@ class RealTimeNMPC(NonlinearMPC):
     def control(self, measurement: Measurement) -> ControlStep:
         """Re-plan every ``dt``: preparation (model step, rollout, sensitivities, Hessian),
         then feedback (disturbance estimate, gradient, QP); hold the input in between."""
-        if self.reference is None:
-            raise RuntimeError("call reset(measurement, target) before control()")
         t0 = time.perf_counter()
-        k, self._calls = self._calls, self._calls + 1
-        if k % self.substeps:
-            return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
-        if k > 0:
-            self._advance_model()
+        hold = self._hold_or_advance(t0)
+        if hold is not None:
+            return hold
         model = self.prediction.sim
         prepared = self.prepare(model.save_state(), self.u_prev, self._V0)
         t1 = time.perf_counter()
