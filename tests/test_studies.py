@@ -101,7 +101,8 @@ def test_study_runs_on_a_local_dask_cluster_give_the_pool_results(data_dir, tmp_
                 "8", "--results", str(tmp_path / folder.name), "--controllers",
                 "projected, Q = 20 I;open loop: target tensions", *extra]
         run_study("shape_control.py", argv, monkeypatch)
-        log = [json.loads(line) for line in (folder / "shape_control_runs.jsonl").open()]
+        log = [json.loads(line)
+               for line in (folder / "shape_control_runs.jsonl").read_text().splitlines()]
         return {(r["controller"], r["seed"]): r["mse"] for r in log}
 
     folders = []
