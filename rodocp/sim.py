@@ -162,7 +162,16 @@ class Simulator:
     @property
     def shape(self) -> Shape:
         """The current Shape."""
-        return self._require()["shape"]
+        st = self._require()
+        if st["shape"] is None:  # built on first use: a rollout needs only the positions
+            st["shape"] = self._shape(st["nodes"], st["aux"], st["tau"], st["t"])
+        return st["shape"]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Node positions of the current state, (N, 3) (``shape.positions`` without building
+        the Shape)."""
+        return self._require()["nodes"][0:3, self._cols].T
 
     def _require(self) -> dict[str, Any]:
         if self._state is None:
@@ -212,7 +221,7 @@ class Simulator:
         self._state = {
             "t": 0.0, "k": 0, "x": x, "tau": tau, "past": [(x, tau)] * 3,
             "aux": aux, "hist": -self.bdf.c0 * aux,  # at rest: x_t = c0 x + x_h = 0
-            "shape": shape,
+            "nodes": nodes, "shape": shape,
         }
         return shape
 
@@ -236,6 +245,12 @@ class Simulator:
         SimulationError
             If Newton does not converge; the simulator keeps its last good state.
         """
+        self.advance(tensions, guess)
+        return self.shape
+
+    def advance(self, tensions: Any, guess: np.ndarray | None = None) -> None:
+        """:meth:`step` without building the new Shape (read :attr:`positions`, or
+        :attr:`shape` when needed): the inner loop of predictive controllers."""
         st = self._require()
         tau = self.robot.check_tensions(tensions)
         c0 = self.bdf.c0
@@ -273,23 +288,21 @@ class Simulator:
                 f"converge: residual {result.residual:.3g} after {result.iterations} Newton "
                 f"iterations; the simulator stays at t = {st['t']:.4f} s")
         nodes, aux = self._profile(result.x, tau, *used)
-        t = st["t"] + self.dt
-        shape = self._shape(nodes, aux, tau, t)
         self._state = {
-            "t": t, "k": st["k"] + 1, "x": result.x, "tau": tau,
+            "t": st["t"] + self.dt, "k": st["k"] + 1, "x": result.x, "tau": tau,
             "past": [(result.x, tau)] + st["past"][:2], "aux": aux,
-            "hist": self.bdf.next_history(aux, st["aux"], hist), "shape": shape,
+            "hist": self.bdf.next_history(aux, st["aux"], hist), "nodes": nodes,
+            "shape": None,
         }
         self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
                                     result.residual, time.perf_counter() - t0, substeps,
                                     stages)
-        return shape
 
     def _static_start(self, tau: np.ndarray) -> np.ndarray:
         """Unknowns of the static equilibrium at tensions ``tau`` with zero velocities (the
         statics solver's own continuation makes this start robust)."""
         try:
-            static = self.statics.solve(tau, self._require()["shape"])
+            static = self.statics.solve(tau, self.shape)
         except StaticsError:  # a start, not a result: then the last solution
             return self._require()["x"]
         return self._dynamic_unknowns(self._static_layout.unknowns_from_shape(static))

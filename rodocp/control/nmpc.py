@@ -32,11 +32,10 @@ in between.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from rodocp._buffered import BufferedFunction
 from rodocp.compile import compiled_functions
@@ -44,10 +43,11 @@ from rodocp.control.linear_mpc import ControlStep, q_weights
 from rodocp.control.targets import Measurement, Target
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX
+from rodocp.rod.newton import dense_lu, dense_solve
 from rodocp.shape import subsample_matrix
 from rodocp.sim import SimulationError, Simulator
 
-__all__ = ["NonlinearMPC", "RodPrediction", "coarse_robot", "nmpc_blocks"]
+__all__ = ["NonlinearMPC", "RodPrediction", "RolloutTrace", "coarse_robot", "nmpc_blocks"]
 
 CUT_SHORT = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded",
              "Maximum_CpuTime_Exceeded")
@@ -67,6 +67,17 @@ def coarse_robot(robot: Robot, nodes_per_segment: int) -> Robot:
         raise ValueError(f"nodes_per_segment must be an integer >= 1, got {nodes_per_segment!r}")
     segments = tuple(replace(s, nodes=int(nodes_per_segment)) for s in robot.segments)
     return robot.with_changes(segments=segments)
+
+
+@dataclass
+class RolloutTrace:
+    """What a rollout leaves for the Newton starts of the next one
+    (:meth:`RodPrediction.rollout`)."""
+
+    states: list[np.ndarray]
+    """The shooting unknowns solved at every step (as many as steps succeeded)."""
+    tensions: np.ndarray
+    """The tensions of every step, (H, m)."""
 
 
 class RodPrediction:
@@ -152,18 +163,38 @@ class RodPrediction:
                 ["points", "aux", "daux", "dpoints"]),
         }
 
+    def _newton_start(self, k: int, before: dict, tau: np.ndarray, previous: RolloutTrace
+                      ) -> np.ndarray | None:
+        """Newton's start for step k at tensions ``tau`` (see :meth:`rollout`)."""
+        n = len(previous.states)
+        if n < 2:
+            return None
+        j = min(k + 1, n - 1)
+        base = before["x"] + (previous.states[j] - previous.states[j - 1])
+        tau_base = before["tau"] + (previous.tensions[j] - previous.tensions[j - 1])
+        return self.sim.problem.predict_for_tensions(base, tau_base, tau)
+
     def points(self) -> np.ndarray:
         """Measured points of the model's current state, flattened (3P,)."""
-        return (self.W @ self.sim.shape.positions).ravel()
+        return (self.W @ self.sim.positions).ravel()
 
     def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True,
-                guesses: list[np.ndarray] | None = None
+                previous: RolloutTrace | None = None
                 ) -> tuple[np.ndarray, np.ndarray | None]:
         """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
         (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails.
 
-        ``guesses``: Newton starts for the H steps (e.g. the states of an earlier rollout);
-        the steps' solutions are kept in ``last_states``."""
+        ``previous``: the :attr:`last_rollout` of a rollout that started one prediction step
+        earlier, along a similar plan. Newton then starts step k from this rollout's last
+        solution plus that rollout's increment from its step k to k + 1 (which carries the
+        motion over the step while staying on this trajectory), with the internal forces moved
+        for the difference in tensions
+        (:meth:`~rodocp.rod.shooting.ShootingProblem.predict_for_tensions`). Only the start
+        changes, not the solution. Measured on 3 segments: 85 % of the steps' first Newton
+        solves converge from it, 59 % from that rollout's states themselves and 77 % from the
+        simulator's own extrapolation; the first-order prediction of those states from their
+        input sensitivities was worse still (a residual of 20–50 at the first steps against
+        ~10). The trace of this rollout is kept in :attr:`last_rollout`."""
         bdf, sim, m = self.sim.bdf, self.sim, self.m
         # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
@@ -173,16 +204,21 @@ class RodPrediction:
         S = np.zeros((self.horizon, self.ny, self.nv)) if sensitivities else None
         Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
         Sa_prev = np.zeros_like(Sh)
-        self.last_states: list[np.ndarray] = []
+        states: list[np.ndarray] = []
+        steps = V[self.block_of_step]
+        self.last_rollout = RolloutTrace(states, steps)
         try:
             for k, b in enumerate(self.block_of_step):
-                hist = sim.save_state()["hist"]
-                sim.step(V[b], None if guesses is None else guesses[k])
-                self.last_states.append(sim.save_state()["x"])
+                before = sim.save_state()
+                guess = None if previous is None else self._newton_start(
+                    k, before, steps[k], previous)
+                sim.advance(V[b], guess)
+                x = sim.save_state()["x"]
+                states.append(x)
                 if not sensitivities:
                     Y[k] = self.points()
                     continue
-                x, h = sim.save_state()["x"], np.asarray(hist, float)
+                h = np.asarray(before["hist"], float)
                 # later blocks have no effect yet (causal): directions of blocks 0..b only
                 cols = (b + 1) * m
                 eye, zero = np.eye(m), np.zeros((m, m))
@@ -190,8 +226,7 @@ class RodPrediction:
                 F_dot = np.hstack([self._residual_tangent(x, V[b], h, bdf.c0, E, Sh[:, c:c + m])[0]
                                    for E, c in zip(Eu, range(0, cols, m), strict=True)])
                 J = sim.residual_jacobian(x, V[b], h, bdf.c0)
-                Sx = -sla.lu_solve(sla.lu_factor(J, check_finite=False), F_dot,
-                                   check_finite=False)
+                Sx = -dense_solve(*dense_lu(J), F_dot)
                 Sa = np.zeros_like(Sh)
                 for E, c in zip(Eu, range(0, cols, m), strict=True):
                     y, _, sa, sy = self._output_tangent(x, V[b], h, bdf.c0, Sx[:, c:c + m], E,
@@ -200,7 +235,7 @@ class RodPrediction:
                 Y[k] = y.ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
                 Sa_prev = Sa
-        except SimulationError:
+        except (SimulationError, np.linalg.LinAlgError):
             self.steps_failed += 1
             Y[:] = np.nan
         sim.restore_state(state)

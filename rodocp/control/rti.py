@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from rodocp.control.linear_mpc import ControlStep
-from rodocp.control.nmpc import NonlinearMPC
+from rodocp.control.nmpc import NonlinearMPC, RolloutTrace
 from rodocp.control.targets import Measurement, Target
 
 __all__ = ["Prepared", "RealTimeNMPC"]
@@ -115,24 +115,23 @@ class RealTimeNMPC(NonlinearMPC):
         self.preparation_seconds: list[float] = []
         self.feedback_seconds: list[float] = []
         self._qp_warm: tuple | None = None
-        self._shifted_states: list[np.ndarray] | None = None
+        self._previous: RolloutTrace | None = None
 
     # -- the two phases ---------------------------------------------------------------------------
     def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
         """Preparation: rollout along the block tensions ``V0`` from ``state`` with
         sensitivities, and everything of the QP that needs no measurement. None if the model
         can follow neither ``V0`` nor the held input."""
-        # Newton starts: the last rollout's states, shifted by the one step the model advanced
-        shifted = self._shifted_states
+        # Newton starts from the last rollout, which began one model step earlier
+        previous = self._previous
         for V in (V0, np.tile(u_prev, len(self.blocks))):
-            Y, S = self.prediction.rollout(state, V, guesses=shifted)
+            Y, S = self.prediction.rollout(state, V, previous=previous)
             self._cost.rollouts += 1
             if np.all(np.isfinite(Y)):
-                states = self.prediction.last_states
-                self._shifted_states = states[1:] + states[-1:]
+                self._previous = self.prediction.last_rollout
                 return self._condense(Y, S, np.asarray(V, float), u_prev)
-            shifted = None
-        self._shifted_states = None
+            previous = None
+        self._previous = None
         return None
 
     def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray

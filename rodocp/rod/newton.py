@@ -10,7 +10,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.linalg import lapack
 
 Residual = Callable[[np.ndarray], np.ndarray]
@@ -85,7 +84,7 @@ class NewtonSolver:
         """LU factors of J (banded when ``bandwidths`` is set); LinAlgError if singular."""
         n = J.shape[0]
         if self.bandwidths is None or sum(self.bandwidths) > n // 3:  # too wide to pay off
-            return ("dense", sla.lu_factor(J, check_finite=False))
+            return ("dense", *dense_lu(J))
         kl, ku = self.bandwidths
         if self._band_index is None or self._band_index[0] != n:
             d = np.arange(-ku, kl + 1)[:, None]  # row − column of each stored diagonal
@@ -103,7 +102,7 @@ class NewtonSolver:
 
     def _solve_factored(self, lu: tuple, F: np.ndarray) -> np.ndarray:
         if lu[0] == "dense":
-            return sla.lu_solve(lu[1], F, check_finite=False)
+            return dense_solve(lu[1], lu[2], F)
         kl, ku = self.bandwidths
         x, _ = lapack.dgbtrs(lu[1], kl, ku, F, lu[2])
         return x
@@ -181,6 +180,26 @@ class NewtonSolver:
             fresh = step < 1.0  # after a damped step keep using fresh Jacobians
         converged = bool(norm <= self.tol or (roundoff and norm <= 1e3 * self.tol))
         return NewtonResult(x, converged, norm, iters, jacs)
+
+
+def dense_lu(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LU factors (LAPACK ``getrf``) of a dense square matrix; LinAlgError if singular.
+
+    LAPACK directly: scipy's ``lu_factor``/``lu_solve`` wrappers cost ~20 µs per call, more
+    than the factorization of the small step Jacobians they are called on in every Newton
+    iteration."""
+    lu, piv, info = lapack.dgetrf(J)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"LU failed (info {info})")
+    return lu, piv
+
+
+def dense_solve(lu: np.ndarray, piv: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve J x = b from the factors of :func:`dense_lu` (b: a vector or a matrix)."""
+    x, info = lapack.dgetrs(lu, piv, b)
+    if info != 0:
+        raise ValueError(f"LU solve failed (info {info})")
+    return x
 
 
 def _norm(F: np.ndarray) -> float:
