@@ -14,6 +14,7 @@ from rodocp.control.nmpc import coarse_robot
 from rodocp.robot import load_robot
 from rodocp.rod.statics import solve_statics
 from rodocp.sim import Simulator
+from tests.test_control import finite_horizon_lqr_first_gain
 
 
 def small_rti(**kwargs):
@@ -60,6 +61,44 @@ def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem():
     dV = np.linalg.solve(rti.L, V - np.tile(u_prev, len(rti.blocks)))
     assert np.all(np.abs(dV) < rti.du_max - 1e-3) and 0.05 < V.min() < V.max() < 7.95
     np.testing.assert_allclose(dV, gauss_newton, atol=1e-8 * np.abs(gauss_newton).max())
+
+
+def test_on_a_linear_plant_the_first_move_equals_the_finite_horizon_lqr_gain():
+    # The condensed QP on the sensitivities of a linear plant y_{k+1} = C x_{k+1},
+    # x_{k+1} = A x_k + B (u_k − u_ref) (S[k, j] = C A^{k-j} B) is that plant's finite-horizon
+    # LQ problem in the moves: state (x, u_prev − u_ref), input Δu, the NMPC's weights n·q on
+    # y and r/n on Δu (u_ref inside the bounds: none becomes active).
+    H = 6
+    robot = load_robot("tendon_2seg")
+    rti = RealTimeNMPC(robot, nodes_per_segment=5, dt=0.05, horizon=H, blocks=None, r=2.0,
+                       u_max=1e5, du_max=None, solver="qpoases")
+    m, ny, n = rti.num_inputs, rti.prediction.ny, rti.substeps
+    rng = np.random.default_rng(4)
+    nx = 5
+    A = rng.normal(size=(nx, nx))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+    B, C = rng.normal(size=(nx, m)), rng.normal(size=(ny, nx)) / ny
+    u_ref = np.full(m, 1e3)
+    x0, u_prev = rng.normal(size=nx), u_ref + rng.normal(size=m)
+    V0 = np.tile(u_prev, H) + rng.normal(size=H * m)  # linearization point: any plan
+    S = np.zeros((H * ny, H * m))
+    Y0 = np.zeros(H * ny)
+    x = x0
+    for k in range(H):
+        x = A @ x + B @ (V0[k * m:(k + 1) * m] - u_ref)
+        Y0[k * ny:(k + 1) * ny] = C @ x
+        for j in range(k + 1):
+            S[k * ny:(k + 1) * ny, j * m:(j + 1) * m] = C @ np.linalg.matrix_power(A, k - j) @ B
+    Hqp, g = rti.qp_data(rti._condense(Y0, S, V0, u_prev), np.zeros(ny))
+    V, ok, _ = rti.feedback(Hqp, g, u_prev)
+    assert ok
+    A_aug = np.block([[A, B], [np.zeros((m, nx)), np.eye(m)]])
+    B_aug = np.vstack([B, np.eye(m)])
+    C_aug = np.hstack([C, np.zeros((ny, m))])
+    W = n * C_aug.T @ np.diag(rti.q) @ C_aug
+    K0 = finite_horizon_lqr_first_gain(A_aug, B_aug, W, 2.0 / n * np.eye(m), H)
+    np.testing.assert_allclose(V[:m] - u_prev, -K0 @ np.concatenate([x0, u_prev - u_ref]),
+                               rtol=1e-7, atol=1e-9)
 
 
 def test_rti_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
