@@ -11,7 +11,7 @@ tuning target (seed 1000, disjoint from the studies'), with the prediction model
   exact step Jacobians and the rest (numpy, Python). Targets (issue #20): 1–2 segments total
   ≤ 10 ms, 3 segments ≤ 20 ms median and ≤ 40 ms p99, feedback ≤ 2 ms.
 
-    python benchmarks/nmpc.py [--segments 1,2,3] [--nodes 5] [--schemes ipopt,rti]
+    python benchmarks/nmpc.py [--segments 1,2,3] [--nodes 5] [--horizons 25] [--schemes ipopt,rti]
 """
 
 from __future__ import annotations
@@ -44,29 +44,34 @@ def timed(obj, name: str, totals: collections.Counter, label: str) -> None:
     setattr(obj, name, wrapper)
 
 
-def bench_ipopt(robot, nodes: int, steps: int) -> tuple[dict, dict]:
-    nmpc = NonlinearMPC(robot, nodes_per_segment=nodes)
+def setting(nodes: int, horizon: int) -> str:
+    """The prediction model's description in a row (the horizon when not the default)."""
+    return f"{nodes} nodes/segment" + ("" if horizon == 25 else f", horizon {horizon}")
+
+
+def bench_ipopt(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
+    nmpc = NonlinearMPC(robot, nodes_per_segment=nodes, horizon=horizon)
     res = run_closed_loop(robot, nmpc, random_target(robot, 1000), steps)
     solves = np.asarray(nmpc.solve_seconds) * 1e3
     fig = {"variables": nmpc.prediction.nv, "solve_ms_median": float(np.median(solves)),
            "solve_ms_p99": float(np.percentile(solves, 99)),
            "rollouts_per_solve": nmpc.rollouts / max(len(solves), 1),
            "reduction": float(res.reduction), "real_time_factor": res.real_time_factor}
-    print(f"{robot.name} IPOPT, {nodes} nodes/segment: solve {fig['solve_ms_median']:.0f} ms "
+    print(f"{robot.name} IPOPT, {setting(nodes, horizon)}: solve {fig['solve_ms_median']:.0f} ms "
           f"median, {fig['solve_ms_p99']:.0f} ms p99, {fig['rollouts_per_solve']:.1f} "
           f"rollouts/solve, reduction {res.reduction:.3g}, {res.real_time_factor:.3f}× real "
           "time", flush=True)
     n = robot.num_segments
-    return fig, row(f"NMPC (IPOPT) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} "
-                    f"nodes/segment, {steps} steps, target seed 1000",
+    return fig, row(f"NMPC (IPOPT) per re-plan, {n} segment{'s' * (n > 1)}, "
+                    f"{setting(nodes, horizon)}, {steps} steps, target seed 1000",
                     f"median {fig['solve_ms_median']:.0f} ms, p99 {fig['solve_ms_p99']:.0f} ms")
 
 
-def bench_rti(robot, nodes: int, steps: int) -> tuple[dict, dict]:
-    rti = RealTimeNMPC(robot, nodes_per_segment=nodes)
+def bench_rti(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
+    rti = RealTimeNMPC(robot, nodes_per_segment=nodes, horizon=horizon)
     pred = rti.prediction
     parts: collections.Counter = collections.Counter()
-    timed(pred.sim, "step", parts, "newton")
+    timed(pred.sim, "advance", parts, "newton")  # the rollout's steps and the model's own
     timed(pred, "_residual_tangent", parts, "tangents")
     timed(pred, "_output_tangent", parts, "tangents")
     timed(pred.sim, "residual_jacobian", parts, "exact_jacobian")
@@ -84,7 +89,7 @@ def bench_rti(robot, nodes: int, steps: int) -> tuple[dict, dict]:
            "feedback_ms_p99": float(np.percentile(feed, 99)),
            "preparation_ms_mean_split": split, "reduction": float(res.reduction),
            "real_time_factor": res.real_time_factor}
-    print(f"{robot.name} RTI, {nodes} nodes/segment: total {fig['total_ms_median']:.1f} ms "
+    print(f"{robot.name} RTI, {setting(nodes, horizon)}: total {fig['total_ms_median']:.1f} ms "
           f"median ({fig['total_ms_p99']:.1f} p99) = preparation "
           f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
           "preparation (mean) " + ", ".join(f"{k} {v:.1f}" for k, v in split.items())
@@ -100,7 +105,7 @@ def bench_rti(robot, nodes: int, steps: int) -> tuple[dict, dict]:
         target += (f"; feedback ≤ {FEEDBACK_TARGET_MS:g} ms "
                    f"({verdict(fig['feedback_ms_median'], FEEDBACK_TARGET_MS)})")
     return fig, row(
-        f"NMPC (RTI) per re-plan, {n} segment{'s' * (n > 1)}, {nodes} nodes/segment, {steps} "
+        f"NMPC (RTI) per re-plan, {n} segment{'s' * (n > 1)}, {setting(nodes, horizon)}, {steps} "
         "steps, target seed 1000",
         f"total {fig['total_ms_median']:.1f} ms (p99 {fig['total_ms_p99']:.1f}) = preparation "
         f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
@@ -114,7 +119,10 @@ def main() -> None:
     parser.add_argument("--segments", default="1,2")
     parser.add_argument("--nodes", default="5")
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--horizons", default="25", help="prediction steps, e.g. 15,25")
     parser.add_argument("--schemes", default="ipopt,rti", help="ipopt, rti or both")
+    parser.add_argument("--name", default="nmpc",
+                        help="results file benchmarks/results/NAME.json (a sweep: another name)")
     args = parser.parse_args()
     benches = {"ipopt": bench_ipopt, "rti": bench_rti}
     schemes = args.schemes.split(",")
@@ -125,11 +133,13 @@ def main() -> None:
     for n in (int(s) for s in args.segments.split(",")):
         robot = rodocp.load_robot(f"tendon_{n}seg")
         for nodes in (int(s) for s in args.nodes.split(",")):
-            for scheme in schemes:
-                fig, line = benches[scheme](robot, nodes, args.steps)
-                figures[f"{scheme}_{n}seg_{nodes}nodes"] = fig
-                rows.append(line)
-    write("nmpc", rows, figures)
+            for horizon in (int(s) for s in args.horizons.split(",")):
+                for scheme in schemes:
+                    fig, line = benches[scheme](robot, nodes, args.steps, horizon)
+                    key = f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != 25))
+                    figures[key] = fig
+                    rows.append(line)
+    write(args.name, rows, figures)
 
 
 if __name__ == "__main__":

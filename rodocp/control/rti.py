@@ -122,15 +122,17 @@ class RealTimeNMPC(NonlinearMPC):
         """Preparation: rollout along the block tensions ``V0`` from ``state`` with
         sensitivities, and everything of the QP that needs no measurement. None if the model
         can follow neither ``V0`` nor the held input."""
-        # Newton starts from the last rollout, which began one model step earlier
-        previous = self._previous
-        for V in (V0, np.tile(u_prev, len(self.blocks))):
+        # Newton starts from the last rollout, which began one model step earlier; when the
+        # model fails from them, from its own extrapolation, then along the held input
+        attempts = [(V0, self._previous), (V0, None), (np.tile(u_prev, len(self.blocks)), None)]
+        if self._previous is None:
+            attempts.pop(0)
+        for V, previous in attempts:
             Y, S = self.prediction.rollout(state, V, previous=previous)
             self._cost.rollouts += 1
             if np.all(np.isfinite(Y)):
                 self._previous = self.prediction.last_rollout
                 return self._condense(Y, S, np.asarray(V, float), u_prev)
-            previous = None
         self._previous = None
         return None
 
