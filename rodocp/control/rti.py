@@ -62,6 +62,12 @@ class RealTimeNMPC(NonlinearMPC):
         CasADi conic plugin for the QP: ``"osqp"`` (default) or ``"qpoases"``.
     solver_options
         Options of that plugin (merged over rodocp's defaults).
+    model_tol
+        Newton tolerance (max |F|) of the prediction model's steps. The IPOPT NMPC solves
+        them to 1e-11, which its line search needs for gradients consistent with the cost;
+        one Gauss–Newton step does not, and each decade costs about one Newton iteration per
+        step (3 segments, target seeds 4 and 2: 294 / 429 ms per preparation at 1e-11,
+        170 / 336 ms at 1e-8, with the same reductions within 10 %).
     **kwargs
         The parameters of :class:`~rodocp.control.nmpc.NonlinearMPC`.
 
@@ -72,9 +78,12 @@ class RealTimeNMPC(NonlinearMPC):
     """
 
     def __init__(self, robot, *, solver: str = "osqp", solver_options: dict | None = None,
-                 **kwargs):
+                 model_tol: float = 1e-8, **kwargs):
+        if not (np.isfinite(model_tol) and model_tol > 0):
+            raise ValueError(f"model_tol must be a positive number, got {model_tol!r}")
         self._qp_solver, self._qp_options = solver, dict(solver_options or {})
         super().__init__(robot, **kwargs)
+        self.prediction.sim.newton.tol = float(model_tol)
 
     def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
                       max_seconds: float | None) -> None:
