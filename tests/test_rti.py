@@ -145,3 +145,34 @@ def test_rti_closed_loop_on_three_segments_reduces_the_error():
     assert res.error is None and rti.model_resets == 0 and res.failed_solves == 0
     assert res.reduction >= 10, res.summary()
     assert res.summary()["min_mse"] <= res.initial_mse / 50
+
+
+def test_newton_starts_from_the_previous_rollout_change_the_start_not_the_solution():
+    robot, rti = small_rti()
+    pred, sim = rti.prediction, rti.prediction.sim
+    u_prev = np.full(robot.num_tendons, 1.0)
+    sim.reset(u_prev)
+    rng = np.random.default_rng(3)
+    V0 = np.clip(np.tile(u_prev, len(rti.blocks)) + rng.normal(0, 0.5, pred.nv), 0, None)
+    pred.rollout(sim.save_state(), V0)
+    previous = pred.last_rollout
+    assert len(previous.states) == pred.horizon
+    sim.advance(V0[:robot.num_tendons])  # the model one step on, then the shifted plan
+    V1 = np.concatenate([V0[robot.num_tendons:], V0[-robot.num_tendons:]])
+    solve, counted = sim.newton.solve, []
+
+    def counting_solve(*args, **kwargs):
+        counted.append(solve(*args, **kwargs))
+        return counted[-1]
+
+    sim.newton.solve = counting_solve
+    iterations, results = [], []
+    for start in (None, previous):
+        counted.clear()
+        results.append(pred.rollout(sim.save_state(), V1, previous=start))
+        iterations.append(sum(r.iterations for r in counted))
+    sim.newton.solve = solve
+    (Y_a, S_a), (Y_b, S_b) = results
+    np.testing.assert_allclose(Y_b, Y_a, atol=1e-6)
+    np.testing.assert_allclose(S_b, S_a, atol=1e-5 * np.abs(S_a).max())
+    assert iterations[1] < iterations[0]

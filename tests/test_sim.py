@@ -224,3 +224,20 @@ def test_newton_jacobian_approximates_the_exact_one_and_leaves_the_solution_unch
     assert np.abs(J_approx - J).max() > 1e-6 * np.abs(J).max()
     contraction = np.abs(np.linalg.eigvals(np.eye(len(F)) - np.linalg.solve(J_approx, J))).max()
     assert contraction < 1e-2, contraction
+
+
+def test_advance_is_step_without_the_shape_and_the_shape_is_built_on_demand():
+    robot = rodocp.load_robot("tendon_1seg")
+    a, b = Simulator(robot, dt=0.01), Simulator(robot, dt=0.01)
+    a.reset(), b.reset()
+    for u in ([1.0, 0.0, 0.5], [2.0, 0.3, 0.0]):
+        shape = a.step(u)
+        b.advance(u)
+        np.testing.assert_array_equal(b.positions, shape.positions)
+        np.testing.assert_array_equal(b.shape.positions, shape.positions)
+        np.testing.assert_array_equal(b.shape.rotations, shape.rotations)
+        assert b.shape.time == shape.time and b.step_count == a.step_count
+    saved = b.save_state()
+    b.advance([0.0, 0.0, 3.0])
+    b.restore_state(saved)
+    np.testing.assert_array_equal(b.shape.positions, a.shape.positions)
