@@ -6,10 +6,11 @@ tuning target (seed 1000, disjoint from the studies'), with the prediction model
 ``--nodes`` spatial steps per segment.
 
 * IPOPT (``NonlinearMPC``): median and p99 of the solve time per re-plan, rollouts per solve.
-* RTI (``RealTimeNMPC``): preparation, feedback and total time per re-plan, and the
-  preparation split into the model's Newton steps, the tangent (sensitivity) evaluations, the
-  exact step Jacobians and the rest (numpy, Python). Targets (issue #20): 1–2 segments total
-  ≤ 10 ms, 3 segments ≤ 20 ms median and ≤ 40 ms p99, feedback ≤ 2 ms.
+* RTI (``RealTimeNMPC``, its QP by OSQP, or by qpOASES as ``rti-qpoases``): preparation,
+  feedback and total time per re-plan, and the preparation split into the model's Newton
+  steps, the tangent (sensitivity) evaluations, the exact step Jacobians and the rest (numpy,
+  Python). Targets (issue #20): 1–2 segments total ≤ 10 ms, 3 segments ≤ 20 ms median and
+  ≤ 40 ms p99, feedback ≤ 2 ms.
 
     python benchmarks/nmpc.py [--segments 1,2,3] [--nodes 5] [--horizons 25] [--schemes ipopt,rti]
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import functools
 import time
 
 import numpy as np
@@ -26,6 +28,7 @@ from _results import row, verdict, write
 import rodocp
 from rodocp.control import NonlinearMPC, RealTimeNMPC, random_target, run_closed_loop
 
+QP_NAMES = {"osqp": "OSQP", "qpoases": "qpOASES"}
 RTI_TARGET_MS = {1: (10.0, None), 2: (10.0, None), 3: (20.0, 40.0)}
 FEEDBACK_TARGET_MS = 2.0
 
@@ -67,8 +70,10 @@ def bench_ipopt(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict
                     f"median {fig['solve_ms_median']:.0f} ms, p99 {fig['solve_ms_p99']:.0f} ms")
 
 
-def bench_rti(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
-    rti = RealTimeNMPC(robot, nodes_per_segment=nodes, horizon=horizon)
+def bench_rti(robot, nodes: int, steps: int, horizon: int, qp: str = "osqp"
+              ) -> tuple[dict, dict]:
+    rti = RealTimeNMPC(robot, nodes_per_segment=nodes, horizon=horizon, solver=qp)
+    name = "RTI" if qp == "osqp" else f"RTI, {QP_NAMES[qp]} QP"
     pred = rti.prediction
     parts: collections.Counter = collections.Counter()
     timed(pred.sim, "advance", parts, "newton")  # the rollout's steps and the model's own
@@ -89,7 +94,7 @@ def bench_rti(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
            "feedback_ms_p99": float(np.percentile(feed, 99)),
            "preparation_ms_mean_split": split, "reduction": float(res.reduction),
            "real_time_factor": res.real_time_factor}
-    print(f"{robot.name} RTI, {setting(nodes, horizon)}: total {fig['total_ms_median']:.1f} ms "
+    print(f"{robot.name} {name}, {setting(nodes, horizon)}: total {fig['total_ms_median']:.1f} ms "
           f"median ({fig['total_ms_p99']:.1f} p99) = preparation "
           f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
           "preparation (mean) " + ", ".join(f"{k} {v:.1f}" for k, v in split.items())
@@ -105,8 +110,8 @@ def bench_rti(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
         target += (f"; feedback ≤ {FEEDBACK_TARGET_MS:g} ms "
                    f"({verdict(fig['feedback_ms_median'], FEEDBACK_TARGET_MS)})")
     return fig, row(
-        f"NMPC (RTI) per re-plan, {n} segment{'s' * (n > 1)}, {setting(nodes, horizon)}, {steps} "
-        "steps, target seed 1000",
+        f"NMPC ({name}) per re-plan, {n} segment{'s' * (n > 1)}, {setting(nodes, horizon)}, "
+        f"{steps} steps, target seed 1000",
         f"total {fig['total_ms_median']:.1f} ms (p99 {fig['total_ms_p99']:.1f}) = preparation "
         f"{fig['preparation_ms_median']:.1f} + feedback {fig['feedback_ms_median']:.2f} ms; "
         "preparation: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in split.items())
@@ -120,15 +125,17 @@ def main() -> None:
     parser.add_argument("--nodes", default="5")
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--horizons", default="25", help="prediction steps, e.g. 15,25")
-    parser.add_argument("--schemes", default="ipopt,rti", help="ipopt, rti or both")
+    parser.add_argument("--schemes", default="ipopt,rti",
+                        help="ipopt, rti (OSQP) and/or rti-qpoases, separated by commas")
     parser.add_argument("--name", default="nmpc",
                         help="results file benchmarks/results/NAME.json (a sweep: another name)")
     args = parser.parse_args()
-    benches = {"ipopt": bench_ipopt, "rti": bench_rti}
+    benches = {"ipopt": bench_ipopt, "rti": bench_rti,
+               "rti-qpoases": functools.partial(bench_rti, qp="qpoases")}
     schemes = args.schemes.split(",")
     unknown = set(schemes) - set(benches)
     if unknown:
-        parser.error(f"unknown schemes {sorted(unknown)}; known: ipopt, rti")
+        parser.error(f"unknown schemes {sorted(unknown)}; known: {', '.join(benches)}")
     rows, figures = [], {}
     for n in (int(s) for s in args.segments.split(",")):
         robot = rodocp.load_robot(f"tendon_{n}seg")
