@@ -10,6 +10,8 @@ U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
   0.02 s; ``NMPC_SETTINGS``),
 - the real-time iteration NMPC (``RealTimeNMPC``, "NMPC, RTI, 5 nodes/segment"): the same
   problem as the 5-node NMPC, one Gauss–Newton QP per re-plan instead of IPOPT's solve;
+- a smaller real-time iteration ("NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES",
+  ``RTI_SHORT_SETTINGS``), within the real-time budget on 1 segment;
 - the quasi-static controller (inverse statics by IPOPT every step).
 
 Recorded per run: the MSE over time, final and lowest MSE (and the mean over the last 0.5 s:
@@ -55,10 +57,16 @@ NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r"
 steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, |Δu| ≤ 1 N per step (simple bounds IPOPT keeps at
 its trial points), r = 30 (see NonlinearMPC for the measurements behind each choice)."""
 RTI = "NMPC, RTI, 5 nodes/segment"
+RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
-               "quasi-static")
+               RTI_SHORT, "quasi-static")
 RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
 """The real-time iteration's settings: the NMPC's problem, one QP per re-plan (OSQP)."""
+RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")
+"""A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s, blocks 1, 1, 1,
+1, 1, 5, 5) and its QP by qpOASES. Chosen on the tuning target of ``benchmarks/nmpc.py`` (seed
+1000; nodes 3 or 5 × horizon 15 or 25, ``nmpc.json`` and ``nmpc_sweep.json``) as the one
+setting within the issue's 10 ms per re-plan on 1 segment."""
 
 
 def koopman_q(segments: int, dynamics: str) -> str:
@@ -78,6 +86,8 @@ def make_controller(data: Path, segments: int, name: str, robot):
         return LinearMPC(model, q=koopman_q(segments, robot.dynamics), **MPC_SETTINGS)
     if name == RTI:
         return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_SETTINGS)
+    if name == RTI_SHORT:
+        return RealTimeNMPC(robot, **RTI_SHORT_SETTINGS)
     if name.startswith("NMPC"):
         nodes = int(name.split(",")[1].split()[0])
         return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)
@@ -232,7 +242,7 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C4", "C2"], strict=True))
+    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C4", "C5", "C2"], strict=True))
     markers = dict(zip(sorted(table), "os^D", strict=False))
     fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.6 * (len(table) + 1), 4.2),
                              squeeze=False)
@@ -307,7 +317,7 @@ def main(argv=None) -> int:
                            "q": {f"{n} segment{'s' if n > 1 else ''}": koopman_q(n, args.dynamics)
                                  for n in segments},
                            "models": models},
-               "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
+               "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS, "rti_short": RTI_SHORT_SETTINGS,
                "table": keep_earlier_rows(summarize(list(done.values())),
                                           previous.get("table", {}), previous.get("log"))}
     write_results(folder, "koopman_vs_nmpc", results, plot)
