@@ -184,17 +184,17 @@ class RodPrediction:
         """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
         (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails.
 
-        ``previous``: the :attr:`last_rollout` of a rollout that started one prediction step
+        ``previous``: the ``last_rollout`` of a rollout that started one prediction step
         earlier, along a similar plan. Newton then starts step k from this rollout's last
         solution plus that rollout's increment from its step k to k + 1 (which carries the
         motion over the step while staying on this trajectory), with the internal forces moved
         for the difference in tensions
-        (:meth:`~rodocp.rod.shooting.ShootingProblem.predict_for_tensions`). Only the start
+        (``ShootingProblem.predict_for_tensions``). Only the start
         changes, not the solution. Measured on 3 segments: 85 % of the steps' first Newton
         solves converge from it, 59 % from that rollout's states themselves and 77 % from the
         simulator's own extrapolation; the first-order prediction of those states from their
         input sensitivities was worse still (a residual of 20–50 at the first steps against
-        ~10). The trace of this rollout is kept in :attr:`last_rollout`."""
+        ~10). The trace of this rollout is kept in ``last_rollout``."""
         bdf, sim, m = self.sim.bdf, self.sim, self.m
         # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
         V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)

@@ -63,7 +63,7 @@ class RealTimeNMPC(NonlinearMPC):
     solver_options
         Options of that plugin (merged over rodocp's defaults).
     model_tol
-        Newton tolerance (max |F|) of the prediction model's steps. The IPOPT NMPC solves
+        Newton tolerance (``max |F|``) of the prediction model's steps. The IPOPT NMPC solves
         them to 1e-11, which its line search needs for gradients consistent with the cost;
         one Gauss–Newton step does not, and each decade costs about one Newton iteration per
         step (3 segments, target seeds 4 and 2: 294 / 429 ms per preparation at 1e-11,
