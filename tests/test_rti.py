@@ -176,3 +176,9 @@ def test_newton_starts_from_the_previous_rollout_change_the_start_not_the_soluti
     np.testing.assert_allclose(Y_b, Y_a, atol=1e-6)
     np.testing.assert_allclose(S_b, S_a, atol=1e-5 * np.abs(S_a).max())
     assert iterations[1] < iterations[0]
+
+
+@pytest.mark.parametrize("tol", [0.0, -1e-8, float("nan")])
+def test_model_tolerance_must_be_positive(tol):
+    with pytest.raises(ValueError, match="model_tol"):
+        RealTimeNMPC(load_robot("tendon_1seg"), model_tol=tol)
