@@ -65,8 +65,9 @@ RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
 RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")
 """A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s, blocks 1, 1, 1,
 1, 1, 5, 5) and its QP by qpOASES. Chosen on the tuning target of ``benchmarks/nmpc.py`` (seed
-1000; nodes 3 or 5 × horizon 15 or 25, ``nmpc.json`` and ``nmpc_sweep.json``) as the one
-setting within the issue's 10 ms per re-plan on 1 segment."""
+1000; nodes 3 or 5 × horizon 15 or 25, ``nmpc_sweep.json``) as the fastest setting of that
+sweep, the only one near the issue's 10 ms per re-plan on 1 segment (9.9 to 11.0 ms median in
+three runs on the shared machine)."""
 
 
 def koopman_q(segments: int, dynamics: str) -> str:
