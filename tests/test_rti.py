@@ -136,9 +136,10 @@ def test_rti_closed_loop_on_one_segment_reduces_the_error_100x_within_the_bounds
 
 @pytest.mark.slow
 def test_rti_closed_loop_on_three_segments_reduces_the_error():
-    # measured (tuning target 1000, full physics): 13× in 200 steps, lowest error 55× below
-    # the start; the IPOPT NMPC, which iterates to convergence, reaches 100× on most targets.
-    # Issue #20's target (≥ 100× median) is not met by one Gauss–Newton step per re-plan.
+    # measured (tuning target 1000, full physics): 477× in 200 steps with the Newton starts
+    # from the previous rollout (13× with the earlier starts: one failed re-plan sends the
+    # 3-segment loop onto another path, hence the margin). Over the study's 20 targets the
+    # median is 64×: issue #20's ≥ 100× is not met by one Gauss–Newton step per re-plan.
     robot = load_robot("tendon_3seg")
     rti = RealTimeNMPC(robot, nodes_per_segment=5)
     res = run_closed_loop(robot, rti, random_target(robot, 1000), 200)
