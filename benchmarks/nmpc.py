@@ -31,6 +31,7 @@ from rodocp.control import NonlinearMPC, RealTimeNMPC, random_target, run_closed
 QP_NAMES = {"osqp": "OSQP", "qpoases": "qpOASES"}
 RTI_TARGET_MS = {1: (10.0, None), 2: (10.0, None), 3: (20.0, 40.0)}
 FEEDBACK_TARGET_MS = 2.0
+HORIZON = 25  # NonlinearMPC's default: rows and keys name the horizon only when it differs
 
 
 def timed(obj, name: str, totals: collections.Counter, label: str) -> None:
@@ -49,7 +50,7 @@ def timed(obj, name: str, totals: collections.Counter, label: str) -> None:
 
 def setting(nodes: int, horizon: int) -> str:
     """The prediction model's description in a row (the horizon when not the default)."""
-    return f"{nodes} nodes/segment" + ("" if horizon == 25 else f", horizon {horizon}")
+    return f"{nodes} nodes/segment" + ("" if horizon == HORIZON else f", horizon {horizon}")
 
 
 def bench_ipopt(robot, nodes: int, steps: int, horizon: int) -> tuple[dict, dict]:
@@ -124,7 +125,7 @@ def main() -> None:
     parser.add_argument("--segments", default="1,2")
     parser.add_argument("--nodes", default="5")
     parser.add_argument("--steps", type=int, default=100)
-    parser.add_argument("--horizons", default="25", help="prediction steps, e.g. 15,25")
+    parser.add_argument("--horizons", default=str(HORIZON), help="prediction steps, e.g. 15,25")
     parser.add_argument("--schemes", default="ipopt,rti",
                         help="ipopt, rti (OSQP) and/or rti-qpoases, separated by commas")
     parser.add_argument("--name", default="nmpc",
@@ -143,7 +144,7 @@ def main() -> None:
             for horizon in (int(s) for s in args.horizons.split(",")):
                 for scheme in schemes:
                     fig, line = benches[scheme](robot, nodes, args.steps, horizon)
-                    key = f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != 25))
+                    key = f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != HORIZON))
                     figures[key] = fig
                     rows.append(line)
     write(args.name, rows, figures)
