@@ -33,7 +33,7 @@ def bench_robot(n: int, repeats: int, cache: str) -> dict:
     solver = StaticsSolver(robot)
     startup_cached = time.perf_counter() - t0
     rng = np.random.default_rng(0)
-    cold, warm, warm_iters = [], [], []
+    cold, warm, warm_iters, public = [], [], [], []
     for _ in range(repeats):
         tau = rng.uniform(0, 8, robot.num_tendons)
         t0 = time.perf_counter()
@@ -45,6 +45,11 @@ def bench_robot(n: int, repeats: int, cache: str) -> dict:
         solver.solve(tau2, initial_guess=shape)
         warm.append(time.perf_counter() - t0)
         warm_iters.append(solver.last_result.iterations)
+        # the same warm start through the public function (its solver cache, argument checks)
+        rodocp.solve_statics(robot, tau)
+        t0 = time.perf_counter()
+        rodocp.solve_statics(robot, tau2, initial_guess=shape)
+        public.append(time.perf_counter() - t0)
     return {
         "segments": n,
         "compile_cold_s": compile_cold,
@@ -52,6 +57,7 @@ def bench_robot(n: int, repeats: int, cache: str) -> dict:
         "cold_ms": 1e3 * float(np.median(cold)),
         "warm_ms": 1e3 * float(np.median(warm)),
         "warm_iterations": float(np.median(warm_iters)),
+        "warm_public_ms": 1e3 * float(np.median(public)),
     }
 
 
@@ -68,6 +74,10 @@ def main() -> None:
             figures[f"{n}seg"] = r
             rows.append(row(f"statics, {n}-segment, warm start", f"{r['warm_ms']:.2f} ms",
                             f"≤ {TARGETS_MS[n]:g} ms ({verdict(r['warm_ms'], TARGETS_MS[n])})"))
+            ratio = r["warm_public_ms"] / r["warm_ms"]
+            rows.append(row(f"statics, {n}-segment, warm start through rodocp.solve_statics",
+                            f"{r['warm_public_ms']:.2f} ms ({ratio:.2f}× the solver's)",
+                            f"≤ 1.5× ({verdict(ratio, 1.5)})"))
             rows.append(row(f"statics, {n}-segment, cold start", f"{r['cold_ms']:.1f} ms"))
             rows.append(row(f"statics, {n}-segment: compile (empty cache) / cached start-up",
                             f"{r['compile_cold_s']:.1f} s / {1e3 * r['startup_cached_s']:.0f} ms",
@@ -75,7 +85,8 @@ def main() -> None:
             target = TARGETS_MS[n]
             print(f"{n}-segment: warm {r['warm_ms']:.3f} ms (target <= {target} ms, "
                   f"{'met' if r['warm_ms'] <= target else 'MISSED'}; median "
-                  f"{r['warm_iterations']:.0f} Newton iterations), cold {r['cold_ms']:.2f} ms, "
+                  f"{r['warm_iterations']:.0f} Newton iterations; through solve_statics "
+                  f"{r['warm_public_ms']:.3f} ms), cold {r['cold_ms']:.2f} ms, "
                   f"compile {r['compile_cold_s']:.1f} s, cached start-up "
                   f"{r['startup_cached_s'] * 1e3:.1f} ms (target <= 1000 ms, "
                   f"{'met' if r['startup_cached_s'] <= 1 else 'MISSED'})")

@@ -26,7 +26,7 @@ import casadi as ca
 log = logging.getLogger(__name__)
 
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
-_SOURCES = ("robot.py", "rod/model.py", "rod/shooting.py", "compile.py")
+_SOURCES = ("robot.py", "rod/model.py", "rod/shooting.py", "rod/relaxation.py", "compile.py")
 
 
 def cache_dir() -> Path:

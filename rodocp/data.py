@@ -10,7 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["RampHoldSchedule"]
+__all__ = ["HOSTILE_KINDS", "RampHoldSchedule", "hostile_inputs"]
+
+HOSTILE_KINDS = ("random", "bang-bang", "step-hold", "shape-to-shape", "segment-max")
+"""The input kinds of :func:`hostile_inputs`."""
 
 
 @dataclass(frozen=True)
@@ -70,3 +73,46 @@ class RampHoldSchedule:
         """The tensions of the first ``steps`` steps (default: :attr:`num_steps`), (T, m)."""
         n = self.num_steps if steps is None else steps
         return np.stack([self.tension(k) for k in range(n)])
+
+
+def hostile_inputs(kind: str, robot, rng: np.random.Generator, steps: int,
+                   u_max: float = 8.0) -> tuple[np.ndarray, np.ndarray]:
+    """Admissible but hostile tensions (0 ≤ u ≤ u_max, any jump): the simulator's stress test.
+
+    Parameters
+    ----------
+    kind
+        ``"random"``: U(0, u_max) afresh every step; ``"bang-bang"``: every step, each tendon
+        at u_max with probability ½, else 0; ``"step-hold"``: from rest to random tensions,
+        then held; ``"shape-to-shape"``: from the static shape of random tensions to another
+        one's; ``"segment-max"``: u_max on every tendon of one random segment for the first
+        half, then released.
+    robot
+        The robot (its tendon count and segments).
+    rng
+        The random generator (seed it).
+    steps
+        Steps of the run.
+    u_max
+        Upper tension bound in N.
+
+    Returns
+    -------
+    reset, tensions
+        The tensions to start at rest with (``Simulator.reset``), and (steps × m) per step.
+    """
+    m = robot.num_tendons
+    rest = np.zeros(m)
+    if kind == "random":
+        return rest, rng.uniform(0.0, u_max, (steps, m))
+    if kind == "bang-bang":
+        return rest, u_max * (rng.random((steps, m)) < 0.5)
+    if kind == "step-hold":
+        return rest, np.tile(rng.uniform(0.0, u_max, m), (steps, 1))
+    if kind == "shape-to-shape":
+        return rng.uniform(0.0, u_max, m), np.tile(rng.uniform(0.0, u_max, m), (steps, 1))
+    if kind == "segment-max":
+        u = np.zeros((steps, m))
+        u[: steps // 2, robot.tension_slices()[rng.integers(robot.num_segments)]] = u_max
+        return rest, u
+    raise ValueError(f"unknown input kind {kind!r}; allowed: {', '.join(HOSTILE_KINDS)}")

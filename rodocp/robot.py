@@ -379,8 +379,12 @@ class Robot:
 
     def spec_hash(self) -> str:
         """SHA-256 of the canonical description (identifies the physics of this robot)."""
-        blob = json.dumps(self.describe(), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()
+        cached = self.__dict__.get("_spec_hash")
+        if cached is None:  # a frozen robot's description never changes: computed once
+            blob = json.dumps(self.describe(), sort_keys=True).encode()
+            cached = hashlib.sha256(blob).hexdigest()
+            object.__setattr__(self, "_spec_hash", cached)
+        return cached
 
     def with_changes(self, **changes: Any) -> Robot:
         """A copy with some top-level fields replaced (e.g. ``tip_force``)."""

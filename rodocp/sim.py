@@ -22,8 +22,9 @@ from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
 from rodocp.rod.newton import NewtonResult, NewtonSolver
+from rodocp.rod.relaxation import relaxation_start
 from rodocp.rod.shooting import ShootingProblem
-from rodocp.rod.statics import StaticsError, statics_solver
+from rodocp.rod.statics import statics_solver
 from rodocp.shape import Shape, shape_from_nodes
 
 __all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats"]
@@ -66,13 +67,18 @@ class StepStats:
     """Solver statistics of the last step."""
 
     iterations: int
+    """Newton iterations (over every continuation stage, when one was needed)."""
     jacobian_evaluations: int
     residual: float
     seconds: float
+    start: str = "extrapolation"
+    """Newton's start: ``"extrapolation"``, ``"relaxation"``, ``"compression"`` or
+    ``"guess"`` (see :meth:`Simulator.advance`)."""
+    continuation_stages: int = 0
+    """Exact-Newton solves of the fallbacks (1: the retry from the same start, more: that and
+    the tension continuation's stages; 0: the first Newton converged)."""
     substeps: int = 0
-    """Backward-Euler sub-steps used by the fallback (0: a normal BDF-α step)."""
-    continuation: int = 0
-    """Tension-continuation stages used to reach this (exact BDF-α) step (0: none needed)."""
+    """Backward-Euler sub-steps of the last resort (0: the step is the BDF-α step)."""
 
 
 class Simulator:
@@ -92,20 +98,20 @@ class Simulator:
         Newton iterations per step before the step is declared failed.
     reuse_jacobian
         Reuse the Jacobian across Newton iterations and steps (fallback: full Newton).
-    substep_fallback
-        When Newton and tension continuation fail, try 2, 4, 8 backward-Euler sub-steps before
-        raising (off: fail fast, e.g. inside an optimizer that can shorten its step instead).
+    globalize
+        When Newton from the start fails, reach the step by continuation in the tensions
+        before raising (off: fail fast, e.g. inside an optimizer that can shorten its step
+        instead).
     newton_steps
         Newton's Jacobian comes from arclength sensitivities integrated with about this many
         RK4 steps per segment instead of one per node (None: the exact Jacobian). The solution
         is the same, since the residual decides convergence; the Jacobian costs a fraction.
         A step that fails with it is retried with exact Jacobians before any fallback.
 
-    A step whose Newton fails from the predicted start, from the last solution and from the
-    static equilibrium of the new tensions (at rest) is retried by continuation in the
-    tensions: the same BDF-α step (same history and c0) is solved for
-    tensions moved 1/n, 2/n, … of the way (n = 2, 4, 8), each from the solution before. Only
-    the start changes, so the accepted solution is the exact BDF-α step.
+    Every step solves the same discrete BDF-α problem; what makes it robust is where Newton
+    starts (see :meth:`advance`) and, should Newton from there fail, a continuation in the
+    tensions: the same step (same history and c0) solved for tensions moved part of the way,
+    each stage from the one before. Neither changes the answer.
 
     Examples
     --------
@@ -116,7 +122,7 @@ class Simulator:
 
     def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int = 2,
                  tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True,
-                 substep_fallback: bool = True, newton_steps: int | None = 10):
+                 globalize: bool = True, newton_steps: int | None = 10):
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
         self.robot, self.dt = robot, float(dt)
@@ -126,12 +132,14 @@ class Simulator:
         key = {"robot": robot.describe(), "kind": "dynamics",
                "intervals_per_segment": intervals_per_segment, "newton_steps": newton_steps}
         self.functions, self.compile_info = compiled_functions(
-            key, self.problem.build, label=f"dynamics_{robot.name}")
+            key, self._build, label=f"dynamics_{robot.name}")
         self._residual = BufferedFunction(self.functions["residual"])
         self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
         self._newton_jacobian = BufferedFunction(
             self.functions.get("newton_jacobian", self.functions["residual_jacobian"]))
         self._profile_function = BufferedFunction(self.functions["profile"])
+        self._relaxation = (BufferedFunction(self.functions["relaxation_start"])
+                            if "relaxation_start" in self.functions else None)
         self.statics = statics_solver(robot)  # shared, compiled once per robot
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)
@@ -141,12 +149,22 @@ class Simulator:
         self.newton = NewtonSolver(tol=tol, max_iter=max_iter, reuse=reuse_jacobian,
                                    chord_contraction=0.1 if cheap else 0.3,
                                    bandwidths=tuple(np.max(bands, axis=0).tolist()))
-        self.substep_fallback = substep_fallback
+        self.globalize = globalize
+        # the fallbacks' Newton: exact Jacobians, fresh at every iteration, a longer budget
+        self._stage_newton = NewtonSolver(tol=tol, max_iter=max(60, max_iter), reuse=False,
+                                          bandwidths=self.newton.bandwidths)
         self._cols = self.problem.shape_columns()
         self._aux_cols = self.problem.aux_node_columns()
         self._node_s = self.problem.node_arclength()
         self.last_stats: StepStats | None = None
         self._state: dict[str, Any] | None = None
+
+    def _build(self) -> dict:
+        """The step's compiled functions; the paper's dynamics adds its relaxation start."""
+        functions = self.problem.build()
+        if not self.robot.translational_inertia:
+            functions["relaxation_start"] = relaxation_start(self.problem)
+        return functions
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -250,37 +268,61 @@ class Simulator:
 
     def advance(self, tensions: Any, guess: np.ndarray | None = None) -> None:
         """:meth:`step` without building the new Shape (read :attr:`positions`, or
-        :attr:`shape` when needed): the inner loop of predictive controllers."""
+        :attr:`shape` when needed): the inner loop of predictive controllers.
+
+        Newton starts from the start nearest the step's solution, by what the dynamics says:
+
+        * the paper's dynamics (quasi-static with the Kelvin–Voigt lag): the relaxation start
+          (:mod:`rodocp.rod.relaxation`), the curvature the step's own moment law gives for
+          the new tensions and history; the rod moves up to a metre in a step after a jump
+          in tensions, and this start follows it;
+        * the full physics: the extrapolation of the last three solutions (smooth inputs), or,
+          when the tensions jumped (its residual is large), the last solution with the
+          backbone's compression moved to the new tensions, which an inextensible backbone
+          and massless tendons carry at once while inertia holds the pose and the moments;
+        * ``guess``, when given (e.g. a rollout of similar inputs), replaces both.
+
+        If Newton fails from there, the tension continuation takes over (unless ``globalize``
+        is off). The step solved is the same in every case.
+        """
         st = self._require()
         tau = self.robot.check_tensions(tensions)
-        c0 = self.bdf.c0
-        hist = st["hist"]
-        residual, residual_jacobian = self._newton_functions(tau, hist, c0)
+        c0, hist = self.bdf.c0, st["hist"]
         t0 = time.perf_counter()
-        guess = self._predict(st, tau) if guess is None else np.asarray(guess, float)
-        # the extrapolation is consistent (pose gaps ~1e-2): aligning it costs more Newton
-        # iterations than it saves; only a far-off guess is aligned
-        guess, F_guess = self.problem.aligned_start(guess, residual, max_gap=0.1)
-        result = self.newton.solve(guess, residual, residual_jacobian, F0=F_guess)
-        # fallbacks, with fresh exact Jacobians: from the last solution itself, and from the
-        # static equilibrium of the new tensions at rest. After a large tension step the last
-        # solution carries the jump's velocities (~1e2 in the unknowns), far from the next
-        # step's, while the paper's quasi-static rod is near its static shape (measured:
-        # 3-segment steps to U(0, 8) N that failed from the last solution converged from the
-        # static start in 5 iterations): that start goes first for the paper's dynamics
-        starts = [lambda: st["x"], lambda: self._static_start(tau)]
-        if not self.robot.translational_inertia:
-            starts.reverse()
-        for start in starts:
-            if result.converged:
-                break
-            result = self._solve_step(start(), tau, hist, c0)
-        substeps, used = 0, (hist, c0)  # the (history, c0) the accepted solution solved
-        stages = 0
-        if not result.converged:
-            result, stages = self._tension_continuation(st, tau, hist, c0)
-        if not result.converged and self.substep_fallback:
-            result, used, substeps = self._substep_fallback(st, tau)
+        residual, residual_jacobian = self._newton_functions(tau, hist, c0)
+        starts = self._starts(st, tau, hist, c0, guess, residual)
+        name, x0, F0 = starts[0]
+        scale, merit = self._row_scales(x0)
+        result = self.newton.solve(x0, residual, residual_jacobian, F0=F0, scale=scale,
+                                   merit_scale=merit)
+        stages = substeps = 0
+        used = (hist, c0)  # the (history, c0) the accepted solution solved
+        if not result.converged and self.globalize:
+            self.newton.forget_jacobian()
+            effort = [result.iterations, result.jacobian_evaluations]
+
+            def count(r: NewtonResult) -> NewtonResult:
+                effort[0] += r.iterations
+                effort[1] += r.jacobian_evaluations
+                return r
+
+            # exact Jacobians and a longer budget from the same start (5-segment bang-bang:
+            # 26 damped iterations where the chord steps' 25 did not converge), then the
+            # continuation in the tensions, then sub-steps
+            exact = self._newton_functions(tau, hist, c0, exact=True)
+            result = count(self._stage_newton.solve(x0, *exact, F0=F0, scale=scale,
+                                                    merit_scale=merit))
+            stages = 1
+            if not result.converged:
+                result, solves = self._tension_continuation(st, tau, hist, c0, scale, merit)
+                stages += solves
+                count(result)
+            if not result.converged:
+                sub, sub_used, substeps = self._substep_fallback(st, tau, scale, merit)
+                if sub is not None:
+                    result = count(sub)
+                    used = sub_used if sub.converged else used
+            result.iterations, result.jacobian_evaluations = effort
         if not result.converged:
             self.newton.forget_jacobian()
             raise SimulationError(
@@ -295,23 +337,122 @@ class Simulator:
             "shape": None,
         }
         self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
-                                    result.residual, time.perf_counter() - t0, substeps,
-                                    stages)
+                                    result.residual, time.perf_counter() - t0, name, stages,
+                                    substeps)
 
-    def _static_start(self, tau: np.ndarray) -> np.ndarray:
-        """Unknowns of the static equilibrium at tensions ``tau`` with zero velocities (the
-        statics solver's own continuation makes this start robust)."""
-        try:
-            static = self.statics.solve(tau, self.shape)
-        except StaticsError:  # a start, not a result: then the last solution
-            return self._require()["x"]
-        return self._dynamic_unknowns(self._static_layout.unknowns_from_shape(static))
+    def _starts(self, st: dict[str, Any], tau: np.ndarray, hist, c0: float,
+                guess: np.ndarray | None, residual) -> list[tuple]:
+        """Newton's starts (name, x, F(x)) for this step, the one to use first in front."""
+        if guess is not None:
+            x, F = self.problem.aligned_start(np.asarray(guess, float), residual, max_gap=0.1)
+            return [("guess", x, residual(x) if F is None else F)]
+        if self._relaxation is not None:  # the paper's dynamics
+            x = self._relaxation(tau, hist, c0)[0].ravel()
+            return [("relaxation", x, residual(x))]
+        x = self._predict(st, tau)
+        # the extrapolation is consistent (pose gaps ~1e-2): aligning it costs more Newton
+        # iterations than it saves; only a far-off guess is aligned
+        x, F = self.problem.aligned_start(x, residual, max_gap=0.1)
+        F = residual(x) if F is None else F
+        # ramps: the extrapolation's max |F| is ~0.1 (3 segments, median); after a jump in
+        # tensions ~1e2, where the compression start gives ~30 and converges (measured)
+        if _max_abs(F) <= 1.0:
+            return [("extrapolation", x, F)]
+        x_c = self.problem.compression_for_tensions(st["x"], st["tau"], tau)
+        return sorted([("extrapolation", x, F), ("compression", x_c, residual(x_c))],
+                      key=lambda s: _max_abs(s[2]))
 
-    def _solve_step(self, x0: np.ndarray, tau: np.ndarray, hist, c0) -> NewtonResult:
-        """Newton on this step's residual at tensions ``tau`` (history ``hist``, ``c0``) from
-        ``x0``, with a fresh Jacobian."""
-        self.newton.forget_jacobian()
-        return self.newton.solve(x0, *self._newton_functions(tau, hist, c0, exact=True))
+    def _row_scales(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scales of the residual's rows for Newton's convergence test and for its merit.
+
+        Convergence: max(1, |x_i|) for the continuity rows (row i of them matches unknown
+        6 + i), 1 for the free-end rows. On the paper's dynamics the velocities reach hundreds
+        of m/s and rad/s along the 5-segment rod under bang-bang tensions (the shape moves
+        that fast); their rows' rounding floor is then above an absolute 1e-9, and Newton
+        stalled at 1e-8–1e-7 (8 of 20 bang-bang runs).
+
+        Merit: the same, with the velocity rows weighted 1e-3 on the paper's dynamics. There
+        q feeds nothing back and ω only through the rotary inertia, so the velocities follow
+        the pose; their bilinear terms (u × ω with |ω| ~ 1e2) otherwise cut every line-search
+        step of the pose to a few per cent (measured: 40 damped iterations not converged
+        against 19 converged)."""
+        rows = np.ones(self.problem.num_unknowns)
+        rows[:-6] = np.maximum(1.0, np.abs(x[6:]))
+        if self.robot.translational_inertia:
+            return rows, rows
+        merit = rows.copy()
+        velocities = merit[:-6].reshape(-1, self.problem.nx)[:, STATIC_STATE:]
+        velocities *= 1e3
+        return rows, merit
+
+    def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0: float,
+                              scale: np.ndarray, merit: np.ndarray
+                              ) -> tuple[NewtonResult, int]:
+        """The step (this history and c0) solved for tensions τ(λ) = τ_old + λ (τ − τ_old),
+        λ → 1 in adaptive stages, each from the stage before (its start moved to the stage's
+        tensions as in :meth:`_starts`; a secant through the last two stages once there are
+        two). Returns the last result and the number of solves."""
+        tau_old = st["tau"]
+        lam, dlam, solves, iters, jacs = 0.0, 0.5, 0, 0, 0
+        path = [(0.0, st["x"], tau_old)]
+        result = NewtonResult(st["x"], False, np.inf, 0, 0)
+        while dlam >= 1.0 / 16 and solves < 8:  # bounded: sub-steps follow
+            nxt = min(1.0, lam + dlam)
+            tau_n = tau_old + nxt * (tau - tau_old)
+            residual, residual_jacobian = self._newton_functions(tau_n, hist, c0, exact=True)
+            if self._relaxation is not None:
+                x0 = self._relaxation(tau_n, hist, c0)[0].ravel()
+            elif len(path) > 1:
+                (l0, xa, _), (l1, xb, _) = path[-2], path[-1]
+                x0 = xb + (xb - xa) * (nxt - l1) / (l1 - l0)
+            else:
+                x0 = self.problem.compression_for_tensions(path[-1][1], path[-1][2], tau_n)
+            result = self._stage_newton.solve(x0, residual, residual_jacobian, scale=scale,
+                                              merit_scale=merit)
+            solves += 1
+            iters += result.iterations
+            jacs += result.jacobian_evaluations
+            if not result.converged:
+                dlam *= 0.5
+                continue
+            lam = nxt
+            path = path[-1:] + [(lam, result.x, tau_n)]
+            if lam == 1.0:
+                break
+            dlam = min(2.0 * dlam, 1.0 - lam)
+        result.iterations, result.jacobian_evaluations = iters, jacs
+        return result, solves
+
+    def _substep_fallback(self, st: dict[str, Any], tau: np.ndarray, scale: np.ndarray,
+                          merit: np.ndarray):
+        """Reach t + dt by 2, 4, … backward-Euler sub-steps when the BDF-α step fails.
+
+        Each sub-step is the same residual with c0 = 1/h and history −x_j/h (backward Euler
+        from the sub-step's start), with tensions interpolated linearly; no extra compiled code.
+        The BDF-α history then continues from the state reached, as after a normal step. The
+        step is first-order accurate instead of second, and L-stable: the last resort of the
+        full physics, whose rod can be whipped to metres per second by tensions that jump every
+        step, where the BDF-α step's Newton basin then shrinks below any start.
+        """
+        result = None
+        for n in (2, 4, 8):
+            x, aux = st["x"], st["aux"]
+            h = self.dt / n
+            ok = True
+            for j in range(n):
+                tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
+                hist_j = -aux / h
+                functions = self._newton_functions(tau_j, hist_j, 1 / h, exact=True)
+                result = self._stage_newton.solve(x, *functions, scale=scale,
+                                                  merit_scale=merit)
+                if not result.converged:
+                    ok = False
+                    break
+                x = result.x
+                _, aux = self._profile(x, tau_j, hist_j, 1 / h)
+            if ok:
+                return result, (hist_j, 1 / h), n
+        return result, None, 0
 
     def residual_jacobian(self, x: np.ndarray, tau: np.ndarray, hist, c0: float) -> np.ndarray:
         """∂F/∂x (dense) of the step residual F(x; τ, hist, c0) that :meth:`step` solves."""
@@ -323,46 +464,7 @@ class Simulator:
         jacobian = self._residual_jacobian if exact else self._newton_jacobian
         return newton_functions(self._residual, jacobian, tau, hist, c0)
 
-    def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0):
-        """Solve this BDF-α step for tensions moved towards ``tau`` in 2, 4, 8 stages, each
-        from the solution before (a better start, the same discrete step)."""
-        result = None
-        for n in (2, 4, 8):
-            x = st["x"]
-            for j in range(n):
-                tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
-                result = self._solve_step(x, tau_j, hist, c0)
-                if not result.converged:
-                    break
-                x = result.x
-            if result.converged:
-                self.newton.forget_jacobian()
-                return result, n
-        return result, 0
 
-    def _substep_fallback(self, st: dict[str, Any], tau: np.ndarray):
-        """Reach t + dt by 2, 4, … backward-Euler sub-steps when the BDF-α step fails.
-
-        Each sub-step is the same residual with c0 = 1/h and history −x_j/h (backward Euler
-        from the sub-step's start), with tensions interpolated linearly; no extra compiled code.
-        The BDF-α history then continues from the state reached, as after a normal step. The
-        step is first-order accurate instead of second, which is the price of not failing.
-        """
-        result = None
-        for n in (2, 4, 8):
-            x, aux = st["x"], st["aux"]
-            h = self.dt / n
-            ok = True
-            for j in range(n):
-                tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
-                hist_j = -aux / h
-                result = self._solve_step(x, tau_j, hist_j, 1 / h)
-                if not result.converged:
-                    ok = False
-                    break
-                x = result.x
-                _, aux = self._profile(x, tau_j, hist_j, 1 / h)
-            if ok:
-                self.newton.forget_jacobian()
-                return result, (hist_j, 1 / h), n
-        return result, None, 0
+def _max_abs(F: np.ndarray) -> float:
+    n = float(np.max(np.abs(F))) if F.size else 0.0
+    return n if np.isfinite(n) else np.inf

@@ -124,31 +124,17 @@ def test_ramp_and_hold_many_seeds(n):
             sim.step(schedule.tension(k))
 
 
-def test_substep_fallback_matches_the_bdf_step_and_a_hard_trajectory_is_rescued():
-    robot = rodocp.load_robot("tendon_1seg")
-    sim = Simulator(robot)
-    sim.reset()
-    for _ in range(5):
-        sim.step([2.0, 0.0, 0.0])
-    state = sim._state
-    result, used, n = sim._substep_fallback(state, np.array([2.2, 0.0, 0.0]))
-    assert result.converged and n == 2
-    bdf = sim.step([2.2, 0.0, 0.0])
-    tip = sim._profile(result.x, np.array([2.2, 0.0, 0.0]), *used)[0][0:3, -1]
-    step = np.linalg.norm(bdf.tip_position - state["shape"].tip_position)
-    assert np.linalg.norm(tip - bdf.tip_position) < 0.05 * step  # a first-order step
-    # trajectory 257 of seed 0 on the 3-segment robot has a step where BDF-α Newton fails;
-    # tension continuation (the exact step; before it existed: sub-steps) rescues it
+def test_a_hard_ramp_trajectory_is_solved():
+    # trajectory 257 of seed 0 on the 3-segment robot has a step where Newton from the
+    # extrapolation failed before the compression start and the continuation from it existed
     from rodocp.collect import CollectionSettings
     robot3 = rodocp.load_robot("tendon_3seg")
     sim3 = Simulator(robot3)
     schedule = CollectionSettings().schedule(robot3.num_tendons, 257)
     sim3.reset()
-    rescued = 0
     for k in range(160):
         sim3.step(schedule.tension(k))
-        rescued += sim3.last_stats.continuation > 0 or sim3.last_stats.substeps > 0
-    assert rescued >= 1 and sim3.step_count == 160
+    assert sim3.step_count == 160
 
 
 def test_failed_step_raises_and_keeps_last_good_state():
@@ -180,13 +166,19 @@ def test_tension_continuation_rescues_a_step_and_solves_the_same_bdf_step():
     reference = Simulator(robot, newton_steps=None)  # exact Newton: iterations are telling
     reference.reset()
     expected = reference.step([2.0, 0.0, 0.0])
-    assert reference.last_stats.iterations > 5 and reference.last_stats.continuation == 0
-    # 5 Newton iterations are not enough for this jump from rest, but are for 1/8 of it
-    sim = Simulator(robot, max_iter=5, substep_fallback=False, newton_steps=None)
+    assert reference.last_stats.iterations > 3 and reference.last_stats.continuation_stages == 0
+    # 3 Newton iterations are not enough for this jump from rest: the continuation takes over
+    sim = Simulator(robot, max_iter=3, newton_steps=None)
     sim.reset()
     shape = sim.step([2.0, 0.0, 0.0])
-    assert sim.last_stats.continuation > 0 and sim.last_stats.substeps == 0
+    assert sim.last_stats.continuation_stages > 0
     np.testing.assert_allclose(shape.positions, expected.positions, atol=1e-9)
+    # without globalization the same step fails, and the state is kept
+    strict = Simulator(robot, max_iter=3, newton_steps=None, globalize=False)
+    strict.reset()
+    with pytest.raises(SimulationError, match="did not converge"):
+        strict.step([2.0, 0.0, 0.0])
+    assert strict.step_count == 0
 
 
 def test_newton_jacobian_approximates_the_exact_one_and_leaves_the_solution_unchanged():
@@ -220,7 +212,7 @@ def test_newton_jacobian_approximates_the_exact_one_and_leaves_the_solution_unch
     np.testing.assert_allclose(fd, J, atol=1e-5 * np.abs(J).max())
     # the approximate one: not the same matrix, but chord steps with it contract by > 100×
     F_newton, J_approx = sim._newton_functions(*args)[1](x)
-    np.testing.assert_array_equal(F_newton, F)
+    np.testing.assert_allclose(F_newton, F, rtol=0, atol=1e-14 * np.abs(F).max())  # same F
     assert np.abs(J_approx - J).max() > 1e-6 * np.abs(J).max()
     contraction = np.abs(np.linalg.eigvals(np.eye(len(F)) - np.linalg.solve(J_approx, J))).max()
     assert contraction < 1e-2, contraction

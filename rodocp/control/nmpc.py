@@ -102,9 +102,9 @@ class RodPrediction:
                  points_per_segment: int = 10, intervals_per_segment: int = 1):
         self.robot, self.dt = robot, float(dt)
         # tight Newton: IPOPT needs the rollout's gradient consistent with its value
-        # (no sub-step fallback: a failed step makes the rollout NaN and IPOPT backtracks)
+        # (no continuation: a failed step makes the rollout NaN and IPOPT backtracks)
         self.sim = Simulator(robot, dt=dt, intervals_per_segment=intervals_per_segment,
-                             tol=1e-11, substep_fallback=False)
+                             tol=1e-11, globalize=False)
         self.block_of_step = list(block_of_step)
         self.horizon = len(self.block_of_step)
         self.num_blocks = max(self.block_of_step) + 1
@@ -526,17 +526,17 @@ class NonlinearMPC:
 
     def _advance_model(self) -> None:
         """Step the model with the applied input (no sensitivities needed here, so with the
-        sub-step fallback); if even that fails, restart it at the static equilibrium of the
-        input (counted in :attr:`model_resets`)."""
+        tension continuation); if even that fails, restart it at the static equilibrium of the input
+        (counted in :attr:`model_resets`)."""
         model = self.prediction.sim
-        model.substep_fallback = True
+        model.globalize = True
         try:
             model.step(self.u_prev)
         except SimulationError:
             self.model_resets += 1
             model.reset(self.u_prev)
         finally:
-            model.substep_fallback = False
+            model.globalize = False
 
     def _ipopt(self, dV0: np.ndarray, lam: np.ndarray | None) -> str:
         opti = self._opti

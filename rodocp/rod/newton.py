@@ -61,7 +61,8 @@ class NewtonSolver:
         magnitude cheaper than the dense one (used when kl + ku ≤ n/3). None: dense.
 
     A solve also counts as converged when the exact Newton step is below rounding (relative
-    1e-12) and max |F| ≤ 1000·tol: the residual's floor on ill-conditioned steps.
+    1e-12 of max |x|, or 1e-10 of each |x_i| where max |F| ≤ 1000·tol) and max |F| ≤ 1000·tol:
+    the residual's floor on ill-conditioned steps.
     """
 
     def __init__(self, *, tol: float = 1e-9, max_iter: int = 30, reuse: bool = True,
@@ -121,10 +122,27 @@ class NewtonSolver:
             self._H += np.outer(dx - Hy, dx @ self._H) / denom
 
     def solve(self, x0: np.ndarray, residual: Residual, residual_jacobian: ResidualJacobian,
-              F0: np.ndarray | None = None) -> NewtonResult:
-        """Solve F(x) = 0 from ``x0`` (``F0``: F(x0) when the caller has it already)."""
+              F0: np.ndarray | None = None, scale: np.ndarray | None = None,
+              merit_scale: np.ndarray | None = None) -> NewtonResult:
+        """Solve F(x) = 0 from ``x0`` (``F0``: F(x0) when the caller has it already).
+
+        ``scale``: per-row scales of F (≥ 1) for rows whose quantities are large: the
+        convergence test is max |F_i| / scale_i ≤ tol (their rounding floor is above tol),
+        and the backtracking merit ½ Σ (F_i / scale_i)², for which the Newton direction is a
+        descent direction as well (unscaled, the largest rows decide every step length).
+        ``merit_scale`` (default ``scale``): other scales for the merit alone, e.g. to keep
+        rows of a subsystem that feeds nothing back from shortening every step."""
         x = np.array(x0, dtype=float)
         F = residual(x) if F0 is None else np.asarray(F0, dtype=float)
+
+        def _norm(F):
+            return _max_norm(F if scale is None else F / scale)
+
+        weights = scale if merit_scale is None else merit_scale
+
+        def _merit(F):
+            return _half_square(F if weights is None else F / weights)
+
         norm = _norm(F)
         iters = jacs = uphill = 0
         fresh = roundoff = False
@@ -153,7 +171,9 @@ class NewtonSolver:
             self._H = self._solve_factored(lu, np.eye(J.shape[0])) if self.broyden else None
             fresh = True
             dx = self._newton_step(F)
-            if np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
+            if (np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x)))
+                    or (norm <= 1e3 * self.tol
+                        and np.max(np.abs(dx) / (1.0 + np.abs(x))) <= 1e-10)):
                 roundoff = True  # the exact Newton step is below rounding: x is the solution
                 break
             step, merit = 1.0, _merit(F)
@@ -202,12 +222,13 @@ def dense_solve(lu: np.ndarray, piv: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-def _norm(F: np.ndarray) -> float:
+def _max_norm(F: np.ndarray) -> float:
     n = float(np.max(np.abs(F))) if F.size else 0.0
     return n if np.isfinite(n) else np.inf
 
 
-def _merit(F: np.ndarray) -> float:
+def _half_square(F: np.ndarray) -> float:
     with np.errstate(over="ignore", invalid="ignore"):
         m = 0.5 * float(F @ F)
     return m if np.isfinite(m) else np.inf
+

@@ -412,6 +412,19 @@ class ShootingProblem:
         rest[:, 15:18] += dm[1:]
         return x
 
+    def compression_for_tensions(self, x: np.ndarray, tau_old: np.ndarray,
+                                 tau_new: np.ndarray) -> np.ndarray:
+        """:meth:`predict_for_tensions` for the compression alone (n ≈ −Σ τ R e3), with the
+        pose and the moments kept: the start of a full-physics step after a jump in
+        tensions, when inertia holds the shape but the inextensible backbone takes the
+        tendons' new pull at once."""
+        x = np.array(x, dtype=float)
+        d_sum = self._tension_maps()[1] @ (np.asarray(tau_new, float) - np.asarray(tau_old, float))
+        x[2] -= d_sum[0]
+        rest = x[6:].reshape(-1, self.nx)
+        rest[:, 12:15] -= d_sum[1:, None] * rest[:, 9:12]
+        return x
+
     def aligned_start(self, x: np.ndarray, residual, max_gap: float = 1e-3
                       ) -> tuple[np.ndarray, np.ndarray | None]:
         """A Newton start from guess ``x``: :meth:`align_frames` applied when the intervals'

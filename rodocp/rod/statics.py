@@ -43,6 +43,7 @@ class StaticsSolver:
             key, self.problem.build, label=f"statics_{robot.name}")
         self._residual = BufferedFunction(self.functions["residual"])
         self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
+        self._profile = BufferedFunction(self.functions["profile"])
         self.newton = NewtonSolver(tol=tol, max_iter=40,
                                    bandwidths=self._residual_jacobian.bandwidths(1))
         self._node_s = self.problem.node_arclength()
@@ -63,7 +64,7 @@ class StaticsSolver:
 
     def shape(self, x: np.ndarray, tau: np.ndarray) -> Shape:
         """The Shape of the shooting solution ``x``."""
-        nodes, aux = (v.full() for v in self.functions["profile"](x, tau))
+        nodes, aux = self._profile(x, tau)
         return shape_from_nodes(nodes[:, self._cols], aux[6:9, self._aux_cols], self._node_s,
                                 tau, self.robot.segment_node_index)
 
@@ -115,11 +116,15 @@ class StaticsSolver:
 
 
 _SOLVERS: dict[str, StaticsSolver] = {}
+_STATICS_KEY: dict[str, str] = {}  # robot's spec hash → its statics variant's
 
 
 def statics_solver(robot: Robot) -> StaticsSolver:
     """The (process-wide, cached) default StaticsSolver of a robot."""
-    key = robot.for_statics().spec_hash()
+    spec = robot.spec_hash()
+    key = _STATICS_KEY.get(spec)
+    if key is None:  # building the statics variant and hashing it cost ~1 ms: once per robot
+        key = _STATICS_KEY[spec] = robot.for_statics().spec_hash()
     if key not in _SOLVERS:
         _SOLVERS[key] = StaticsSolver(robot)
     return _SOLVERS[key]
