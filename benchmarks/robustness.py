@@ -19,12 +19,13 @@ Writes ``benchmarks/results/robustness.json``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import time
 
 import numpy as np
-from _results import row, verdict, write
+from _results import FOLDER, row, verdict, write
 
 import rodocp
 from rodocp.data import HOSTILE_KINDS as KINDS
@@ -94,8 +95,9 @@ def main() -> None:
             parser.error(f"unknown kind {k!r}; allowed: {', '.join(KINDS)}")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
-    rows, figures = [], {"seed": args.seed, "u_max": U_MAX, "dt": 0.01, "kinds": kinds,
-                         "seeding": "numpy default_rng([seed, kind index, run])", "cells": {}}
+    settings = {"seed": args.seed, "u_max": U_MAX, "dt": 0.01, "runs": args.runs,
+                "steps": args.steps, "seeding": "numpy default_rng([seed, kind index, run])"}
+    cells = previous_cells(args.name, settings)
     for dynamics in args.dynamics.split(","):
         for n in (int(v) for v in args.segments.split(",")):
             robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=dynamics)
@@ -115,22 +117,41 @@ def main() -> None:
                       f"Jacobians {c['jacobians_mean']:.2f} per step; tension continuation on "
                       f"{c['continuation_steps']} steps, sub-steps on {c['substep_steps']}",
                       flush=True)
-            figures["cells"][f"{n}seg_{dynamics}"] = cell
-            ks = cell["kinds"].values()
-            failed = sum(c["failed_runs"] for c in ks)
-            worst_mean = max(c["mean_over_ramp"] for c in ks)
-            worst_p99 = max(c["p99_over_ramp"] for c in ks)
-            rows.append(row(f"hostile inputs, {n}-segment, {dynamics} dynamics: failed runs",
-                            f"{failed} of {args.runs * len(kinds)}", "0 "
-                            f"({'met' if failed == 0 else 'MISSED'})"))
-            rows.append(row(f"hostile inputs, {n}-segment, {dynamics} dynamics: worst kind's "
-                            "mean / p99 step over the ramp-and-hold median",
-                            f"{worst_mean:.1f}× / {worst_p99:.1f}× "
-                            f"(ramp-and-hold {1e3 * base:.2f} ms)",
-                            f"≤ {MEAN_TARGET:g}× / ≤ {P99_TARGET:g}× "
-                            f"({verdict(worst_mean, MEAN_TARGET)} / "
-                            f"{verdict(worst_p99, P99_TARGET)})"))
-    write(args.name, rows, figures)
+            cells[f"{n}seg_{dynamics}"] = cell
+            # after every robot: an interrupted battery keeps what it measured
+            write(args.name, table_rows(cells, args.runs), dict(settings, cells=cells))
+
+
+def previous_cells(name: str, settings: dict) -> dict:
+    """Cells of an earlier battery with the same settings (other robots or dynamics), kept."""
+    path = FOLDER / f"{name}.json"
+    if not path.is_file():
+        return {}
+    figures = json.loads(path.read_text()).get("figures", {})
+    if any(figures.get(k) != v for k, v in settings.items()):
+        return {}
+    return figures.get("cells", {})
+
+
+def table_rows(cells: dict, runs: int) -> list[dict]:
+    """Two performance-table rows per robot and dynamics: failures and the worst step costs."""
+    rows = []
+    for key in sorted(cells, key=lambda k: (k.split("_")[1], int(k.split("seg")[0]))):
+        n, dynamics = key.split("seg_")
+        ks = cells[key]["kinds"].values()
+        base = cells[key]["ramp_hold_ms_median"]
+        failed = sum(c["failed_runs"] for c in ks)
+        worst_mean = max(c["mean_over_ramp"] for c in ks)
+        worst_p99 = max(c["p99_over_ramp"] for c in ks)
+        rows.append(row(f"hostile inputs, {n}-segment, {dynamics} dynamics: failed runs",
+                        f"{failed} of {runs * len(ks)}",
+                        f"0 ({'met' if failed == 0 else 'MISSED'})"))
+        rows.append(row(f"hostile inputs, {n}-segment, {dynamics} dynamics: worst kind's "
+                        "mean / p99 step over the ramp-and-hold median",
+                        f"{worst_mean:.1f}× / {worst_p99:.1f}× (ramp-and-hold {base:.2f} ms)",
+                        f"≤ {MEAN_TARGET:g}× / ≤ {P99_TARGET:g}× "
+                        f"({verdict(worst_mean, MEAN_TARGET)} / {verdict(worst_p99, P99_TARGET)})"))
+    return rows
 
 
 if __name__ == "__main__":

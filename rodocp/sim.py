@@ -396,6 +396,18 @@ class Simulator:
         lam, dlam, solves, iters, jacs = 0.0, 0.5, 0, 0, 0
         path = [(0.0, st["x"], tau_old)]
         result = NewtonResult(st["x"], False, np.inf, 0, 0)
+        if self._relaxation is None:
+            # the full physics: start the path on the trajectory's own branch, the step that
+            # holds the old tensions, from the extrapolation (from the last solution instead,
+            # the first stage converged to a state from which no later step, not even
+            # backward Euler at dt/64, converged: 1-segment bang-bang)
+            functions = self._newton_functions(tau_old, hist, c0, exact=True)
+            result = self._stage_newton.solve(self._predict(st, tau_old), *functions,
+                                              scale=scale, merit_scale=merit)
+            solves, iters, jacs = 1, result.iterations, result.jacobian_evaluations
+            if not result.converged:
+                return result, solves
+            path = [(0.0, result.x, tau_old)]
         while dlam >= 1.0 / 16 and solves < 8:  # bounded: sub-steps follow
             nxt = min(1.0, lam + dlam)
             tau_n = tau_old + nxt * (tau - tau_old)
