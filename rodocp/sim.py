@@ -455,6 +455,8 @@ class Simulator:
                 tau_j = st["tau"] + (j + 1) / n * (tau - st["tau"])
                 hist_j = -aux / h
                 functions = self._newton_functions(tau_j, hist_j, 1 / h, exact=True)
+                if self._relaxation is not None:  # the paper's dynamics: its own start
+                    x = self._relaxation(tau_j, hist_j, 1 / h)[0].ravel()
                 result = self._stage_newton.solve(x, *functions, scale=scale,
                                                   merit_scale=merit)
                 if not result.converged:
