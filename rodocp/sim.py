@@ -273,7 +273,7 @@ class Simulator:
         Newton starts from the start nearest the step's solution, by what the dynamics says:
 
         * the paper's dynamics (quasi-static with the Kelvin–Voigt lag): the relaxation start
-          (:mod:`rodocp.rod.relaxation`), the curvature the step's own moment law gives for
+          (``rodocp.rod.relaxation``), the curvature the step's own moment law gives for
           the new tensions and history; the rod moves up to a metre in a step after a jump
           in tensions, and this start follows it;
         * the full physics: the extrapolation of the last three solutions (smooth inputs), or,
