@@ -88,6 +88,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--name", default="robustness", help="results file name")
+    parser.add_argument("--merge", nargs="+", metavar="NAME",
+                        help="only merge the cells of these results files (same settings, e.g. "
+                             "from a second machine or core) into --name's, then exit")
     args = parser.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
     for k in kinds:
@@ -98,6 +101,14 @@ def main() -> None:
     settings = {"seed": args.seed, "u_max": U_MAX, "dt": 0.01, "runs": args.runs,
                 "steps": args.steps, "seeding": "numpy default_rng([seed, kind index, run])"}
     cells = previous_cells(args.name, settings)
+    if args.merge:
+        for other in args.merge:
+            extra = previous_cells(other, settings)
+            if not extra:
+                parser.error(f"benchmarks/results/{other}.json has no cells of these settings")
+            cells.update(extra)
+        write(args.name, table_rows(cells, args.runs), dict(settings, cells=cells))
+        return
     for dynamics in args.dynamics.split(","):
         for n in (int(v) for v in args.segments.split(",")):
             robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=dynamics)

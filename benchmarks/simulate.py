@@ -1,6 +1,7 @@
 """Benchmark: CPU time per 10 ms step and real-time factor of the dynamic simulator.
 
-Run:  python benchmarks/simulate.py [--steps 250] [--seeds 3] [--baseline CHECKOUT]
+Run:  python benchmarks/simulate.py [--steps 250] [--seeds 3] [--segments 1,5]
+                                    [--baseline CHECKOUT]
 
 Ramp-and-hold inputs (the paper's training data) on the 1- and 5-segment paper robots, both
 rod dynamics. Targets (issue #3): full physics, 5-segment <= 2 ms/step (>= 5x real time),
@@ -68,6 +69,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=250)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--baseline", help="source tree of an earlier rodocp to compare with")
+    parser.add_argument("--segments", default="1,5", help="robots to time, e.g. 1,5")
+    parser.add_argument("--name", default="simulate", help="results file name")
     parser.add_argument("--measure", help=argparse.SUPPRESS)  # N,DYNAMICS: print JSON, exit
     args = parser.parse_args()
     if args.measure:
@@ -77,7 +80,8 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}")
     rows, figures = [], {}
-    for n, dynamics in ROBOTS:
+    wanted = {int(v) for v in args.segments.split(",")}
+    for n, dynamics in [(n, d) for n, d in ROBOTS if n in wanted]:
         base = (measure_baseline(args.baseline, n, dynamics, args.steps, args.seeds)
                 if args.baseline else None)
         r = measure(n, dynamics, args.steps, args.seeds)
@@ -106,7 +110,7 @@ def main() -> None:
                         "ramp-and-hold)", measured, target_text))
     if args.baseline:
         figures["baseline"] = os.path.abspath(args.baseline)
-    write("simulate", rows, figures)
+    write(args.name, rows, figures)
 
 
 if __name__ == "__main__":

@@ -293,8 +293,11 @@ class Simulator:
         starts = self._starts(st, tau, hist, c0, guess, residual)
         name, x0, F0 = starts[0]
         scale, merit = self._row_scales(x0)
-        result = self.newton.solve(x0, residual, residual_jacobian, F0=F0, scale=scale,
-                                   merit_scale=merit)
+        # the full physics' first attempt unscaled: its rows stay O(1–10) on smooth inputs,
+        # and the scaled norms cost 18 % of a 1-segment step (measured); the fallbacks scale
+        first = (None, None) if self.robot.translational_inertia else (scale, merit)
+        result = self.newton.solve(x0, residual, residual_jacobian, F0=F0, scale=first[0],
+                                   merit_scale=first[1])
         stages = substeps = 0
         used = (hist, c0)  # the (history, c0) the accepted solution solved
         if not result.converged and self.globalize:
