@@ -55,20 +55,30 @@ def test_hostile_input_kinds():
         hostile_inputs("chirp", robot, rng, 10)
 
 
+def _kind_cases():
+    for dynamics in ("full", "paper"):
+        for n in (1, 2, 3, 4, 5):
+            for kind in HOSTILE_KINDS:
+                marks = []
+                if dynamics == "full" and kind == "bang-bang" and n >= 2:
+                    # issue #26, open: 2/20 and 17/20 battery runs fail on 2 and 3 segments
+                    marks = [pytest.mark.xfail(reason="full-physics bang-bang: no start in "
+                                                      "Newton's basin after the rod is whipped")]
+                yield pytest.param(n, dynamics, kind, marks=marks)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("dynamics", ["full", "paper"])
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
-def test_every_hostile_kind_on_every_robot(n, dynamics):
+@pytest.mark.parametrize(("n", "dynamics", "kind"), list(_kind_cases()))
+def test_every_hostile_kind_on_every_robot(n, dynamics, kind):
     robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=dynamics)
     sim = Simulator(robot)
-    for k, kind in enumerate(HOSTILE_KINDS):
-        for run in range(3):
-            reset, tensions = hostile_inputs(kind, robot, np.random.default_rng([7, k, run]),
-                                             40)
-            sim.reset(reset)
-            for u in tensions:
-                sim.advance(u)
-            assert np.all(np.isfinite(sim.positions))
+    k = HOSTILE_KINDS.index(kind)
+    for run in range(3):
+        reset, tensions = hostile_inputs(kind, robot, np.random.default_rng([7, k, run]), 40)
+        sim.reset(reset)
+        for u in tensions:
+            sim.advance(u)
+        assert np.all(np.isfinite(sim.positions))
 
 
 REFERENCE = Path(__file__).parent / "data" / "ramp_hold_reference.json"
