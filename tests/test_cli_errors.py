@@ -46,6 +46,8 @@ CASES = [
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--save", "{tmp}/r.txt"], ".rrd"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--target-tensions", "nan,1,1"],
      "finite"),
+    (["control", "tendon_1seg", "--controller", "rti", "--target-tensions", "9,0,0"],
+     "exceed --u-max 8 N (tendon 0)"),
     (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve",
       "{tmp}/missing.csv"], "not found"),
     (["control", "tendon_1seg", "--controller", "quasistatic", "--target-curve",

@@ -157,9 +157,14 @@ def cmd_control(args: argparse.Namespace) -> int:
               f"{curve.residual_rms * 1e3:.1f} mm at tensions "
               f"{np.round(target.tensions, 2).tolist()} N")
     elif args.target_tensions:
-        target = target_from_shape(solve_statics(robot, parse_tensions(args.target_tensions,
-                                                                       robot)),
-                                   points_per_segment)
+        tensions = parse_tensions(args.target_tensions, robot)
+        if np.any(tensions > args.u_max):
+            # the controllers keep 0 <= u <= u_max: such a target is out of their reach
+            raise UserError(f"--target-tensions: {np.round(tensions, 3).tolist()} N exceed "
+                            f"--u-max {args.u_max:g} N (tendon "
+                            f"{int(np.argmax(tensions > args.u_max))}); no controller can "
+                            f"reach that shape within the bounds: lower them or raise --u-max")
+        target = target_from_shape(solve_statics(robot, tensions), points_per_segment)
     else:
         target = random_target(robot, args.target_seed, points_per_segment=points_per_segment,
                                u_max=args.u_max)
