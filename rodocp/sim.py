@@ -21,7 +21,7 @@ from rodocp._buffered import BufferedFunction, newton_functions
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
-from rodocp.rod.newton import NewtonResult, NewtonSolver
+from rodocp.rod.newton import NewtonResult, NewtonSolver, max_norm
 from rodocp.rod.relaxation import relaxation_start
 from rodocp.rod.shooting import ShootingProblem
 from rodocp.rod.statics import statics_solver
@@ -292,12 +292,12 @@ class Simulator:
         residual, residual_jacobian = self._newton_functions(tau, hist, c0)
         starts = self._starts(st, tau, hist, c0, guess, residual)
         name, x0, F0 = starts[0]
-        scale, merit = self._row_scales(x0)
-        # the full physics' first attempt unscaled: its rows stay O(1–10) on smooth inputs,
-        # and the scaled norms cost 18 % of a 1-segment step (measured); the fallbacks scale
-        first = (None, None) if self.robot.translational_inertia else (scale, merit)
-        result = self.newton.solve(x0, residual, residual_jacobian, F0=F0, scale=first[0],
-                                   merit_scale=first[1])
+        # the full physics' first attempt unscaled, as before the row scales existed: its rows
+        # stay O(1–10) on smooth inputs, and the hot path keeps its cost; the fallbacks scale
+        scales = None if self.robot.translational_inertia else self._row_scales(x0)
+        result = self.newton.solve(x0, residual, residual_jacobian, F0=F0,
+                                   scale=scales[0] if scales else None,
+                                   merit_scale=scales[1] if scales else None)
         stages = substeps = 0
         used = (hist, c0)  # the (history, c0) the accepted solution solved
         if not result.converged and self.globalize:
@@ -312,6 +312,7 @@ class Simulator:
             # exact Jacobians and a longer budget from the same start (5-segment bang-bang:
             # 26 damped iterations where the chord steps' 25 did not converge), then the
             # continuation in the tensions, then sub-steps
+            scale, merit = scales or self._row_scales(x0)
             exact = self._newton_functions(tau, hist, c0, exact=True)
             result = count(self._stage_newton.solve(x0, *exact, F0=F0, scale=scale,
                                                     merit_scale=merit))
@@ -359,11 +360,11 @@ class Simulator:
         F = residual(x) if F is None else F
         # ramps: the extrapolation's max |F| is ~0.1 (3 segments, median); after a jump in
         # tensions ~1e2, where the compression start gives ~30 and converges (measured)
-        if _max_abs(F) <= 1.0:
+        if max_norm(F) <= 1.0:
             return [("extrapolation", x, F)]
         x_c = self.problem.compression_for_tensions(st["x"], st["tau"], tau)
         return sorted([("extrapolation", x, F), ("compression", x_c, residual(x_c))],
-                      key=lambda s: _max_abs(s[2]))
+                      key=lambda s: max_norm(s[2]))
 
     def _row_scales(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scales of the residual's rows for Newton's convergence test and for its merit.
@@ -449,7 +450,7 @@ class Simulator:
         full physics, whose rod can be whipped to metres per second by tensions that jump every
         step, where the BDF-α step's Newton basin then shrinks below any start.
         """
-        result = None
+        result, iters, jacs = None, 0, 0
         for n in (2, 4, 8):
             x, aux = st["x"], st["aux"]
             h = self.dt / n
@@ -462,14 +463,18 @@ class Simulator:
                     x = self._relaxation(tau_j, hist_j, 1 / h)[0].ravel()
                 result = self._stage_newton.solve(x, *functions, scale=scale,
                                                   merit_scale=merit)
+                iters += result.iterations
+                jacs += result.jacobian_evaluations
                 if not result.converged:
                     ok = False
                     break
                 x = result.x
                 _, aux = self._profile(x, tau_j, hist_j, 1 / h)
             if ok:
-                return result, (hist_j, 1 / h), n
-        return result, None, 0
+                break
+        # the effort of every sub-step tried, not only of the last solve
+        result.iterations, result.jacobian_evaluations = iters, jacs
+        return (result, (hist_j, 1 / h), n) if ok else (result, None, 0)
 
     def residual_jacobian(self, x: np.ndarray, tau: np.ndarray, hist, c0: float) -> np.ndarray:
         """∂F/∂x (dense) of the step residual F(x; τ, hist, c0) that :meth:`step` solves."""
@@ -480,8 +485,3 @@ class Simulator:
         (∂F/∂x approximate unless ``exact``)."""
         jacobian = self._residual_jacobian if exact else self._newton_jacobian
         return newton_functions(self._residual, jacobian, tau, hist, c0)
-
-
-def _max_abs(F: np.ndarray) -> float:
-    n = float(np.max(np.abs(F))) if F.size else 0.0
-    return n if np.isfinite(n) else np.inf

@@ -136,7 +136,7 @@ class NewtonSolver:
         F = residual(x) if F0 is None else np.asarray(F0, dtype=float)
 
         def _norm(F):
-            return _max_norm(F if scale is None else F / scale)
+            return max_norm(F if scale is None else F / scale)
 
         weights = scale if merit_scale is None else merit_scale
 
@@ -222,7 +222,8 @@ def dense_solve(lu: np.ndarray, piv: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-def _max_norm(F: np.ndarray) -> float:
+def max_norm(F: np.ndarray) -> float:
+    """max |F_i| (inf when any entry is not finite; 0 for an empty F)."""
     n = float(np.max(np.abs(F))) if F.size else 0.0
     return n if np.isfinite(n) else np.inf
 
@@ -231,4 +232,3 @@ def _half_square(F: np.ndarray) -> float:
     with np.errstate(over="ignore", invalid="ignore"):
         m = 0.5 * float(F @ F)
     return m if np.isfinite(m) else np.inf
-

@@ -23,7 +23,8 @@ intervals). Newton converges from it in 3–5 iterations on steps to random tens
 robot, paper's dynamics), where from the last solution it failed.
 
 The start is a compiled CasADi function of (tensions, history, c0), generated with the step's
-other functions: it costs a few microseconds, where the same arithmetic in numpy cost 1–2 ms.
+other functions: 0.13 ms per call on its buffers (3 segments), where the same arithmetic in
+numpy cost 1–2 ms.
 """
 
 from __future__ import annotations
