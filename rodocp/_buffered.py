@@ -23,6 +23,9 @@ class BufferedFunction:
     ----------
     function
         The CasADi Function (compiled or not).
+    *bound
+        Values of its last inputs, fixed once (e.g. a robot's parameter vector): calls then
+        pass only the inputs before them.
 
     Notes
     -----
@@ -30,7 +33,7 @@ class BufferedFunction:
     stores them: pass ``a`` for a dense (n, m) argument as a numpy array of that shape.
     """
 
-    def __init__(self, function: ca.Function):
+    def __init__(self, function: ca.Function, *bound):
         self.function = f = function
         sparse = [i for i in range(f.n_in()) if not f.sparsity_in(i).is_dense()]
         if sparse:
@@ -47,6 +50,13 @@ class BufferedFunction:
             self._buffer.set_arg(i, memoryview(a))
         for i, a in enumerate(self._out):
             self._buffer.set_res(i, memoryview(a))
+        self._free = f.n_in() - len(bound)
+        for buffer, value in zip(self._in[self._free:], bound, strict=True):
+            value = np.asarray(value, float).ravel(order="F")
+            if value.size != buffer.size:
+                raise ValueError(f"{f.name()}: a bound input of size {value.size}, "
+                                 f"expected {buffer.size}")
+            buffer[:] = value
 
     def bandwidths(self, i: int) -> tuple[int, int]:
         """Structural (lower, upper) bandwidths of output ``i`` (a square matrix)."""
@@ -55,10 +65,10 @@ class BufferedFunction:
         return (max(0, int(offsets.max(initial=0))), max(0, -int(offsets.min(initial=0))))
 
     def __call__(self, *args) -> list[np.ndarray]:
-        if len(args) != len(self._in):
-            raise TypeError(f"{self.function.name()} takes {len(self._in)} arguments, "
+        if len(args) != self._free:
+            raise TypeError(f"{self.function.name()} takes {self._free} arguments, "
                             f"got {len(args)}")
-        for buffer, a in zip(self._in, args, strict=True):
+        for buffer, a in zip(self._in[:self._free], args, strict=True):
             buffer[:] = np.asarray(a, float).ravel(order="F")
         self._eval()
         results = []

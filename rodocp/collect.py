@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from rodocp.compile import describe_build
 from rodocp.data import RampHoldSchedule
 from rodocp.dataset import FORMAT_VERSION, DatasetError, open_store
 from rodocp.progress import Progress, progress_bar
@@ -84,6 +85,8 @@ class CollectionSummary:
     total_complete: int
     """Complete trajectories in the store after the run."""
     seconds: float
+    build: str = ""
+    """How the robot's compiled code was obtained (:func:`rodocp.compile.describe_build`)."""
 
 
 # -- worker side ------------------------------------------------------------------------------
@@ -296,10 +299,11 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
     todo_mask = status == 0 if on_failure == "skip" else status != 1
     todo = [int(i) for i in np.flatnonzero(todo_mask)]
     skipped = int(status.size - len(todo))
-    if todo and (workers > 1 or scheduler == "local"):
-        # compile (or load) the robot's code once here: local workers then load it from the
+    build = ""
+    if todo:
+        # compile (or load) the robot's code once here: workers then load it from the
         # cache instead of each generating and compiling the same C code at once
-        _simulator(robot, settings.dt)
+        build = describe_build(_simulator(robot, settings.dt).compile_info)
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     done = failed = 0
     bar = progress_bar(total=len(todo), desc=f"collect {robot.name}", unit="traj",
@@ -316,4 +320,5 @@ def collect(robot: Robot, out: str | Path, settings: CollectionSettings, *,
     finally:
         bar.close()
     total = int(np.sum(np.asarray(group["status"][:]) == 1))
-    return CollectionSummary(path, done, failed, skipped, total, time.perf_counter() - t0)
+    return CollectionSummary(path, done, failed, skipped, total, time.perf_counter() - t0,
+                             build)

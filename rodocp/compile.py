@@ -26,7 +26,8 @@ import casadi as ca
 log = logging.getLogger(__name__)
 
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
-_SOURCES = ("robot.py", "rod/model.py", "rod/shooting.py", "rod/relaxation.py", "compile.py")
+_SOURCES = ("robot.py", "rod/parameters.py", "rod/model.py", "rod/shooting.py",
+            "rod/relaxation.py", "compile.py")
 
 
 def cache_dir() -> Path:
@@ -62,6 +63,15 @@ def content_hash(key: Mapping[str, Any]) -> str:
         "cflags": CFLAGS,
     }, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
+
+
+def describe_build(info: Mapping[str, Any]) -> str:
+    """One phrase for a user on how :func:`compiled_functions` got its code (``info``)."""
+    if info.get("cached"):
+        return "compiled code of this topology reused"
+    if info.get("compiled"):
+        return f"compiled for this topology in {info.get('seconds', 0.0):.1f} s (cached now)"
+    return "CasADi VM (no C compiler)"
 
 
 def compiled_functions(

@@ -22,6 +22,7 @@ from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
 from rodocp.rod.newton import NewtonResult, NewtonSolver, max_norm
+from rodocp.rod.parameters import parameter_vector, topology, topology_label
 from rodocp.rod.relaxation import relaxation_start
 from rodocp.rod.shooting import ShootingProblem
 from rodocp.rod.statics import statics_solver
@@ -129,17 +130,20 @@ class Simulator:
         self.bdf = BDFAlpha(self.dt, robot.alpha)
         self.problem = ShootingProblem(robot, dynamic=True, per_segment=intervals_per_segment,
                                        newton_steps=newton_steps)
-        key = {"robot": robot.describe(), "kind": "dynamics",
+        # keyed by the topology: a robot differing only in its parameters reuses the code
+        key = {"topology": topology(robot), "kind": "dynamics",
                "intervals_per_segment": intervals_per_segment, "newton_steps": newton_steps}
         self.functions, self.compile_info = compiled_functions(
-            key, self._build, label=f"dynamics_{robot.name}")
-        self._residual = BufferedFunction(self.functions["residual"])
-        self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
+            key, self._build, label=topology_label("dynamics", robot))
+        self.params = parameter_vector(robot)
+        fn, p = self.functions, self.params
+        self._residual = BufferedFunction(fn["residual"], p)
+        self._residual_jacobian = BufferedFunction(fn["residual_jacobian"], p)
         self._newton_jacobian = BufferedFunction(
-            self.functions.get("newton_jacobian", self.functions["residual_jacobian"]))
-        self._profile_function = BufferedFunction(self.functions["profile"])
-        self._relaxation = (BufferedFunction(self.functions["relaxation_start"])
-                            if "relaxation_start" in self.functions else None)
+            fn.get("newton_jacobian", fn["residual_jacobian"]), p)
+        self._profile_function = BufferedFunction(fn["profile"], p)
+        self._relaxation = (BufferedFunction(fn["relaxation_start"], p)
+                            if "relaxation_start" in fn else None)
         self.statics = statics_solver(robot)  # shared, compiled once per robot
         self._static_layout = ShootingProblem(robot, dynamic=False,
                                               per_segment=intervals_per_segment)

@@ -66,5 +66,6 @@ def cmd_collect(args: argparse.Namespace) -> int:
     snaps = summary.completed * settings.steps
     print(f"{robot.name}: {summary.completed} trajectories ({snaps} snapshots) in "
           f"{summary.seconds:.1f} s, {summary.failed} failed, {summary.skipped} skipped; "
-          f"{summary.total_complete}/{settings.trajectories} complete in {summary.path}")
+          f"{summary.total_complete}/{settings.trajectories} complete in {summary.path}"
+          + (f" ({summary.build})" if summary.build else ""))
     return 0 if summary.failed == 0 else 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
@@ -79,6 +80,7 @@ def _blocks(text: str):
 
 def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
+    from rodocp.control.diagnosis import diagnose
     from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
     from rodocp.rod.statics import solve_statics
@@ -183,8 +185,6 @@ def cmd_control(args: argparse.Namespace) -> int:
         final = np.sqrt(np.mean(np.sum((res.points[-1] - curve.curve_points) ** 2, axis=1)))
         print(f"final RMS distance to the curve {final * 1e3:.1f} mm, to the reachable shape "
               f"{np.sqrt(s['final_mse']) * 1e3:.1f} mm")
-    if res.error:
-        print(f"simulation stopped early: {res.error}")
     if plot:
         from rodocp.viz.figures import plot_closed_loop
 
@@ -192,4 +192,9 @@ def cmd_control(args: argparse.Namespace) -> int:
         print(f"figure: {plot}")
     if save:
         print(f"rerun: {save}  (open with: rerun {save})")
-    return 0 if res.error is None else 1
+    cause = diagnose(controller, res)
+    if cause:
+        kept = f"; the run's log is kept in {save}" if save else ""
+        print(f"control failed: {cause}{kept}", file=sys.stderr)
+        return 1
+    return 0

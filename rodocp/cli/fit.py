@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 
 from rodocp.cli.common import UserError, add_command, add_dynamics_option, add_progress_option
+from rodocp.koopman.quality import SELECTION_HORIZON, KoopmanFitWarning
 
 
 def add_parser(sub) -> None:
@@ -20,6 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--alpha", type=float, help="LASSO weight (0: least squares; default: "
                                                "chosen on held-out trajectories)")
     p.add_argument("--ridge", type=float, default=0.0)
+    p.add_argument("--horizon", type=int, default=SELECTION_HORIZON,
+                   help="steps of the open-loop validation that judges the model and chooses "
+                        f"alpha (default {SELECTION_HORIZON}, the Koopman MPC's horizon)")
     p.add_argument("--model", help="check the dataset belongs to this robot (name or .toml)")
     add_dynamics_option(p)
     p.add_argument("--out", required=True, help="output .npz (a .json sidecar is written too)")
@@ -41,17 +47,27 @@ def cmd_fit(args: argparse.Namespace) -> int:
                           points_per_segment=data.settings["points_per_segment"],
                           projection=args.projection == "on", delays=args.delays,
                           input=args.input)
-        model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge,
-                                 progress=args.progress)
+        with warnings.catch_warnings():  # printed below, with the summary
+            warnings.simplefilter("ignore", KoopmanFitWarning)
+            model = KoopmanModel.fit(data, lifting, alpha=args.alpha, ridge=args.ridge,
+                                     progress=args.progress, horizon=args.horizon)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
     model.save(args.out)
     p = model.provenance
     val = p.get("validation_mse")
+    chosen = " (chosen by multi-step validation)" if "candidates" in p else ""
     print(f"fit {p['robot']} ({p['dynamics']} dynamics, {p['trajectories']} trajectories, "
           f"{p['snapshots']} snapshots, "
           f"lifted dimension {lifting.lifted_dim}) in {p['fit_seconds']:.1f} s: "
-          f"alpha = {p['alpha']:.3g}, one-step MSE train {p['train_mse']:.3e}"
+          f"alpha = {p['alpha']:.3g}{chosen}, one-step MSE train {p['train_mse']:.3e}"
           + (f", validation {val:.3e}" if val is not None else "")
           + f"; spectral radius {model.spectral_radius():.4f}; wrote {args.out}")
+    multi = p.get("multistep_validation")
+    if multi:
+        print(f"held-out trajectories, {multi['horizon']} steps ahead (open loop): RMS error "
+              f"{1e3 * multi['rmse_m']:.3g} mm (holding the last shape: "
+              f"{1e3 * multi['persistence_rmse_m']:.3g} mm)")
+    for text in p["warnings"]:
+        print(f"warning: {text}", file=sys.stderr)
     return 0

@@ -16,6 +16,7 @@ from rodocp.cli.common import (
     output_path,
     parse_tensions,
 )
+from rodocp.compile import describe_build
 from rodocp.progress import progress_bar
 
 
@@ -96,7 +97,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"(real-time factor {n * args.dt / max(wall, 1e-12):.2f}x, "
           f"{1e3 * wall / max(n, 1):.2f} ms/step), Newton iterations "
           f"{np.mean(iters) if iters else 0:.1f}/step, Jacobians "
-          f"{np.mean(jacs) if jacs else 0:.2f}/step; set-up {setup:.1f} s; "
+          f"{np.mean(jacs) if jacs else 0:.2f}/step; set-up {setup:.1f} s "
+          f"({describe_build(sim.compile_info)}); "
           f"tip = {np.round(shape.tip_position, 4).tolist()} m")
     if plot:
         from rodocp.viz.figures import plot_time_series

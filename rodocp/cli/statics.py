@@ -14,6 +14,7 @@ from rodocp.cli.common import (
     output_path,
     parse_tensions,
 )
+from rodocp.compile import describe_build
 
 
 def add_parser(sub) -> None:
@@ -48,8 +49,7 @@ def cmd_statics(args: argparse.Namespace) -> int:
     print(f"{robot.name}: tip = [{tip[0]:+.6f}, {tip[1]:+.6f}, {tip[2]:+.6f}] m; "
           f"solve {solve * 1e3:.2f} ms ({res.iterations} Newton iterations, residual "
           f"{res.residual:.1e}); set-up {setup:.2f} s "
-          f"({'cached' if solver.compile_info['cached'] else 'built'}"
-          f"{', compiled C' if solver.compile_info['compiled'] else ', CasADi VM'})")
+          f"({describe_build(solver.compile_info)})")
     if plot:
         plot_shapes([shape], plot, labels=[f"τ = {np.round(tensions, 3).tolist()} N"],
                     title=f"{robot.name}: static shape")

@@ -53,6 +53,8 @@ class ClosedLoopResult:
     error: str | None = None
     """Set when the simulation stopped early (the arrays then end at the last good step)."""
     statuses: list[str] = field(default_factory=list)
+    succeeded: list[bool] = field(default_factory=list)
+    """Per step: whether the controller's solve succeeded."""
     preparation_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Real-time iteration controllers: preparation-phase wall time per re-plan, s."""
     feedback_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -159,7 +161,7 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
                              else target.points, "target")
     mse = [shape_mse(meas.points, target.points)]
     points = [meas.points]
-    tensions, solve_s, sim_s, statuses = [], [], [], []
+    tensions, solve_s, sim_s, statuses, succeeded = [], [], [], [], []
     phases: dict[str, list[float]] = {"preparation": [], "feedback": []}
     failed, error = 0, None
     if logger is not None:
@@ -180,6 +182,7 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
             solve_s.append(step.seconds)
             tensions.append(step.tensions)
             statuses.append(step.status)
+            succeeded.append(bool(step.success))
             timed = {}
             if step.preparation_seconds is not None:
                 phases["preparation"].append(step.preparation_seconds)
@@ -198,5 +201,5 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     m = controller.num_inputs
     return ClosedLoopResult(np.array(mse), np.array(tensions).reshape(-1, m), np.array(solve_s),
                             np.array(sim_s), failed, np.array(points), target, dt, error,
-                            statuses, np.array(phases["preparation"]),
+                            statuses, succeeded, np.array(phases["preparation"]),
                             np.array(phases["feedback"]))

@@ -44,6 +44,7 @@ from rodocp.control.targets import Measurement, Target
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX
 from rodocp.rod.newton import dense_lu, dense_solve
+from rodocp.rod.parameters import topology, topology_label
 from rodocp.shape import subsample_matrix
 from rodocp.sim import SimulationError, Simulator
 
@@ -116,15 +117,15 @@ class RodPrediction:
         self.ny = 3 * self.W.shape[0]
         # sensitivities are propagated m directions (one input block) per call: the compiled
         # code then does not depend on the horizon (its size grows with the directions)
-        key = {"robot": robot.describe(), "kind": "nmpc_tangents",
+        key = {"topology": topology(robot), "kind": "nmpc_tangents",
                "intervals_per_segment": intervals_per_segment,
                "points_per_segment": points_per_segment, "directions": self.m}
         funcs, self.compile_info = compiled_functions(
-            key, self._build_tangents, label=f"nmpc_tangents_{robot.name}")
+            key, self._build_tangents, label=topology_label("nmpc_tangents", robot))
         # on numpy buffers: DM conversions of their (AUX·num_hist × m) arguments and results
         # cost ~0.5 ms per call, a quarter of a rollout
-        self._residual_tangent = BufferedFunction(funcs["residual_tangent"])
-        self._output_tangent = BufferedFunction(funcs["output_tangent"])
+        self._residual_tangent = BufferedFunction(funcs["residual_tangent"], self.sim.params)
+        self._output_tangent = BufferedFunction(funcs["output_tangent"], self.sim.params)
         self.steps_failed = 0
 
     def _build_tangents(self) -> dict[str, ca.Function]:
@@ -143,10 +144,11 @@ class RodPrediction:
         hv, c0 = ca.MX.sym("hist", AUX * nh), ca.MX.sym("c0")
         Sx, Eu = ca.MX.sym("dx", nx, m), ca.MX.sym("dtau", m, m)
         Sh = ca.MX.sym("dhist", AUX * nh, m)
+        P = ca.MX.sym("params", problem.num_params)
         hist = ca.reshape(hv, AUX, nh)
-        F_dot = ca.jtimes(fn["residual"](x, tau, hist, c0), ca.vertcat(tau, hv),
+        F_dot = ca.jtimes(fn["residual"](x, tau, hist, c0, P), ca.vertcat(tau, hv),
                           ca.vertcat(Eu, Sh))
-        nodes, aux = fn["profile"](x, tau, hist, c0)
+        nodes, aux = fn["profile"](x, tau, hist, c0, P)
         pos = nodes[0:3, :][:, problem.shape_columns()]
         y = ca.vec(ca.mtimes(pos, ca.DM(self.W.T)))  # points (P, 3) flattened row by row
         out = ca.vertcat(ca.vec(aux), y)
@@ -154,12 +156,12 @@ class RodPrediction:
         na = AUX * nh
         return {
             "residual_tangent": ca.Function(
-                "residual_tangent", [x, tau, hv, c0, Eu, Sh], [F_dot],
-                ["x", "tau", "hist", "c0", "dtau", "dhist"], ["dF"]),
+                "residual_tangent", [x, tau, hv, c0, Eu, Sh, P], [F_dot],
+                ["x", "tau", "hist", "c0", "dtau", "dhist", "params"], ["dF"]),
             "output_tangent": ca.Function(
-                "output_tangent", [x, tau, hv, c0, Sx, Eu, Sh],
+                "output_tangent", [x, tau, hv, c0, Sx, Eu, Sh, P],
                 [y, aux, S_out[:na, :], S_out[na:, :]],
-                ["x", "tau", "hist", "c0", "dx", "dtau", "dhist"],
+                ["x", "tau", "hist", "c0", "dx", "dtau", "dhist", "params"],
                 ["points", "aux", "daux", "dpoints"]),
         }
 

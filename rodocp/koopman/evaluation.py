@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodocp.koopman.model import KoopmanModel, dataset_states
+from rodocp.koopman.lifting import dataset_states
 
 __all__ = ["prediction_errors"]
 
 
-def prediction_errors(model: KoopmanModel, test,  # test: a TrajectoryDataset
-                      horizon: int, indices=None) -> tuple[np.ndarray, np.ndarray | None]:
+def prediction_errors(model, test, horizon: int, indices=None
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
     """World-frame MSE (n_traj, horizon) of predictions from step ``delays`` of every test
     trajectory (or those of ``indices``), with the recorded tensions: rebuilt from the
     model's own state, and (projected models only) with the measured segment base frames
-    instead of the predicted ones."""
+    instead of the predicted ones. ``model``: a KoopmanModel; ``test``: a TrajectoryDataset."""
     lif = model.lifting
     if indices is None:
         x, u = dataset_states(test, lif)

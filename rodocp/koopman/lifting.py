@@ -136,3 +136,16 @@ class Lifting:
         theta = np.concatenate([x[d - i:S1 - 1 - i] for i in range(d + 1)], axis=1)
         v = self.inputs(tensions[1:], previous=tensions[0])[d:]
         return theta, v, x[d + 1:]
+
+
+def dataset_states(dataset, lifting: Lifting, indices=None) -> tuple[np.ndarray, np.ndarray]:
+    """States x (N, S+1, n) and tensions (N, S+1, m) of a TrajectoryDataset."""
+    idx = dataset.complete if indices is None else np.asarray(indices)
+    g = dataset.group
+    xs, us = [], []
+    for i in idx:
+        x = lifting.state(g["points"][int(i)], g["base_positions"][int(i)],
+                          g["base_rotations"][int(i)])
+        xs.append(x)
+        us.append(np.asarray(g["tensions"][int(i)]))
+    return np.stack(xs), np.stack(us)

@@ -11,24 +11,12 @@ from typing import Any
 import numpy as np
 
 from rodocp.koopman.fit import GramData, fit_koopman
-from rodocp.koopman.lifting import Lifting
+from rodocp.koopman.lifting import Lifting, dataset_states
+from rodocp.koopman.quality import SELECTION_HORIZON, multistep_validation, warn_about
 from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
 
-__all__ = ["KoopmanModel", "dataset_states"]
-
-
-def dataset_states(dataset, lifting: Lifting, indices=None) -> tuple[np.ndarray, np.ndarray]:
-    """States x (N, S+1, n) and tensions (N, S+1, m) of a TrajectoryDataset."""
-    idx = dataset.complete if indices is None else np.asarray(indices)
-    g = dataset.group
-    xs, us = [], []
-    for i in idx:
-        x = lifting.state(g["points"][int(i)], g["base_positions"][int(i)],
-                          g["base_rotations"][int(i)])
-        xs.append(x)
-        us.append(np.asarray(g["tensions"][int(i)]))
-    return np.stack(xs), np.stack(us)
+__all__ = ["KoopmanModel", "dataset_states"]  # dataset_states: from lifting, kept here too
 
 
 @dataclass
@@ -137,12 +125,26 @@ class KoopmanModel:
     @classmethod
     def fit(cls, dataset, lifting: Lifting, *, alpha: float | None = 0.0, ridge: float = 0.0,
             validation_fraction: float = 0.1, robot=None, progress: Progress = False,
-            trajectories: int | None = None, alphas=None) -> KoopmanModel:
-        """Fit to a TrajectoryDataset (α = None: choose α among ``alphas`` on the last
-        ``validation_fraction`` of the trajectories).
+            trajectories: int | None = None, alphas=None,
+            horizon: int = SELECTION_HORIZON) -> KoopmanModel:
+        """Fit to a TrajectoryDataset.
 
-        ``trajectories`` limits the fit to the first that many complete trajectories
-        (training and validation together), e.g. to study how much data a model needs.
+        Parameters
+        ----------
+        alpha
+            LASSO weight (0: least squares). None: the candidate of ``alphas`` (default 1e-8,
+            1e-6, 1e-4) whose model predicts the held-out trajectories (the last
+            ``validation_fraction``) best ``horizon`` steps ahead, open loop.
+        trajectories
+            Use only the first that many complete trajectories (training and validation
+            together), e.g. to study how much data a model needs.
+        horizon
+            Steps of the multi-step validation (:mod:`rodocp.koopman.quality`).
+
+        The model's provenance records the one-step errors, the multi-step validation
+        (``multistep_validation``), the spectral radius and ``warnings``
+        (:func:`~rodocp.koopman.quality.fit_warnings`), which are also issued as
+        :class:`~rodocp.koopman.quality.KoopmanFitWarning`.
         """
         t0 = time.perf_counter()
         if robot is not None:
@@ -170,8 +172,26 @@ class KoopmanModel:
                 theta, v, y = lifting.snapshot_pairs(x[0], u[0])
                 gram.add(np.hstack([theta, v]), y)
             grams.append(gram)
+        validation = grams[1] if n_val else None
+        candidates = {}
+        if alpha is None:
+            if not n_val:
+                raise ValueError("choosing alpha needs validation trajectories "
+                                 "(validation_fraction > 0 and at least 2 trajectories)")
+            grid = (1e-8, 1e-6, 1e-4) if alphas is None else tuple(float(a) for a in alphas)
+            best = None
+            for a in grid:
+                K_a, _ = fit_koopman(grams[0], alpha=a, ridge=ridge, progress=progress)
+                trial = cls.from_coefficients(lifting, K_a)
+                score = multistep_validation(trial, dataset, val_idx, horizon)
+                candidates[f"{a:.3g}"] = dict(score, spectral_radius=trial.spectral_radius())
+                if best is None or score["rmse_m"] < best[1]:
+                    best = (a, score["rmse_m"])
+            alpha = best[0]
         K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge, progress=progress,
-                              validation=grams[1] if n_val else None, alphas=alphas)
+                              validation=validation)
+        if candidates:
+            info["candidates"] = candidates
         robot_desc = dataset.attrs["robot"]
         info.update(dataset=str(dataset.path), dataset_robot_hash=dataset.robot_hash,
                     robot=robot_desc["name"], dynamics=Robot.dynamics_of(robot_desc),
@@ -179,8 +199,15 @@ class KoopmanModel:
                     dataset_seed=int(dataset.settings["seed"]),
                     trajectories=int(train_idx.size),
                     validation_trajectories=int(val_idx.size), snapshots=grams[0].count,
-                    fit_seconds=time.perf_counter() - t0)
-        return cls.from_coefficients(lifting, K, info)
+                    regressors=int(K.shape[1]))
+        model = cls.from_coefficients(lifting, K, info)
+        if n_val:
+            model.provenance["multistep_validation"] = multistep_validation(
+                model, dataset, val_idx, horizon)
+        model.provenance["spectral_radius"] = model.spectral_radius()
+        model.provenance["warnings"] = warn_about(model)
+        model.provenance["fit_seconds"] = time.perf_counter() - t0
+        return model
 
     def check_robot(self, robot) -> None:
         """Raise ValueError unless this model was fitted on data of ``robot`` (same physics,

@@ -30,6 +30,12 @@ import casadi as ca
 import numpy as np
 
 from rodocp.robot import Robot, Tendon
+from rodocp.rod.parameters import (
+    SEGMENT_QUANTITIES,
+    TENDON_QUANTITIES,
+    parameter_vector,
+    segment_parameters,
+)
 
 STATIC_STATE = 18
 DYNAMIC_STATE = 24
@@ -72,14 +78,26 @@ def active_tendons(robot: Robot, k: int) -> list[ActiveTendon]:
     return out
 
 
-def _routing(t: ActiveTendon, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """r, r_s, r_ss of a tendon's body-frame routing at segment-local arclength ``s``."""
-    sym = ca.SX.sym("sigma")
-    r = t.tendon.position(sym)
+def routing_position(tendon: Tendon, s: ca.SX, geometry: ca.SX) -> ca.SX:
+    """Body-frame tendon position r at the tendon's own arclength ``s``, with its geometry
+    (offset in m, angle in rad, turns per metre) given as numbers or symbols; a custom
+    routing is its own expression."""
+    if callable(tendon.routing):
+        return ca.reshape(ca.SX(tendon.routing(s)), 3, 1)
+    theta = geometry[1]
+    if tendon.routing == "helical":
+        theta = theta + 2.0 * np.pi * geometry[2] * s
+    return geometry[0] * ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+
+
+def _routing(t: ActiveTendon, s: ca.SX, geometry: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """r, r_s, r_ss of a tendon's body-frame routing at its own arclength ``s``."""
+    sym, geo = ca.SX.sym("sigma"), ca.SX.sym("geometry", 3)
+    r = routing_position(t.tendon, sym, geo)
     r_s = ca.jacobian(r, sym)
     r_ss = ca.jacobian(r_s, sym)
-    f = ca.Function("routing", [sym], [r, r_s, r_ss])
-    return f(s + t.lead)
+    f = ca.Function("routing", [sym, geo], [r, r_s, r_ss])
+    return f(s, geometry)
 
 
 def unpack(y: ca.SX) -> dict[str, ca.SX]:
@@ -94,21 +112,35 @@ class SegmentPhysics:
     """Symbolic pointwise physics of one segment: arclength ODE and tendon point loads.
 
     Arclength ``s`` is local to the segment and ``tau`` holds only the tensions of the tendons
-    that run through it (:attr:`tendons`, in that order), so identical segments share one
-    compiled function.
+    that run through it (:attr:`tendons`, in that order). The physical parameters are the
+    segment's derived vector ``p`` (:func:`~rodocp.rod.parameters.segment_parameters`):
+    symbols in the compiled code, so that segments of equal topology share one function
+    whatever their materials and geometry; numbers (the robot's own, the default) for numeric
+    helpers.
     """
 
-    def __init__(self, robot: Robot, k: int, dynamic: bool):
+    def __init__(self, robot: Robot, k: int, dynamic: bool, p: ca.SX | None = None):
         self.robot, self.k, self.dynamic = robot, k, dynamic
-        seg = robot.segments[k]
-        mat = seg.material
-        self.K = ca.DM(mat.stiffness_matrix)
-        self.B = ca.DM(mat.damping_matrix) if dynamic else ca.DM.zeros(3, 3)
-        self.rho_a = mat.density * mat.area
-        self.rho_j = ca.DM(mat.density * mat.inertia_matrix)
-        self.nx = DYNAMIC_STATE if dynamic else STATIC_STATE
         self.tendons = active_tendons(robot, k)
-        self.gravity = ca.DM(robot.gravity)
+        if p is None:
+            p = segment_parameters(robot, k, parameter_vector(robot), self.tendons)
+        self.p = p
+        n = len(SEGMENT_QUANTITIES)
+        self.K = ca.diag(p[1:4])
+        self.B = p[4] * ca.DM.eye(3) if dynamic else ca.DM.zeros(3, 3)
+        self.rho_a = p[5]
+        self.rho_j = ca.diag(p[6:9])
+        self.gravity = p[9:12]
+        self.air_drag = p[12]
+        m = len(TENDON_QUANTITIES)
+        self.geometry = [p[n + m * j:n + m * j + 3] for j in range(len(self.tendons))]
+        self.lead = [p[n + m * j + 3] for j in range(len(self.tendons))]
+        self.nx = DYNAMIC_STATE if dynamic else STATIC_STATE
+
+    @staticmethod
+    def num_parameters(robot: Robot, k: int) -> int:
+        """Length of segment ``k``'s derived parameter vector ``p``."""
+        return len(SEGMENT_QUANTITIES) + len(TENDON_QUANTITIES) * len(active_tendons(robot, k))
 
     @property
     def tension_indices(self) -> list[int]:
@@ -120,14 +152,14 @@ class SegmentPhysics:
         return self.tension_indices.index(t.index)
 
     def signature(self) -> str:
-        """Everything that defines this segment's functions (equal ⇒ shareable)."""
+        """The topology of this segment's functions (equal ⇒ one compiled function serves)."""
         seg = self.robot.segments[self.k]
         own = set(range(self.robot.tension_slices()[self.k].start,
                         self.robot.tension_slices()[self.k].stop))
-        return repr((self.dynamic, seg.length, seg.nodes, seg.material, self.robot.gravity,
-                     self.robot.air_drag, self.robot.translational_inertia,
-                     self.robot.shear_coupling,
-                     [(t.tendon.describe(), t.lead, t.index in own) for t in self.tendons]))
+        kinds = [(t.tendon.describe()["routing"] if callable(t.tendon.routing)
+                  else t.tendon.routing, t.tendon.span, t.index in own) for t in self.tendons]
+        return repr((self.dynamic, seg.nodes, self.robot.translational_inertia,
+                     self.robot.shear_coupling, kinds))
 
     # -- pointwise quantities ------------------------------------------------------------------
     def curvature(self, m: ca.SX, hist: ca.SX, c0: ca.SX) -> ca.SX:
@@ -147,7 +179,7 @@ class SegmentPhysics:
         G = ca.SX.zeros(3, 3)
         H = ca.SX.zeros(3, 3)
         for j, t in enumerate(self.tendons):
-            r, r_s, r_ss = _routing(t, s)
+            r, r_s, r_ss = _routing(t, s + self.lead[j], self.geometry[j])
             pb_s = ca.cross(u, r) + r_s + E3
             pb_hat = hat(pb_s)
             A_i = -tau[j] * ca.mtimes(pb_hat, pb_hat) / ca.norm_2(pb_s) ** 3
@@ -171,7 +203,7 @@ class SegmentPhysics:
             moment_rhs += ca.mtimes(self.rho_j, w_t) + ca.cross(w, rjw)
             moment_rhs -= ca.mtimes(self.B, hist[9:12])
             if self.robot.translational_inertia:
-                f_ext = f_ext - self.robot.air_drag * ca.mtimes(R, q)
+                f_ext = f_ext - self.air_drag * ca.mtimes(R, q)
         u_s = ca.solve(phi + H, moment_rhs)
         m_s = ca.mtimes(phi, u_s)
         f_tendon = a_sum + ca.mtimes(G, u_s)
@@ -195,7 +227,7 @@ class SegmentPhysics:
         """Curvature K⁻¹ Σ τ (e3 × r) the tendons' moment alone would cause (initial guesses)."""
         m = ca.SX.zeros(3)
         for j, t in enumerate(self.tendons):
-            r, _, _ = _routing(t, s)
+            r, _, _ = _routing(t, s + self.lead[j], self.geometry[j])
             m += tau[j] * ca.cross(E3, r)
         return ca.vertcat(*[m[i] / self.K[i, i] for i in range(3)])
 
@@ -211,9 +243,10 @@ class SegmentPhysics:
         force_b = ca.SX.zeros(3)
         moment_b = ca.SX.zeros(3)
         for t in tendons:
-            r, r_s, _ = _routing(t, s)
+            j = self.local_index(t)
+            r, r_s, _ = _routing(t, s + self.lead[j], self.geometry[j])
             pb_s = ca.cross(u, r) + r_s + E3
-            f = sign * tau[self.local_index(t)] * pb_s / ca.norm_2(pb_s)
+            f = sign * tau[j] * pb_s / ca.norm_2(pb_s)
             force_b += f
             moment_b += ca.cross(r, f)
         return ca.mtimes(x["R"], force_b), moment_b

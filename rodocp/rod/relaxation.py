@@ -32,7 +32,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from rodocp.rod.model import active_tendons, hat
+from rodocp.rod.model import SegmentPhysics, hat, routing_position
 from rodocp.rod.shooting import ShootingProblem
 
 __all__ = ["relaxation_start"]
@@ -70,7 +70,8 @@ def _kinematics_step() -> ca.Function:
 
 
 def relaxation_start(problem: ShootingProblem) -> ca.Function:
-    """The CasADi function (tau, hist, c0) ↦ x of the relaxation start (module docstring).
+    """The CasADi function (tau, hist, c0, params) ↦ x of the relaxation start (module
+    docstring); ``params`` as for the step's other functions.
 
     Parameters
     ----------
@@ -84,6 +85,8 @@ def relaxation_start(problem: ShootingProblem) -> ca.Function:
     tau = ca.MX.sym("tau", robot.num_tendons)
     hist = ca.MX.sym("hist", 12, problem.num_hist)
     c0 = ca.MX.sym("c0")
+    P = ca.MX.sym("params", problem.num_params)
+    seg_p, seg_h, _ = problem.parameter_symbols(P)
     step = _kinematics_step()
     R, p = ca.MX(ca.DM.eye(3).reshape((9, 1))), ca.MX.zeros(3)
     W, Q = ca.MX.zeros(3), ca.MX.zeros(3)
@@ -91,31 +94,32 @@ def relaxation_start(problem: ShootingProblem) -> ca.Function:
     for i, (iv, num_cols) in enumerate(zip(problem.intervals, problem.hist_columns,
                                            strict=True)):
         k = iv.segment
-        s_local = iv.s0 - robot.segment_starts[k] + iv.h * (
-            np.arange(iv.steps)[:, None] + np.array([0.0, 0.5, 0.5, 1.0])).ravel()
-        moment = ca.MX.zeros(3, s_local.size)  # e3 × Σ τ r at every stage point (body frame)
+        phys = SegmentPhysics(robot, k, True, seg_p[k])
+        stages = 4 * iv.steps
+        s_local = seg_h[k] * ca.DM(iv.first + (
+            np.arange(iv.steps)[:, None] + np.array([0.0, 0.5, 0.5, 1.0])).ravel()).T
+        moment = ca.MX.zeros(3, stages)  # e3 × Σ τ r at every stage point (body frame)
         compression = ca.MX(0.0)
-        for t in active_tendons(robot, k):
-            sym = ca.SX.sym("s")
-            r_of_s = ca.Function("r", [sym], [t.tendon.position(sym + t.lead)])
-            r = np.asarray(r_of_s.map(s_local.size)(s_local[None, :]))  # (3, stages)
-            e3_x_r = ca.DM(np.vstack([-r[1], r[0], np.zeros_like(r[0])]))
+        for j, t in enumerate(phys.tendons):
+            sym, geo = ca.SX.sym("s"), ca.SX.sym("geometry", 3)
+            r_of_s = ca.Function("r", [sym, geo], [routing_position(t.tendon, sym, geo)])
+            r = r_of_s.map(stages)(s_local + phys.lead[j], phys.geometry[j])  # (3, stages)
+            e3_x_r = ca.vertcat(-r[1, :], r[0, :], ca.MX.zeros(1, stages))
             moment += tau[t.index] * e3_x_r
             compression += tau[t.index]
-        material = robot.segments[k].material
-        K = ca.DM(np.diag(material.stiffness_matrix))
-        B = ca.DM(np.diag(material.damping_matrix))
-        u_h = hist[6:9, col:col + 4 * iv.steps]
+        K, B = phys.p[1:4], phys.p[4] * ca.DM.ones(3)
+        u_h = hist[6:9, col:col + stages]
         col += num_cols
-        phi = ca.repmat(K + c0 * B, 1, s_local.size)
-        u = (moment - ca.repmat(B, 1, s_local.size) * u_h) / phi
+        phi = ca.repmat(K + c0 * B, 1, stages)
+        u = (moment - ca.repmat(B, 1, stages) * u_h) / phi
         u_t = c0 * u + u_h
         Rm = ca.reshape(R, 3, 3)
         y = [p, R, -compression * Rm[:, 2], moment[:, 0],
              ca.mtimes(Rm.T, Q), ca.mtimes(Rm.T, W)]
         starts.append(ca.vertcat(*y[2:4]) if i == 0 else ca.vertcat(*y))
         chain = step.mapaccum("relaxation_chain", iv.steps, [0, 1, 2, 3], [0, 1, 2, 3])
-        R_all, p_all, W_all, Q_all = chain(R, p, W, Q, u, u_t, iv.h)
+        R_all, p_all, W_all, Q_all = chain(R, p, W, Q, u, u_t, seg_h[k])
         R, p, W, Q = R_all[:, -1], p_all[:, -1], W_all[:, -1], Q_all[:, -1]
     x = ca.vertcat(*starts)
-    return ca.Function("relaxation_start", [tau, hist, c0], [x], ["tau", "hist", "c0"], ["x"])
+    return ca.Function("relaxation_start", [tau, hist, c0, P], [x],
+                       ["tau", "hist", "c0", "params"], ["x"])

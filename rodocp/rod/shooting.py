@@ -28,16 +28,20 @@ from rodocp.rod.model import (
     initial_straight_state,
     terminating_tendons,
 )
+from rodocp.rod.parameters import parameter_vector, segment_parameters
 
 
 @dataclass(frozen=True)
 class Interval:
-    """One shooting interval: ``steps`` RK4 steps of size ``h`` from arclength ``s0``."""
+    """One shooting interval: ``steps`` RK4 steps of size ``h`` from arclength ``s0``, which is
+    node ``first`` of its segment (the compiled code takes h and s0 from the segment's length
+    at run time; ``s0`` and ``h`` here are the robot's own, for numeric helpers)."""
 
     segment: int
     s0: float
     steps: int
     h: float
+    first: int = 0
 
 
 def make_intervals(robot: Robot, per_segment: int = 1) -> list[Interval]:
@@ -50,7 +54,7 @@ def make_intervals(robot: Robot, per_segment: int = 1) -> list[Interval]:
         counts = np.diff(np.linspace(0, seg.nodes, min(per_segment, seg.nodes) + 1).round())
         first = 0
         for c in counts.astype(int):
-            out.append(Interval(k, float(s_start + first * h), int(c), h))
+            out.append(Interval(k, float(s_start + first * h), int(c), h, first))
             first += int(c)
     return out
 
@@ -86,6 +90,7 @@ class ShootingProblem:
         self.num_hist = int(sum(self.hist_columns))
         self.num_unknowns = 6 + self.nx * (len(self.intervals) - 1)
         self.num_nodes_raw = sum(iv.steps + 1 for iv in self.intervals)
+        self.num_params = len(parameter_vector(robot))
 
     # -- symbolic building blocks --------------------------------------------------------------
     def _sx_inputs(self, k: int):
@@ -94,30 +99,35 @@ class ShootingProblem:
         tau = ca.SX.sym("tau", len(self.physics[k].tendons))
         hist = ca.SX.sym("hist", AUX)
         c0 = ca.SX.sym("c0")
-        return y, s, tau, hist, c0
+        p = ca.SX.sym("p", SegmentPhysics.num_parameters(self.robot, k))
+        return y, s, tau, hist, c0, p
+
+    def _symbolic_physics(self, k: int, p: ca.SX) -> SegmentPhysics:
+        return SegmentPhysics(self.robot, k, self.dynamic, p)
 
     def _rhs_functions(self, k: int) -> tuple[ca.Function, ca.Function]:
-        """SX functions (y, s, tau, hist, c0) ↦ (f, aux) and ↦ (f, aux, ∂f/∂y)."""
-        y, s, tau, hist, c0 = self._sx_inputs(k)
-        f, aux = self.physics[k].rhs(y, s, tau, hist, c0)
-        ins = [y, s, tau, hist, c0]
+        """SX functions (y, s, tau, hist, c0, p) ↦ (f, aux) and ↦ (f, aux, ∂f/∂y)."""
+        y, s, tau, hist, c0, p = self._sx_inputs(k)
+        f, aux = self._symbolic_physics(k, p).rhs(y, s, tau, hist, c0)
+        ins = [y, s, tau, hist, c0, p]
         return (ca.Function(f"rhs_seg{k}", ins, [f, aux]),
                 ca.Function(f"rhs_jac_seg{k}", ins, [f, aux, ca.jacobian(f, y)]))
 
-    def _rk4_step(self, k: int, h: float) -> ca.Function:
-        """One RK4 step of segment ``k``: (y, s, tau, hist4, c0) ↦ (y_next, aux at the stages)."""
+    def _rk4_step(self, k: int) -> ca.Function:
+        """One RK4 step of segment ``k``: (y, s, tau, hist4, c0, p, h) ↦ (y_next, aux at the
+        stages)."""
         rhs, _ = self._rhs_functions(k)
-        y, s, tau, _, c0 = self._sx_inputs(k)
-        hist4 = ca.SX.sym("hist4", AUX, 4)
-        k1, a1 = rhs(y, s, tau, hist4[:, 0], c0)
-        k2, a2 = rhs(y + h / 2 * k1, s + h / 2, tau, hist4[:, 1], c0)
-        k3, a3 = rhs(y + h / 2 * k2, s + h / 2, tau, hist4[:, 2], c0)
-        k4, a4 = rhs(y + h * k3, s + h, tau, hist4[:, 3], c0)
+        y, s, tau, _, c0, p = self._sx_inputs(k)
+        hist4, h = ca.SX.sym("hist4", AUX, 4), ca.SX.sym("h")
+        k1, a1 = rhs(y, s, tau, hist4[:, 0], c0, p)
+        k2, a2 = rhs(y + h / 2 * k1, s + h / 2, tau, hist4[:, 1], c0, p)
+        k3, a3 = rhs(y + h / 2 * k2, s + h / 2, tau, hist4[:, 2], c0, p)
+        k4, a4 = rhs(y + h * k3, s + h, tau, hist4[:, 3], c0, p)
         y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function(f"rk4_seg{k}", [y, s, tau, hist4, c0],
+        return ca.Function(f"rk4_seg{k}", [y, s, tau, hist4, c0, p, h],
                            [y_next, ca.horzcat(a1, a2, a3, a4)])
 
-    def _rk4_sensitivity(self, k: int, h: float, directions: int) -> ca.Function:
+    def _rk4_sensitivity(self, k: int, directions: int) -> ca.Function:
         """The RK4 step carrying the derivative Φ (nx × ``directions``) of its state along.
 
         The sensitivity is the exact derivative of the discrete RK4 map (chain rule through
@@ -128,38 +138,39 @@ class ShootingProblem:
         ym, phi = ca.MX.sym("y", self.nx), ca.MX.sym("phi", self.nx, directions)
         sm, taum = ca.MX.sym("s"), ca.MX.sym("tau", n_tau)
         hm, cm = ca.MX.sym("hist4", AUX, 4), ca.MX.sym("c0")
+        pm = ca.MX.sym("p", SegmentPhysics.num_parameters(self.robot, k))
+        h = ca.MX.sym("h")
         eye = ca.DM.eye(self.nx)
-        k1, _, J1 = rhs_jac(ym, sm, taum, hm[:, 0], cm)
-        k2, _, J2 = rhs_jac(ym + h / 2 * k1, sm + h / 2, taum, hm[:, 1], cm)
+        k1, _, J1 = rhs_jac(ym, sm, taum, hm[:, 0], cm, pm)
+        k2, _, J2 = rhs_jac(ym + h / 2 * k1, sm + h / 2, taum, hm[:, 1], cm, pm)
         D2 = ca.mtimes(J2, eye + h / 2 * J1)
-        k3, _, J3 = rhs_jac(ym + h / 2 * k2, sm + h / 2, taum, hm[:, 2], cm)
+        k3, _, J3 = rhs_jac(ym + h / 2 * k2, sm + h / 2, taum, hm[:, 2], cm, pm)
         D3 = ca.mtimes(J3, eye + h / 2 * D2)
-        k4, _, J4 = rhs_jac(ym + h * k3, sm + h, taum, hm[:, 3], cm)
+        k4, _, J4 = rhs_jac(ym + h * k3, sm + h, taum, hm[:, 3], cm, pm)
         D4 = ca.mtimes(J4, eye + h * D3)
         A = eye + h / 6 * (J1 + 2 * D2 + 2 * D3 + D4)
         y_next = ym + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function(f"rk4_sens_seg{k}_{directions}", [ym, phi, sm, taum, hm, cm],
+        return ca.Function(f"rk4_sens_seg{k}_{directions}", [ym, phi, sm, taum, hm, cm, pm, h],
                            [y_next, ca.mtimes(A, phi)]).expand()
 
     def _translation_invariant(self, k: int) -> bool:
         """Whether segment ``k``'s arclength ODE ignores the position p (then ∂y_end/∂p0 is
         [I; 0] and p needs no sensitivity directions)."""
-        rhs, _ = self._rhs_functions(k)
-        y, s, tau, hist, c0 = self._sx_inputs(k)
-        f, _ = rhs(y, s, tau, hist, c0)
+        y, s, tau, hist, c0, p = self._sx_inputs(k)
+        f, _ = self._symbolic_physics(k, p).rhs(y, s, tau, hist, c0)
         return not ca.depends_on(f, y[0:3])
-
 
     def _pointwise(self, k: int) -> tuple[ca.Function, ca.Function, ca.Function]:
         """(aux at a node, point load of terminating tendons, point load of entering ones)."""
-        phys = self.physics[k]
-        y, s, tau, hist, c0 = self._sx_inputs(k)
+        y, s, tau, hist, c0, p = self._sx_inputs(k)
+        phys = self._symbolic_physics(k, p)
+        ins = [y, s, tau, hist, c0, p]
         _, aux = phys.rhs(y, s, tau, hist, c0)
-        f_aux = ca.Function(f"aux_seg{k}", [y, s, tau, hist, c0], [aux])
+        f_aux = ca.Function(f"aux_seg{k}", ins, [aux])
         term = phys.point_load(y, s, tau, hist, c0, terminating_tendons(self.robot, k), -1.0)
         ent = phys.point_load(y, s, tau, hist, c0, entering_tendons(self.robot, k), +1.0)
-        f_term = ca.Function(f"term_seg{k}", [y, s, tau, hist, c0], list(term))
-        f_ent = ca.Function(f"enter_seg{k}", [y, s, tau, hist, c0], list(ent))
+        f_term = ca.Function(f"term_seg{k}", ins, list(term))
+        f_ent = ca.Function(f"enter_seg{k}", ins, list(ent))
         return f_aux, f_term, f_ent
 
     def _base_state(self, nm: ca.MX) -> ca.MX:
@@ -172,32 +183,34 @@ class ShootingProblem:
         off = 6 + self.nx * (i - 1)
         return x[off:off + self.nx]
 
-    def _boundary_residual(self, x, ends, tau_parts, hist_parts, c0, point) -> ca.MX:
-        """Continuity/jump and free-end conditions, given the interval end states ``ends``."""
-        robot = self.robot
-        seg_start = robot.segment_starts
+    def _boundary_residual(self, x, ends, tau_parts, hist_parts, c0, point, sym) -> ca.MX:
+        """Continuity/jump and free-end conditions, given the interval end states ``ends``
+        (``sym``: the parameters, see :meth:`parameter_symbols`)."""
         residuals = []
+        seg_p, seg_h, P = sym
         for i, iv in enumerate(self.intervals):
+            k = iv.segment
             y_end, h_end = ends[i], hist_parts[i][:, -1]
-            s_end = iv.s0 - seg_start[iv.segment] + iv.h * iv.steps
-            tau_k = tau_parts[iv.segment]
+            s_end = seg_h[k] * (iv.first + iv.steps)
+            tau_k = tau_parts[k]
             last = i == len(self.intervals) - 1
             f_term = m_term = 0
-            if last or self.intervals[i + 1].segment != iv.segment:
-                f_term, m_term = point[iv.segment][1](y_end, s_end, tau_k, h_end, c0)
+            if last or self.intervals[i + 1].segment != k:
+                f_term, m_term = point[k][1](y_end, s_end, tau_k, h_end, c0, seg_p[k])
             if last:
                 R_end = ca.reshape(y_end[3:12], 3, 3)
-                f_tip = ca.DM(robot.tip_force) + f_term
-                m_tip = ca.mtimes(R_end.T, ca.DM(robot.tip_moment)) + m_term
+                f_tip = P[3:6] + f_term
+                m_tip = ca.mtimes(R_end.T, P[6:9]) + m_term
                 residuals += [y_end[12:15] - f_tip, y_end[15:18] - m_tip]
                 continue
             nxt = self.intervals[i + 1]
             y_next = self._interval_start(x, i + 1)
-            if nxt.segment == iv.segment:
+            if nxt.segment == k:
                 residuals.append(y_next - y_end)
                 continue
             f_ent, m_ent = point[nxt.segment][2](y_next, 0.0, tau_parts[nxt.segment],
-                                                 hist_parts[i + 1][:, 0], c0)
+                                                 hist_parts[i + 1][:, 0], c0,
+                                                 seg_p[nxt.segment])
             jump = ca.vertcat(ca.MX.zeros(12), f_term + f_ent, m_term + m_ent,
                               ca.MX.zeros(self.nx - STATIC_STATE))
             residuals.append(y_next - (y_end - jump))
@@ -209,7 +222,7 @@ class ShootingProblem:
         limit = max(1, self.robot.segments[iv.segment].nodes // self.newton_steps)
         return max(d for d in range(1, limit + 1) if iv.steps % d == 0)
 
-    def _end_sensitivities(self, x, tau_parts, hist_parts, c0, exact: bool) -> list:
+    def _end_sensitivities(self, x, tau_parts, hist_parts, c0, sym, exact: bool) -> list:
         """Per interval: (y_end, Φ) with Φ = ∂y_end/∂y_start (nx × nx) by the RK4 sensitivity.
 
         Unless ``exact``, the sensitivities are integrated with longer RK4 steps (see
@@ -218,7 +231,8 @@ class ShootingProblem:
         are propagated: the base's n, m for the first interval, and no position directions
         where the ODE ignores p (then ∂y_end/∂p0 = [I; 0]).
         """
-        nx, seg_start = self.nx, self.robot.segment_starts
+        nx = self.nx
+        seg_p, seg_h, _ = sym
         cache: dict[tuple, ca.Function] = {}
         out = []
         for i, iv in enumerate(self.intervals):
@@ -229,9 +243,9 @@ class ShootingProblem:
             n_dir = last_dir - first_dir
             step_len = 1 if exact else self._stride(iv)
             steps = iv.steps // step_len
-            key = (self.physics[k].signature(), steps, iv.h * step_len, n_dir)
+            key = (self.physics[k].signature(), steps, n_dir)
             if key not in cache:
-                sens = self._rk4_sensitivity(k, iv.h * step_len, n_dir)
+                sens = self._rk4_sensitivity(k, n_dir)
                 cache[key] = sens.mapaccum("sens", steps, 2)
             h_iv = hist_parts[i]
             nodes = np.arange(steps) * step_len  # fine node index at each step's start
@@ -242,28 +256,43 @@ class ShootingProblem:
                 half = 4 * (nodes + step_len // 2) + step_len % 2
                 cols = np.column_stack([4 * nodes, half, half, 4 * (nodes + step_len)])
                 cols = cols.ravel()
-            s_row = (iv.s0 - seg_start[k]) + iv.h * ca.DM(nodes).T
+            s_row = seg_h[k] * ca.DM(iv.first + nodes).T
             seed = ca.DM.eye(nx)[:, first_dir:last_dir]
             y_all, phi_all = cache[key](self._interval_start(x, i), seed, s_row,
                                         ca.repmat(tau_parts[k], 1, steps),
                                         h_iv[:, [int(c) for c in cols]],
-                                        ca.repmat(c0, 1, steps))
+                                        ca.repmat(c0, 1, steps),
+                                        ca.repmat(seg_p[k], 1, steps),
+                                        ca.repmat(seg_h[k] * step_len, 1, steps))
             blocks = [ca.MX(nx, first_dir), phi_all[:, -n_dir:], ca.MX(nx, nx - last_dir)]
             if i > 0 and free_p:
                 blocks[0] = ca.MX(ca.DM.eye(nx)[:, 0:3])
             out.append((y_all[:, -1], ca.horzcat(*blocks)))
         return out
 
+    def parameter_symbols(self, P: ca.MX) -> tuple[list, list, ca.MX]:
+        """Per segment its derived parameters and its RK4 step h = length / nodes, and the
+        robot's parameters ``P`` (:func:`~rodocp.rod.parameters.parameter_vector`)."""
+        seg_p = [segment_parameters(self.robot, k, P, phys.tendons)
+                 for k, phys in enumerate(self.physics)]
+        seg_h = [p[0] / seg.nodes for p, seg in zip(seg_p, self.robot.segments, strict=True)]
+        return seg_p, seg_h, P
+
     def build(self) -> dict[str, ca.Function]:
         """CasADi functions ``residual``, ``residual_jacobian`` and ``profile``, and with
         ``newton_steps`` also ``newton_jacobian`` (F and an approximate J, for Newton; not
         built when it would be the exact one).
 
-        Inputs are ``(x, tau)`` for statics and ``(x, tau, hist, c0)`` for dynamics, where
-        ``hist`` is (AUX × num_hist) and ``c0`` the BDF-α coefficient.
+        Inputs are ``(x, tau, params)`` for statics and ``(x, tau, hist, c0, params)`` for
+        dynamics, where ``hist`` is (AUX × num_hist), ``c0`` the BDF-α coefficient and
+        ``params`` the robot's :func:`~rodocp.rod.parameters.parameter_vector`: the functions
+        serve every robot of this one's topology.
         """
         robot = self.robot
         x = ca.MX.sym("x", self.num_unknowns)
+        P = ca.MX.sym("params", self.num_params)
+        sym = self.parameter_symbols(P)
+        seg_p, seg_h, _ = sym
         tau = ca.MX.sym("tau", robot.num_tendons)
         if self.dynamic:
             hist = ca.MX.sym("hist", AUX, self.num_hist)
@@ -275,7 +304,6 @@ class ShootingProblem:
         for k, phys in enumerate(self.physics):
             by_signature.setdefault(phys.signature(), self._pointwise(k))
         point = [by_signature[phys.signature()] for phys in self.physics]
-        seg_start = robot.segment_starts
         tau_parts = [tau[p.tension_indices] if p.tension_indices else ca.MX(0, 1)
                      for p in self.physics]
         hist_parts, col = [], 0
@@ -284,35 +312,37 @@ class ShootingProblem:
             col += cols
         nodes, auxes, ends = [], [], []
         for i, iv in enumerate(self.intervals):
+            k = iv.segment
             y0 = self._interval_start(x, i)
-            key = (self.physics[iv.segment].signature(), iv.steps, iv.h)
+            key = (self.physics[k].signature(), iv.steps)
             if key not in steppers:
-                steppers[key] = self._rk4_step(iv.segment, iv.h).mapaccum(iv.steps)
-            tau_k, h_iv = tau_parts[iv.segment], hist_parts[i]
-            s_local = iv.s0 - seg_start[iv.segment]
-            s_row = s_local + iv.h * ca.DM(np.arange(iv.steps)).T
+                steppers[key] = self._rk4_step(k).mapaccum(iv.steps)
+            tau_k, h_iv = tau_parts[k], hist_parts[i]
+            s_row = seg_h[k] * ca.DM(iv.first + np.arange(iv.steps)).T
             y_all, aux_all = steppers[key](y0, s_row, ca.repmat(tau_k, 1, iv.steps),
-                                           h_iv[:, :4 * iv.steps], ca.repmat(c0, 1, iv.steps))
+                                           h_iv[:, :4 * iv.steps], ca.repmat(c0, 1, iv.steps),
+                                           ca.repmat(seg_p[k], 1, iv.steps),
+                                           ca.repmat(seg_h[k], 1, iv.steps))
             y_end = y_all[:, -1]
-            aux_end = point[iv.segment][0](y_end, s_local + iv.h * iv.steps, tau_k,
-                                          h_iv[:, -1], c0)
+            aux_end = point[k][0](y_end, seg_h[k] * (iv.first + iv.steps), tau_k,
+                                  h_iv[:, -1], c0, seg_p[k])
             nodes.append(ca.horzcat(y0, y_all))
             auxes.append(ca.horzcat(aux_all, aux_end))
             ends.append(y_end)
-        F = self._boundary_residual(x, ends, tau_parts, hist_parts, c0, point)
+        F = self._boundary_residual(x, ends, tau_parts, hist_parts, c0, point, sym)
         # Jacobian by the chain rule: F(x, Y_end(x)) with dY_end/dx = Φ · dY0/dx.
         end_syms = [ca.MX.sym(f"ye{i}", self.nx) for i in range(len(self.intervals))]
-        F_sym = self._boundary_residual(x, end_syms, tau_parts, hist_parts, c0, point)
+        F_sym = self._boundary_residual(x, end_syms, tau_parts, hist_parts, c0, point, sym)
         starts = ca.vertcat(*[self._interval_start(x, i) for i in range(len(self.intervals))])
         dstart_dx = ca.jacobian(starts, x)
-        ins = [x, tau, hist, c0] if self.dynamic else [x, tau]
-        names = ["x", "tau", "hist", "c0"] if self.dynamic else ["x", "tau"]
+        ins = [x, tau, hist, c0, P] if self.dynamic else [x, tau, P]
+        names = ["x", "tau", "hist", "c0", "params"] if self.dynamic else ["x", "tau", "params"]
         partials = ca.Function("partials", ins + end_syms,
                                [F_sym, ca.jacobian(F_sym, x),
                                 ca.jacobian(F_sym, ca.vertcat(*end_syms))])
 
         def jacobian(exact: bool) -> tuple[ca.MX, ca.MX]:
-            sens = self._end_sensitivities(x, tau_parts, hist_parts, c0, exact)
+            sens = self._end_sensitivities(x, tau_parts, hist_parts, c0, sym, exact)
             F_s, dF_dx, dF_dend = partials(*ins, *[y for y, _ in sens])
             phis = ca.diagcat(*[phi for _, phi in sens])
             return F_s, dF_dx + ca.mtimes(ca.mtimes(dF_dend, phis), dstart_dx)

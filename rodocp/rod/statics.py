@@ -10,6 +10,7 @@ from rodocp._buffered import BufferedFunction, newton_functions
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.newton import NewtonResult, NewtonSolver
+from rodocp.rod.parameters import parameter_vector, topology, topology_label
 from rodocp.rod.shooting import ShootingProblem
 from rodocp.shape import Shape, shape_from_nodes
 
@@ -37,13 +38,16 @@ class StaticsSolver:
         self.robot = robot
         self.problem = ShootingProblem(robot, dynamic=False, per_segment=intervals_per_segment)
         # statics is the same for both rod dynamics: one compiled solver serves both
-        key = {"robot": robot.for_statics().describe(), "kind": "statics",
+        # keyed by the topology: a robot differing only in its parameters reuses the code
+        key = {"topology": topology(robot.for_statics()), "kind": "statics",
                "intervals_per_segment": intervals_per_segment}
         self.functions, self.compile_info = compiled_functions(
-            key, self.problem.build, label=f"statics_{robot.name}")
-        self._residual = BufferedFunction(self.functions["residual"])
-        self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"])
-        self._profile = BufferedFunction(self.functions["profile"])
+            key, self.problem.build, label=topology_label("statics", robot))
+        self.params = parameter_vector(robot)
+        self._residual = BufferedFunction(self.functions["residual"], self.params)
+        self._residual_jacobian = BufferedFunction(self.functions["residual_jacobian"],
+                                                   self.params)
+        self._profile = BufferedFunction(self.functions["profile"], self.params)
         self.newton = NewtonSolver(tol=tol, max_iter=40,
                                    bandwidths=self._residual_jacobian.bandwidths(1))
         self._node_s = self.problem.node_arclength()
