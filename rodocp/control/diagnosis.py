@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from collections import Counter
 
-import numpy as np
-
 from rodocp.control.closed_loop import ClosedLoopResult
+from rodocp.koopman.quality import diverges, growth
 
 __all__ = ["diagnose", "FAILED_FRACTION"]
 
@@ -37,16 +36,14 @@ def diagnose(controller, result: ClosedLoopResult) -> str | None:
     else:
         return None
     model = getattr(controller, "model", None)
-    if model is not None and hasattr(model, "spectral_radius"):
+    horizon = getattr(controller, "horizon", None)
+    if model is not None and hasattr(model, "spectral_radius") and horizon:
         rho = model.spectral_radius()
-        horizon = getattr(controller, "horizon", None)
-        if rho > 1.0 + 1e-6:
-            with np.errstate(over="ignore"):
-                growth = float(np.power(rho, horizon)) if horizon else np.inf
-            grows = f"by {growth:.2g}× " if np.isfinite(growth) else ""
+        if diverges(rho, horizon):
             return (f"{what}: the model's predictions diverge over the horizon (spectral "
-                    f"radius {rho:.3g}: they grow {grows}over {horizon} steps); refit it with "
-                    f"more trajectories, a larger --alpha or fewer --delays")
+                    f"radius {rho:.3g}: they grow by {growth(rho, horizon)} over {horizon} "
+                    f"steps); refit it with more trajectories, a larger --alpha or fewer "
+                    f"--delays")
     failures = [s for s, ok in zip(result.statuses, result.succeeded, strict=True)
                 if not ok and s]
     status = Counter(failures).most_common(1)

@@ -9,7 +9,7 @@ predictions grow without bound (measured: spectral radius 5.99 on 43 trajectorie
   horizon (the Koopman MPC's, 60 steps, by default), as an RMS distance in metres, against
   **persistence** (the shape held at its last measurement), the predictor that needs no model;
 * the **spectral radius** of A: the rod is damped, so a model with ρ(A) > 1 predicts motion
-  that grows where the robot's decays;
+  that grows where the robot's decays (called unstable when ρ(A)^H > :data:`GROWTH_LIMIT`);
 * the **amount of data** against the number of regressors.
 """
 
@@ -21,8 +21,8 @@ import numpy as np
 
 from rodocp.koopman.evaluation import prediction_errors
 
-__all__ = ["KoopmanFitWarning", "multistep_validation", "fit_warnings",
-           "SNAPSHOTS_PER_REGRESSOR", "SELECTION_HORIZON"]
+__all__ = ["KoopmanFitWarning", "multistep_validation", "fit_warnings", "diverges", "growth",
+           "warn_about", "GROWTH_LIMIT", "SNAPSHOTS_PER_REGRESSOR", "SELECTION_HORIZON"]
 
 SELECTION_HORIZON = 60
 """Default horizon of the multi-step validation (steps): that of ``rodocp control``'s
@@ -30,7 +30,11 @@ Koopman MPC."""
 SNAPSHOTS_PER_REGRESSOR = 10
 """Fewer snapshots per regressor (lifted state plus inputs) than this draw a warning: a
 regression needs several independent samples per coefficient of each row."""
-SPECTRAL_RADIUS_LIMIT = 1.0 + 1e-6
+GROWTH_LIMIT = 2.0
+"""A model whose slowest mode grows more than this factor over the horizon (ρ(A)^H) is called
+unstable. The paper's least-squares models have ρ(A) = 1.0006–1.0017 (a Δu model carries the
+tensions as integrators, whose fitted eigenvalues land near 1): 1.1× over 60 steps, and they
+control well; the starved model of issue #27 had ρ = 5.99."""
 
 
 class KoopmanFitWarning(UserWarning):
@@ -79,9 +83,9 @@ def fit_warnings(model) -> list[str]:
     remedy = "collect more trajectories, raise --alpha (LASSO), or use fewer --delays"
     out = []
     rho = model.spectral_radius()
-    if rho > SPECTRAL_RADIUS_LIMIT:
+    if diverges(rho, horizon):
         out.append(f"the model is unstable: spectral radius {rho:.3g} > 1, so its predictions "
-                   f"grow by up to {_growth(rho, horizon)} over {horizon} steps where the damped "
+                   f"grow by up to {growth(rho, horizon)} over {horizon} steps where the damped "
                    f"rod's motion decays; {remedy}")
     snapshots, regressors = p.get("snapshots"), p.get("regressors")
     if snapshots is not None and regressors and snapshots < SNAPSHOTS_PER_REGRESSOR * regressors:
@@ -96,7 +100,14 @@ def fit_warnings(model) -> list[str]:
     return out
 
 
-def _growth(rho: float, horizon: int) -> str:
+def diverges(rho: float, horizon: int) -> bool:
+    """Whether a model of spectral radius ``rho`` grows more than :data:`GROWTH_LIMIT` over
+    ``horizon`` steps."""
+    return horizon * np.log(max(rho, 1e-300)) > np.log(GROWTH_LIMIT)
+
+
+def growth(rho: float, horizon: int) -> str:
+    """ρ^H as text ("2.3e+02×")."""
     with np.errstate(over="ignore"):
         g = float(np.power(rho, horizon))
     return f"{g:.2g}×" if np.isfinite(g) else "more than 1e300×"
