@@ -25,7 +25,7 @@ def test_an_unstable_model_warns_with_its_growth_and_what_to_do():
     texts = fit_warnings(model_with_radius(1.05, snapshots=10_000, regressors=21))
     assert len(texts) == 1
     assert "spectral radius 1.05" in texts[0] and "more trajectories" in texts[0]
-    assert "19×" in texts[0]  # 1.05 ** 60, the default horizon
+    assert "18.7×" in texts[0]  # 1.05 ** 60, the default horizon
     # the paper's models: ρ slightly above 1 from the Δu integrators, 1.1× over 60 steps
     assert fit_warnings(model_with_radius(1.0017, snapshots=10_000, regressors=21)) == []
 

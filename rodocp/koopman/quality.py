@@ -75,8 +75,9 @@ def multistep_validation(model, dataset, indices, horizon: int = SELECTION_HORIZ
 def fit_warnings(model) -> list[str]:
     """What is wrong with a fitted model for control, each with what to do (empty: nothing).
 
-    Reads the model's provenance (as :meth:`KoopmanModel.fit` records it): the spectral radius,
-    the snapshots and regressors, and the multi-step validation when there was one.
+    Reads the model's provenance (as :meth:`rodocp.koopman.model.KoopmanModel.fit` records
+    it): the spectral radius, the snapshots and regressors, and the multi-step validation when
+    there was one.
     """
     p = model.provenance
     horizon = p.get("multistep_validation", {}).get("horizon", SELECTION_HORIZON)
@@ -110,7 +111,7 @@ def growth(rho: float, horizon: int) -> str:
     """ρ^H as text ("2.3e+02×")."""
     with np.errstate(over="ignore"):
         g = float(np.power(rho, horizon))
-    return f"{g:.2g}×" if np.isfinite(g) else "more than 1e300×"
+    return f"{g:.3g}×" if np.isfinite(g) else "more than 1e300×"
 
 
 def warn_about(model) -> list[str]:
