@@ -28,7 +28,7 @@ from rodocp.rod.shooting import ShootingProblem
 from rodocp.rod.statics import statics_solver
 from rodocp.shape import Shape, shape_from_nodes
 
-__all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats"]
+__all__ = ["BDFAlpha", "SimulationError", "Simulator", "StepStats", "default_intervals"]
 
 
 class SimulationError(RuntimeError):
@@ -82,6 +82,19 @@ class StepStats:
     """Backward-Euler sub-steps of the last resort (0: the step is the BDF-α step)."""
 
 
+def default_intervals(robot: Robot) -> int:
+    """Shooting intervals per segment of a :class:`Simulator` by default.
+
+    The full physics: 4. Its step's arclength ODE carries the tendons' compression (up to
+    24 N on a rod whose Euler load is ~0.4 N) and the inertia c0²ρA, whose modes grow along
+    an interval like exp(λ L) with λ ≈ 8–12 /m; on half-metre intervals Newton's basin
+    after a jump in tensions was too small (3-segment bang-bang: 17 of 20 runs failed with 2
+    intervals per segment, 0 of 10 with 4; ramp-and-hold 0.95× / 1.23× the time per step on 1 /
+    3 segments, the same solution to 1e-10 m). The paper's dynamics: 2 (its failures came
+    from the start, not the conditioning: 5 or 10 intervals did not help)."""
+    return 4 if robot.translational_inertia else 2
+
+
 class Simulator:
     """Time-stepping simulator of a tendon robot (the plant of every later experiment).
 
@@ -92,7 +105,9 @@ class Simulator:
     dt
         Time step in s (the paper: 0.01).
     intervals_per_segment
-        Shooting intervals per segment.
+        Shooting intervals per segment; None: :func:`default_intervals` (4 on the full physics,
+        2 on the paper's dynamics). The solution does not depend on it (the RK4 grid is the
+        nodes'), only the conditioning of Newton's problem does.
     tol
         Newton tolerance on the max-norm of the residual.
     max_iter
@@ -121,12 +136,14 @@ class Simulator:
     >>> shape = sim.step([2.0, 0.0, 0.0])
     """
 
-    def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int = 2,
+    def __init__(self, robot: Robot, dt: float = 0.01, *, intervals_per_segment: int | None = None,
                  tol: float = 1e-9, max_iter: int = 25, reuse_jacobian: bool = True,
                  globalize: bool = True, newton_steps: int | None = 10):
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
         self.robot, self.dt = robot, float(dt)
+        if intervals_per_segment is None:
+            intervals_per_segment = default_intervals(robot)
         self.bdf = BDFAlpha(self.dt, robot.alpha)
         self.problem = ShootingProblem(robot, dynamic=True, per_segment=intervals_per_segment,
                                        newton_steps=newton_steps)
