@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from rodocp.compile import describe_build
+from rodocp.control.scenario import NoisySensor
 from rodocp.data import RampHoldSchedule
 from rodocp.dataset import FORMAT_VERSION, DatasetError, open_store
 from rodocp.progress import Progress, progress_bar
@@ -55,6 +56,10 @@ class CollectionSettings:
     """Steps per hold."""
     full_shape: bool = False
     """Also record the full-resolution backbone positions."""
+    noise_mm: float = 0.0
+    """σ of the sensor noise on the recorded points and segment base frames, mm
+    (:class:`rodocp.control.scenario.NoisySensor`, seeded per trajectory); the tip, the
+    tensions and the full shape stay exact."""
 
     def __post_init__(self) -> None:
         for f in ("trajectories", "steps", "points_per_segment"):
@@ -63,6 +68,16 @@ class CollectionSettings:
                 raise ValueError(f"{f} must be an integer >= 1, got {v!r}")
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be > 0 s, got {self.dt!r}")
+        if not (np.isfinite(self.noise_mm) and self.noise_mm >= 0):
+            raise ValueError(f"noise_mm must be a finite number >= 0, got {self.noise_mm!r}")
+
+    def record(self) -> dict[str, Any]:
+        """The settings as stored with a data set (``noise_mm`` only when there is noise, so
+        that noise-free data sets keep the record, and the resumability, they always had)."""
+        out = asdict(self)
+        if not out["noise_mm"]:
+            del out["noise_mm"]
+        return out
 
     def schedule(self, num_tendons: int, index: int) -> RampHoldSchedule:
         """The input schedule of trajectory ``index``."""
@@ -111,12 +126,14 @@ def simulate_trajectory(robot: Robot, settings: CollectionSettings,
     schedule = settings.schedule(robot.num_tendons, index)
     S = settings.steps
     rec = _empty_record(robot, settings)
+    sensor = NoisySensor(settings.points_per_segment, 1e-3 * settings.noise_mm,
+                         np.random.default_rng([settings.seed, index, 29]))
     try:
         shape = sim.reset()
-        _record(rec, 0, shape, settings, 0)
+        _record(rec, 0, shape, sensor, 0)
         for k in range(S):
             shape = sim.step(schedule.tension(k))
-            _record(rec, k + 1, shape, settings, sim.last_stats.iterations)
+            _record(rec, k + 1, shape, sensor, sim.last_stats.iterations)
     except SimulationError as err:
         return {"index": index, "error": str(err)}
     rec["targets"] = schedule.targets
@@ -138,9 +155,11 @@ def _empty_record(robot: Robot, settings: CollectionSettings) -> dict[str, np.nd
     return rec
 
 
-def _record(rec, k, shape, settings, iterations) -> None:
-    rec["points"][k] = shape.subsample(settings.points_per_segment)
-    rec["base_positions"][k], rec["base_rotations"][k] = shape.segment_base_frames()
+def _record(rec, k, shape, sensor: NoisySensor, iterations) -> None:
+    measured = sensor.measure(shape)
+    rec["points"][k] = measured.points
+    rec["base_positions"][k], rec["base_rotations"][k] = (measured.base_positions,
+                                                          measured.base_rotations)
     rec["tip_position"][k] = shape.tip_position
     rec["tip_rotation"][k] = shape.tip_rotation
     rec["tensions"][k] = shape.tensions
@@ -166,7 +185,7 @@ def _create_store(path: Path, robot: Robot, settings: CollectionSettings):
     group.attrs.update({
         "format": "rodocp-trajectories", "format_version": FORMAT_VERSION,
         "robot": robot.describe(), "robot_hash": robot.spec_hash(),
-        "settings": asdict(settings), "rodocp_version": __version__, "failures": {},
+        "settings": settings.record(), "rodocp_version": __version__, "failures": {},
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     })
     return group
@@ -181,7 +200,7 @@ def _open_for_resume(path: Path, robot: Robot, settings: CollectionSettings):
         raise DatasetError(f"cannot resume {path}: it was collected for robot "
                            f"{attrs['robot']['name']!r}, not {robot.name!r}")
     stored = attrs.get("settings", {})
-    mine = asdict(settings)
+    mine = settings.record()
     diff = [f"{k}: stored {stored.get(k)!r}, requested {mine[k]!r}"
             for k in mine if stored.get(k) != mine[k]]
     if diff:

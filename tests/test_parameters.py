@@ -50,7 +50,8 @@ def test_parametric_functions_equal_the_specialised_ones(seed):
     np.testing.assert_allclose(shape.positions, ref["statics"], rtol=0, atol=1e-9)
     tau = np.asarray(reference_tool.TENSIONS)
     for dynamics in ("full", "paper"):
-        sim = rodocp.Simulator(robot.with_dynamics(dynamics), dt=0.01)
+        # the reference's layout (25d7163's default: 2 shooting intervals per segment)
+        sim = rodocp.Simulator(robot.with_dynamics(dynamics), dt=0.01, intervals_per_segment=2)
         r = ref[dynamics]
         x, hist = np.asarray(r["x"]), np.asarray(r["hist"])
         # the same functions: at the reference's own state, F ≈ 0 and ∂F/∂x to round-off

@@ -9,7 +9,9 @@ from rodocp.cli.common import (
     add_command,
     add_progress_option,
     add_robot_arguments,
+    add_scenario_options,
     load_robot_from_args,
+    scenario_from_args,
 )
 
 
@@ -19,7 +21,8 @@ def add_parser(sub) -> None:
         "rodocp collect tendon_3seg --trajectories 480 --workers 2 --out data/3seg.zarr",
         "rodocp collect tendon_3seg --out data/3seg.zarr --workers 2 --resume",
         "rodocp collect tendon_5seg --dynamics paper --scheduler tcp://10.0.0.1:8786 "
-        "--out 5seg.zarr"])
+        "--out 5seg.zarr",
+        "rodocp collect tendon_2seg --scenario realistic --scenario-seed 1 --out true1.zarr"])
     add_robot_arguments(p)
     p.add_argument("--trajectories", type=int, default=480)
     p.add_argument("--steps", type=int, default=250)
@@ -36,6 +39,7 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     p.add_argument("--on-failure", choices=("skip", "retry"), default="skip",
                    help="on resume, skip or retry trajectories whose simulation failed")
+    add_scenario_options(p)
     add_progress_option(p)
     p.set_defaults(func=cmd_collect)
 
@@ -44,13 +48,15 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from rodocp.collect import CollectionSettings, collect
     from rodocp.dataset import DatasetError
 
-    robot = load_robot_from_args(args)
+    world = scenario_from_args(args)
+    robot = world.true_robot(load_robot_from_args(args))  # data come from the true robot
     if not args.out.endswith(".zarr"):
         raise UserError(f"--out: expected a directory ending in .zarr, got {args.out!r}")
     try:
         settings = CollectionSettings(
             trajectories=args.trajectories, steps=args.steps, seed=args.seed, dt=args.dt,
-            points_per_segment=args.points_per_segment, full_shape=args.full_shape)
+            points_per_segment=args.points_per_segment, full_shape=args.full_shape,
+            noise_mm=world.noise_mm)
     except ValueError as err:
         raise UserError(str(err)) from None
     workers = args.dask_workers if args.scheduler else args.workers

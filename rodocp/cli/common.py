@@ -64,6 +64,27 @@ def add_progress_option(parser: argparse.ArgumentParser) -> None:
              "terminal, one line per 10 %% otherwise)")
 
 
+def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """``--scenario`` and ``--scenario-seed``: the simulated world against the nominal robot."""
+    from rodocp.control.scenario import SCENARIOS
+
+    parser.add_argument(
+        "--scenario", choices=tuple(SCENARIOS), default="ideal",
+        help="how the simulated robot differs from the given one: ideal (it is the model), "
+             "noisy (0.5 mm sensor noise), mismatch (a true robot with seeded parameter "
+             "errors: E ±10 %%, offsets ±1 mm, damping ×[0.5, 2], lengths ±1 %%), realistic "
+             "(both); default ideal")
+    parser.add_argument("--scenario-seed", type=int, default=0,
+                        help="which true robot and noise draw (default 0)")
+
+
+def scenario_from_args(args: argparse.Namespace):
+    """The :class:`~rodocp.control.scenario.Scenario` of ``--scenario``/``--scenario-seed``."""
+    from rodocp.control.scenario import scenario
+
+    return scenario(args.scenario, args.scenario_seed)
+
+
 def load_robot_from_args(args: argparse.Namespace) -> Robot:
     """The robot named by ``args.model`` with ``args.dynamics`` applied."""
     return load_robot(args.model, dynamics=getattr(args, "dynamics", None))

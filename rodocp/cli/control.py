@@ -12,9 +12,11 @@ from rodocp.cli.common import (
     add_command,
     add_progress_option,
     add_robot_arguments,
+    add_scenario_options,
     load_robot_from_args,
     output_path,
     parse_tensions,
+    scenario_from_args,
 )
 
 
@@ -65,6 +67,7 @@ def add_parser(sub) -> None:
                         "(default when given without a value: 0.02)")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="figure of the MSE over time and final shape (.png)")
+    add_scenario_options(p)
     add_progress_option(p)
     p.set_defaults(func=cmd_control)
 
@@ -80,12 +83,15 @@ def _blocks(text: str):
 
 def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
+    from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
     from rodocp.control.diagnosis import diagnose
     from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
     from rodocp.rod.statics import solve_statics
 
-    robot = load_robot_from_args(args)
+    robot = load_robot_from_args(args)  # the nominal robot: what model-based controllers know
+    world = scenario_from_args(args)
+    plant = world.true_robot(robot)
     save = output_path(args.save, (".rrd",), "--save")
     plot = output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:
@@ -122,9 +128,11 @@ def cmd_control(args: argparse.Namespace) -> int:
         except (ValueError, KeyError, OSError) as err:
             raise UserError(f"--koopman: cannot read {args.koopman}: {err}") from None
         try:
-            model.check_robot(robot)
+            model.check_robot(plant)  # a data-driven model learns the robot as it is
         except ValueError as err:
-            raise UserError(f"--koopman: {err}") from None
+            hint = (f" (with --scenario {world.name}: collect its data with the same "
+                    f"--scenario and --scenario-seed)" if plant is not robot else "")
+            raise UserError(f"--koopman: {err}{hint}") from None
         lif = model.lifting
         if lif.num_segments != robot.num_segments or model.num_inputs != robot.num_tendons:
             raise UserError(f"--koopman: {args.koopman} models {lif.num_segments} segments and "
@@ -150,7 +158,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         try:
             pts = (letter(args.target_curve.split(":", 1)[1])
                    if args.target_curve.startswith("letter:") else load_curve(args.target_curve))
-            curve = curve_target(robot, pts, points_per_segment=points_per_segment,
+            curve = curve_target(plant, pts, points_per_segment=points_per_segment,
                                  u_max=args.u_max)
         except ValueError as err:
             raise UserError(f"--target-curve: {err}") from None
@@ -166,12 +174,13 @@ def cmd_control(args: argparse.Namespace) -> int:
                             f"--u-max {args.u_max:g} N (tendon "
                             f"{int(np.argmax(tensions > args.u_max))}); no controller can "
                             f"reach that shape within the bounds: lower them or raise --u-max")
-        target = target_from_shape(solve_statics(robot, tensions), points_per_segment)
-    else:
-        target = random_target(robot, args.target_seed, points_per_segment=points_per_segment,
+        target = target_from_shape(solve_statics(plant, tensions), points_per_segment)
+    else:  # the targets are the true robot's own static shapes
+        target = random_target(plant, args.target_seed, points_per_segment=points_per_segment,
                                u_max=args.u_max)
-    res = run_closed_loop(robot, controller, target, args.steps, rrd=save, progress=args.progress,
-                          points_per_segment=points_per_segment)
+    res = run_closed_loop(plant, controller, target, args.steps, rrd=save, progress=args.progress,
+                          points_per_segment=points_per_segment,
+                          sensor=world.sensor(points_per_segment))
     s = res.summary()
     print(f"{robot.name}: target tensions {np.round(target.tensions, 2).tolist()} N; "
           f"MSE {s['initial_mse']:.3e} -> {s['final_mse']:.3e} m² (reduction "
@@ -181,6 +190,13 @@ def cmd_control(args: argparse.Namespace) -> int:
              f"{s['feedback_ms_median']:.2f} ms)" if "preparation_ms_median" in s else "")
           + "; "
           f"{s['failed_solves']} failed solves; {s['real_time_factor']:.2f}× real time")
+    settled = s["settle_steps"]
+    print(f"final RMS distance to the target {s['final_rms_mm']:.2f} mm (mean of the last "
+          f"{FINAL_WINDOW} steps); " + (f"within {SETTLE_MM:g} mm from step {settled}"
+                                        if settled is not None else
+                                        f"not settled within {SETTLE_MM:g} mm")
+          + ("" if world.name == "ideal" else f"; scenario {world.name} "
+             f"(seed {world.seed}): {world.describe()}"))
     if curve is not None:
         final = np.sqrt(np.mean(np.sum((res.points[-1] - curve.curve_points) ** 2, axis=1)))
         print(f"final RMS distance to the curve {final * 1e3:.1f} mm, to the reachable shape "

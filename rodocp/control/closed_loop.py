@@ -11,6 +11,7 @@ from typing import Protocol
 import numpy as np
 
 from rodocp.control.linear_mpc import ControlStep
+from rodocp.control.scenario import NoisySensor
 from rodocp.control.targets import Measurement, Target, shape_mse
 from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
@@ -32,6 +33,12 @@ class Controller(Protocol):
         """Tensions for the next step from the latest measurement."""
 
 
+FINAL_WINDOW = 20
+"""Steps over which the final RMS error is averaged."""
+SETTLE_MM = 2.0
+"""The RMS distance, mm, within which a run counts as settled."""
+
+
 @dataclass
 class ClosedLoopResult:
     """One closed-loop run."""
@@ -47,7 +54,8 @@ class ClosedLoopResult:
     failed_solves: int
     """Steps at which the controller's solve failed and the last input was held."""
     points: np.ndarray
-    """Measured backbone points at steps 0 … steps, (steps+1, P, 3)."""
+    """Backbone points at steps 0 … steps, (steps+1, P, 3): the true ones, without the
+    sensor's noise."""
     target: Target
     dt: float
     error: str | None = None
@@ -69,6 +77,25 @@ class ClosedLoopResult:
     def final_mse(self) -> float:
         """MSE after the last step, m²."""
         return float(self.mse[-1])
+
+    @property
+    def rms_mm(self) -> np.ndarray:
+        """RMS distance to the target at steps 0 … steps, mm."""
+        return 1e3 * np.sqrt(self.mse)
+
+    def final_rms_mm(self, window: int = FINAL_WINDOW) -> float:
+        """RMS distance to the target averaged over the last ``window`` steps, mm (so that one
+        noisy step does not decide it)."""
+        return float(np.mean(self.rms_mm[-int(window):]))
+
+    def settle_steps(self, tolerance_mm: float = SETTLE_MM) -> int | None:
+        """Steps until the RMS distance stays within ``tolerance_mm`` to the end (None: it
+        never does)."""
+        outside = np.flatnonzero(self.rms_mm > tolerance_mm)
+        if outside.size == 0:
+            return 0
+        last = int(outside[-1])
+        return None if last == self.rms_mm.size - 1 else last + 1
 
     @property
     def reduction(self) -> float:
@@ -93,6 +120,7 @@ class ClosedLoopResult:
         """JSON-able numbers of the run."""
         solves = self.solves if self.solves.size else np.zeros(1)
         return {"initial_mse": self.initial_mse, "final_mse": self.final_mse,
+                "final_rms_mm": self.final_rms_mm(), "settle_steps": self.settle_steps(),
                 "min_mse": float(np.min(self.mse)), "reduction": self.reduction,
                 "failed_solves": self.failed_solves,
                 "solve_ms_median": 1e3 * float(np.median(solves)),
@@ -113,7 +141,8 @@ def _phase_summary(name: str, seconds: np.ndarray) -> dict:
 def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps: int = 200, *,
                     dt: float = 0.01, points_per_segment: int = 10,
                     simulator: Simulator | None = None, rrd: str | Path | None = None,
-                    progress: Progress = False) -> ClosedLoopResult:
+                    progress: Progress = False, sensor: NoisySensor | None = None
+                    ) -> ClosedLoopResult:
     """Drive the simulated ``robot`` from rest (zero tension) towards ``target``.
 
     Parameters
@@ -134,6 +163,10 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     progress
         Progress report (see :func:`rodocp.progress.progress_bar`): a bar on a terminal,
         a line per 10 % into a file, ``"bar"`` to force the bar.
+    sensor
+        What the controller measures (:meth:`rodocp.control.scenario.Scenario.sensor`, e.g.
+        with noise); default: the exact shape. The recorded errors and points are always the
+        true ones.
     """
     if int(steps) < 1:
         raise ValueError(f"steps must be >= 1, got {steps!r}")
@@ -149,8 +182,14 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     if target.points.shape != (robot.num_segments * points_per_segment, 3):
         raise ValueError(f"target has {target.points.shape[0]} points, the robot is measured at "
                          f"{robot.num_segments * points_per_segment}")
+    if sensor is not None and sensor.points_per_segment != points_per_segment:
+        raise ValueError(f"the sensor measures {sensor.points_per_segment} points per segment, "
+                         f"the loop {points_per_segment}")
+    measure = sensor.measure if sensor is not None else (
+        lambda s: Measurement.from_shape(s, points_per_segment))
     shape = sim.reset()
-    meas = Measurement.from_shape(shape, points_per_segment)
+    true = Measurement.from_shape(shape, points_per_segment)
+    meas = measure(shape)
     controller.reset(meas, target)
     logger = None
     if rrd is not None:
@@ -159,8 +198,8 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
         logger = RolloutLogger(robot, rrd)
         logger.log_reference(target.shape.positions if target.shape is not None
                              else target.points, "target")
-    mse = [shape_mse(meas.points, target.points)]
-    points = [meas.points]
+    mse = [shape_mse(true.points, target.points)]
+    points = [true.points]
     tensions, solve_s, sim_s, statuses, succeeded = [], [], [], [], []
     phases: dict[str, list[float]] = {"preparation": [], "feedback": []}
     failed, error = 0, None
@@ -189,9 +228,10 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
                 phases["feedback"].append(step.feedback_seconds)
                 timed = {"preparation_time": step.preparation_seconds,
                          "feedback_time": step.feedback_seconds}
-            meas = Measurement.from_shape(shape, points_per_segment)
-            mse.append(shape_mse(meas.points, target.points))
-            points.append(meas.points)
+            true = Measurement.from_shape(shape, points_per_segment)
+            meas = measure(shape)
+            mse.append(shape_mse(true.points, target.points))
+            points.append(true.points)
             if logger is not None:
                 logger.log_shape(shape, k + 1, shape_error=mse[-1], solve_time=step.seconds,
                                  solve_failed=float(not step.success), **timed)

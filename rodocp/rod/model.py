@@ -79,15 +79,17 @@ def active_tendons(robot: Robot, k: int) -> list[ActiveTendon]:
 
 
 def routing_position(tendon: Tendon, s: ca.SX, geometry: ca.SX) -> ca.SX:
-    """Body-frame tendon position r at the tendon's own arclength ``s``, with its geometry
-    (offset in m, angle in rad, turns per metre) given as numbers or symbols; a custom
-    routing is its own expression."""
+    """Body-frame tendon position r at the tendon's own arclength ``s``, given its geometry
+    (x0, y0, turns per metre: :data:`~rodocp.rod.parameters.TENDON_QUANTITIES`) as numbers or
+    symbols; a custom routing is its own expression."""
     if callable(tendon.routing):
         return ca.reshape(ca.SX(tendon.routing(s)), 3, 1)
-    theta = geometry[1]
-    if tendon.routing == "helical":
-        theta = theta + 2.0 * np.pi * geometry[2] * s
-    return geometry[0] * ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+    x0, y0 = geometry[0], geometry[1]
+    if tendon.routing == "helical":  # r(0) turned by 2π · turns_per_meter · s about e3
+        phi = 2.0 * np.pi * geometry[2] * s
+        c, sn = ca.cos(phi), ca.sin(phi)
+        return ca.vertcat(c * x0 - sn * y0, sn * x0 + c * y0, 0)
+    return ca.vertcat(x0, y0, 0)
 
 
 def _routing(t: ActiveTendon, s: ca.SX, geometry: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:

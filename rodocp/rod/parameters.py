@@ -47,9 +47,10 @@ TENDON_PARAMETERS = ("offset", "angle", "turns_per_meter")
 SEGMENT_QUANTITIES = ("length", "K_x", "K_y", "K_z", "damping", "rho_A", "rhoJ_x", "rhoJ_y",
                       "rhoJ_z", "gravity_x", "gravity_y", "gravity_z", "air_drag")
 """Entries of a segment's derived vector (:func:`segment_parameters`), before its tendons."""
-TENDON_QUANTITIES = ("offset", "angle_rad", "turns_per_meter", "lead")
-"""Entries per active tendon of a segment's derived vector: its geometry, and ``lead``, the
-tendon's own arclength at the segment's base."""
+TENDON_QUANTITIES = ("x0", "y0", "turns_per_meter", "lead")
+"""Entries per active tendon of a segment's derived vector: its body-frame position at its
+own arclength 0 (offset · (cos, sin) of its angle: computed once per call, not at every stage
+point), its helical pitch, and ``lead``, the tendon's own arclength at the segment's base."""
 
 
 def parameter_names(robot: Robot) -> list[str]:
@@ -124,7 +125,8 @@ def segment_parameters(robot: Robot, k: int, params: Any, tendons: list) -> Any:
         home = _segment_of_tendon(robot, j)
         crossed = range(0 if t.tendon.span == "base" else home, k)
         lead = sum((lengths[i] for i in crossed), 0.0 * length)
-        out += [geometry[0], geometry[1] * (math.pi / 180.0), geometry[2], lead]
+        angle = geometry[1] * (math.pi / 180.0)
+        out += [geometry[0] * ca.cos(angle), geometry[0] * ca.sin(angle), geometry[2], lead]
     return ca.vertcat(*out)
 
 

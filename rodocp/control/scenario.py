@@ -1,0 +1,141 @@
+"""Scenarios: how the simulated world differs from what the controllers know (issue #28).
+
+In the ``ideal`` scenario the plant is the model every controller was built from and the
+sensors are perfect, so errors fall to the solver's tolerance. On hardware neither holds:
+
+* **measurement noise**: Gaussian σ on every measured coordinate (0.5 mm, as from a motion-capture
+  or EM tracker), and on each segment's base frame the orientation error of three markers 50 mm
+  apart (σ / 50 mm rad about each axis);
+* **model mismatch**: the plant is a *true robot*, the nominal one with seeded parameter errors
+  (at scale 1: Young's modulus ±10 %, tendon offsets ±1 mm, bending damping ×[0.5, 2], segment
+  lengths ±1 %, uniform draws), optionally with an unmodelled tip payload under gravity
+  (a force m·g along −z at the tip).
+
+True robots differ from the nominal one only in their parameters, so they reuse its compiled
+code (:mod:`rodocp.rod.parameters`). The controllers are built from the nominal robot; data
+for a Koopman model come from the true robot with the same noise, as they would on hardware.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from rodocp.control.targets import Measurement
+from rodocp.robot import Robot
+from rodocp.shape import Shape
+
+__all__ = ["Scenario", "SCENARIOS", "scenario", "NoisySensor", "MARKER_SPAN"]
+
+MARKER_SPAN = 0.05
+"""Distance between the markers that give a segment's base orientation, m."""
+STANDARD_GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """How the simulated world differs from the controllers' nominal robot.
+
+    Parameters
+    ----------
+    name
+        Recorded with every result.
+    noise_mm
+        σ of the measurement noise on every measured coordinate, mm (0: perfect sensors).
+    mismatch
+        Scale of the true robot's parameter errors (0: the nominal robot; 1: the magnitudes
+        in the module docstring).
+    payload_g
+        Unmodelled tip payload, g.
+    seed
+        Seeds the true robot's parameter errors (``true_robot``) and the sensor noise.
+    """
+
+    name: str = "ideal"
+    noise_mm: float = 0.0
+    mismatch: float = 0.0
+    payload_g: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for key in ("noise_mm", "mismatch", "payload_g"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"scenario {self.name!r}: {key} must be a finite number >= 0, "
+                                 f"got {value!r}")
+
+    def with_seed(self, seed: int) -> Scenario:
+        """The same scenario with another seed (another true robot and noise draw)."""
+        return replace(self, seed=int(seed))
+
+    def describe(self) -> dict:
+        """JSON-able record of the scenario."""
+        return asdict(self)
+
+    def true_robot(self, nominal: Robot) -> Robot:
+        """The plant: ``nominal`` with this scenario's seeded parameter errors and payload."""
+        if self.mismatch == 0 and self.payload_g == 0:
+            return nominal
+        rng = np.random.default_rng([int(self.seed), 28])
+        s = self.mismatch
+        segments = []
+        for seg in nominal.segments:
+            mat = seg.material
+            material = replace(
+                mat, youngs_modulus=mat.youngs_modulus * (1.0 + 0.1 * s * rng.uniform(-1, 1)),
+                bending_damping=mat.bending_damping * 2.0 ** (s * rng.uniform(-1, 1)))
+            tendons = tuple(replace(t, offset=max(1e-4, t.offset + 1e-3 * s * rng.uniform(-1, 1)))
+                            for t in seg.tendons)
+            segments.append(replace(seg, material=material, tendons=tendons,
+                                    length=seg.length * (1.0 + 0.01 * s * rng.uniform(-1, 1))))
+        force = np.asarray(nominal.tip_force) + [0.0, 0.0,
+                                                 -1e-3 * self.payload_g * STANDARD_GRAVITY]
+        return replace(nominal, segments=tuple(segments), tip_force=tuple(force.tolist()),
+                       name=f"{nominal.name}_true{self.seed}")
+
+    def sensor(self, points_per_segment: int) -> NoisySensor:
+        """The measurement of this scenario (seeded)."""
+        return NoisySensor(points_per_segment, 1e-3 * self.noise_mm,
+                           np.random.default_rng([int(self.seed), 29]))
+
+
+class NoisySensor:
+    """Motion capture with Gaussian noise of σ (m) on every coordinate (see module docstring)."""
+
+    def __init__(self, points_per_segment: int, sigma: float, rng: np.random.Generator):
+        self.points_per_segment, self.sigma, self.rng = int(points_per_segment), float(sigma), rng
+
+    def measure(self, shape: Shape) -> Measurement:
+        """The measurement of ``shape``: exact when σ = 0."""
+        exact = Measurement.from_shape(shape, self.points_per_segment)
+        if self.sigma == 0:
+            return exact
+        noise = self.rng.normal(0.0, self.sigma, exact.points.shape)
+        base_noise = self.rng.normal(0.0, self.sigma, exact.base_positions.shape)
+        angles = self.rng.normal(0.0, self.sigma / MARKER_SPAN, exact.base_positions.shape)
+        rotations = Rotation.from_rotvec(angles).as_matrix() @ exact.base_rotations
+        return Measurement(exact.points + noise, exact.base_positions + base_noise, rotations)
+
+
+SCENARIOS = {
+    "ideal": Scenario("ideal"),
+    "noisy": Scenario("noisy", noise_mm=0.5),
+    "mismatch": Scenario("mismatch", mismatch=1.0),
+    "realistic": Scenario("realistic", noise_mm=0.5, mismatch=1.0),
+}
+"""The named scenarios (``--scenario``)."""
+
+
+def scenario(name: str, seed: int = 0) -> Scenario:
+    """A named scenario (:data:`SCENARIOS`) with ``seed``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name].with_seed(seed)
