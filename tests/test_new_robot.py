@@ -65,6 +65,7 @@ def test_new_robot_chain_controls_it_on_the_defaults(robot_toml, tmp_path, capsy
                if "warning" in line)
     code, out, err = run(["control", robot_toml, "--koopman", model, "--target-seed", "3"],
                          capsys)
+    assert "plant nitinol_1seg: compiled code of this topology reused" in out
     reduction = float(re.search(r"reduction ([0-9.e+]+)×", out).group(1))
     assert code == 0 and reduction >= 10, out + err
 

@@ -82,12 +82,14 @@ def _blocks(text: str):
 
 
 def cmd_control(args: argparse.Namespace) -> int:
+    from rodocp.compile import describe_build
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
     from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
     from rodocp.control.diagnosis import diagnose
     from rodocp.control.quasi_static import QuasiStaticController
     from rodocp.koopman import KoopmanModel
     from rodocp.rod.statics import solve_statics
+    from rodocp.sim import Simulator
 
     robot = load_robot_from_args(args)  # the nominal robot: what model-based controllers know
     world = scenario_from_args(args)
@@ -178,8 +180,10 @@ def cmd_control(args: argparse.Namespace) -> int:
     else:  # the targets are the true robot's own static shapes
         target = random_target(plant, args.target_seed, points_per_segment=points_per_segment,
                                u_max=args.u_max)
+    sim = Simulator(plant, dt=0.01)
+    print(f"plant {plant.name}: {describe_build(sim.compile_info)}")
     res = run_closed_loop(plant, controller, target, args.steps, rrd=save, progress=args.progress,
-                          points_per_segment=points_per_segment,
+                          points_per_segment=points_per_segment, simulator=sim,
                           sensor=world.sensor(points_per_segment))
     s = res.summary()
     print(f"{robot.name}: target tensions {np.round(target.tensions, 2).tolist()} N; "
