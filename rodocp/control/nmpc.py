@@ -46,7 +46,7 @@ from rodocp.rod.model import AUX
 from rodocp.rod.newton import dense_lu, dense_solve
 from rodocp.rod.parameters import topology, topology_label
 from rodocp.shape import subsample_matrix
-from rodocp.sim import SimulationError, Simulator
+from rodocp.sim import SimulationError, Simulator, default_intervals
 
 __all__ = ["NonlinearMPC", "RodPrediction", "RolloutTrace", "coarse_robot", "nmpc_blocks"]
 
@@ -397,9 +397,14 @@ class NonlinearMPC:
         IPOPT's iteration and wall-time caps per solve; a solve cut short by them still applies
         its last iterate (within the bounds) and is counted in ``cut_short``.
     intervals_per_segment
-        Shooting intervals per segment of the model's boundary-value problem. With one, the
-        coarse 2-segment model's Newton failed in 6, 2 and 5 of 6 random input walks (±2 N per
-        0.05 s step) at 5, 10 and 20 nodes per segment; with two (as the plant) in none.
+        Shooting intervals per segment of the model's boundary-value problem; None: the
+        plant's (:func:`rodocp.sim.default_intervals`: 4 on the full physics, 2 on the
+        paper's dynamics). With one, the coarse 2-segment model's Newton failed in 6, 2 and 5
+        of 6 random input walks (±2 N per 0.05 s step) at 5, 10 and 20 nodes per segment; with
+        two in none. On the full physics, 3 segments, the RTI's 5-node model with two failed
+        14, 14 and 67 of 100 re-plans on targets 0–2, with four none (its prediction steps
+        that failed, each then retried: 140, 88, 173 → 37, 10, 41), at a 12–65 % longer
+        preparation (medians 248, 200, 147 → 279, 250, 241 ms).
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
@@ -411,7 +416,7 @@ class NonlinearMPC:
                  q: str | np.ndarray = "weighted", r: float = 30.0, u_max: float = 8.0,
                  du_max: float | None = 1.0,
                  points_per_segment: int = 10, max_iter: int = 10,
-                 max_seconds: float | None = None, intervals_per_segment: int = 2,
+                 max_seconds: float | None = None, intervals_per_segment: int | None = None,
                  disturbance_gain: float = 1.0, tol: float = 1e-5):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
@@ -440,6 +445,8 @@ class NonlinearMPC:
         self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
         self.num_inputs = robot.num_tendons
         self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
+        if intervals_per_segment is None:
+            intervals_per_segment = default_intervals(robot)
         self.prediction = RodPrediction(self.model_robot, dt, block_of_step,
                                         points_per_segment=points_per_segment,
                                         intervals_per_segment=intervals_per_segment)
