@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
     from rodocp.koopman.evaluation import prediction_errors
+    from rodocp.koopman.quality import KoopmanFitWarning
     from rodocp.viz.figures import plot_closed_loop
 
     if args.trajectories < 4 or args.targets < 1 or args.steps < 1 or args.nmpc_nodes < 0:
@@ -99,7 +101,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     models, accuracy = {}, {}
     for projection in (True, False):
         lif = Lifting(robot.num_segments, 10, projection=projection, delays=2, input="delta")
-        model = KoopmanModel.fit(data["train"], lif, alpha=0.0)
+        with warnings.catch_warnings(record=True) as caught:  # printed as notes below
+            warnings.simplefilter("always", KoopmanFitWarning)
+            model = KoopmanModel.fit(data["train"], lif, alpha=0.0)
         name = "projected" if projection else "not projected"
         models[name] = model
         model.save(out / f"koopman_{name.replace(' ', '_')}.npz")
@@ -107,6 +111,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"   {name:>13}: lifted dimension {lif.lifted_dim}, one-step validation MSE "
               f"{model.provenance.get('validation_mse', float('nan')):.2e}; open-loop MSE "
               f"at 10 / 50 steps {accuracy[name][9]:.2e} / {accuracy[name][49]:.2e} m²")
+        for w in caught:
+            print(f"   note ({name}): {w.message}")
     timings["fit"] = time.perf_counter() - t0
 
     t0 = _stage(f"4/6 linear MPC (projected model, Q = 20 I) to {args.targets} random targets, "

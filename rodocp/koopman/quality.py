@@ -30,11 +30,12 @@ Koopman MPC."""
 SNAPSHOTS_PER_REGRESSOR = 10
 """Fewer snapshots per regressor (lifted state plus inputs) than this draw a warning: a
 regression needs several independent samples per coefficient of each row."""
-GROWTH_LIMIT = 2.0
+GROWTH_LIMIT = 10.0
 """A model whose slowest mode grows more than this factor over the horizon (ρ(A)^H) is called
 unstable. The paper's least-squares models have ρ(A) = 1.0006–1.0017 (a Δu model carries the
-tensions as integrators, whose fitted eigenvalues land near 1): 1.1× over 60 steps, and they
-control well; the starved model of issue #27 had ρ = 5.99."""
+tensions as integrators, whose fitted eigenvalues land near 1): 1.1× over 60 steps; the demo's
+60-trajectory 2-segment model 1.017 (2.7×); all control well. A new 1-segment robot's
+54-trajectory model had 1.09 (230×) and the starved model of issue #27 5.99."""
 
 
 class KoopmanFitWarning(UserWarning):
