@@ -44,9 +44,11 @@ def test_the_noisy_sensor_has_its_sigma_and_keeps_frames_rotations():
     errors = np.array([sensor.measure(shape).points - exact.points for _ in range(200)])
     assert np.std(errors) == pytest.approx(0.5e-3, rel=0.05)
     assert abs(np.mean(errors)) < 0.05e-3
-    R = sensor.measure(shape).base_rotations
-    np.testing.assert_allclose(np.einsum("sji,sjk->sik", R, R), np.broadcast_to(np.eye(3),
-                               R.shape), atol=1e-12)
+    # the noise turns the frames: RᵀR stays what it was (to round-off)
+    R, R0 = sensor.measure(shape).base_rotations, exact.base_rotations
+    np.testing.assert_allclose(np.einsum("sji,sjk->sik", R, R),
+                               np.einsum("sji,sjk->sik", R0, R0), rtol=0, atol=1e-12)
+    assert np.max(np.abs(R - R0)) > 1e-3  # and it does turn them
 
 
 def test_the_closed_loop_records_the_true_error_not_the_noisy_measurement():

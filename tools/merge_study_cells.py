@@ -1,4 +1,4 @@
-"""Replace table cells of a committed shape_control results JSON by those of a fresh run.
+"""Replace table cells of a committed study's results JSON by those of a fresh run.
 
 A study's summary is rebuilt from its run log, which lives beside the data sets, outside the
 repository. When only some (robot, controller) cells are re-run on another machine, their
@@ -7,18 +7,19 @@ model descriptions, the command and its run times are copied, everything else is
 the figure is redrawn from the merged table.
 
 Run:  python tools/merge_study_cells.py FRESH.json COMMITTED.json
+      (COMMITTED's file name names the study whose figure is redrawn: shape_control.json,
+      koopman_vs_nmpc.json)
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
-
-from shape_control import plot  # noqa: E402
 
 
 def merge(fresh_path: Path, committed_path: Path) -> list[tuple[str, str]]:
@@ -32,14 +33,16 @@ def merge(fresh_path: Path, committed_path: Path) -> list[tuple[str, str]]:
         for controller, cell in controllers.items():
             out["table"].setdefault(robot, {})[controller] = cell
             cells.append((robot, controller))
-    out["models"].update(fresh.get("models", {}))
+    if "models" in out:
+        out["models"].update(fresh.get("models", {}))
     for c in fresh.get("commands", []):
         note = f"{c} (merged from its own run log by tools/merge_study_cells.py)"
         if note not in out["commands"]:
             out["commands"].append(note)
     out["run_times"] = out.get("run_times", []) + fresh.get("run_times", [])
     committed_path.write_text(json.dumps(out, indent=1))
-    plot(out, committed_path.with_suffix(".png"))
+    study = importlib.import_module(committed_path.stem)
+    study.plot(out, committed_path.with_suffix(".png"))
     return cells
 
 
