@@ -67,6 +67,9 @@ def test_parametric_functions_equal_the_specialised_ones(seed):
 
 
 def _write_variant(tmp_path: Path, youngs_modulus: float, offset: float) -> Path:
+    """A TOML robot of tendon_1seg's topology (1 segment, 100 nodes, 3 straight tendons),
+    whose compiled code the rest of the suite builds anyway, with its own parameters."""
+    tendons = ", ".join(f"{{ offset = {offset!r}, angle = {a:.1f} }}" for a in (0, 120, 240))
     text = f"""
 name = "variant"
 [material]
@@ -74,8 +77,8 @@ youngs_modulus = {youngs_modulus!r}
 radius = 0.001
 [[segments]]
 length = 0.4
-nodes = 12
-tendons = [{{ offset = {offset!r}, angle = 0.0 }}, {{ offset = {offset!r}, angle = 180.0 }}]
+nodes = 100
+tendons = [{tendons}]
 """
     path = tmp_path / f"variant_{youngs_modulus:g}_{offset:g}.toml"
     path.write_text(text)
@@ -84,15 +87,16 @@ tendons = [{{ offset = {offset!r}, angle = 0.0 }}, {{ offset = {offset!r}, angle
 
 def test_an_edited_toml_reuses_the_compiled_code_and_bends_as_the_physics_says(tmp_path):
     base = rodocp.load_robot(_write_variant(tmp_path, 100e9, 0.008))
+    assert topology(base) == topology(rodocp.load_robot("tendon_1seg"))
     first = rodocp.StaticsSolver(base)  # compiles this topology (or finds it cached)
-    tip0 = first.solve([0.05, 0.0]).tip_position
+    tip0 = first.solve([0.05, 0.0, 0.0]).tip_position
     stiffer = rodocp.load_robot(_write_variant(tmp_path, 200e9, 0.008))
     moved = rodocp.load_robot(_write_variant(tmp_path, 100e9, 0.012))
     for robot in (stiffer, moved):
         solver = rodocp.StaticsSolver(robot)
         assert solver.compile_info["cached"], "a parameter edit must not compile"
-    tip_stiff = rodocp.StaticsSolver(stiffer).solve([0.05, 0.0]).tip_position
-    tip_moved = rodocp.StaticsSolver(moved).solve([0.05, 0.0]).tip_position
+    tip_stiff = rodocp.StaticsSolver(stiffer).solve([0.05, 0.0, 0.0]).tip_position
+    tip_moved = rodocp.StaticsSolver(moved).solve([0.05, 0.0, 0.0]).tip_position
     # a small load bends the rod as a constant-curvature arc, κ = τ d / EI: the deflection
     # halves with E doubled and grows 1.5x with the offset (3 % for the arc's non-linearity
     # and the tendon's compression)
