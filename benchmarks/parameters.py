@@ -124,6 +124,7 @@ def main() -> None:
     parser.add_argument("--dynamics", default="paper")
     parser.add_argument("--steps", type=int, default=250)
     parser.add_argument("--cold", action="store_true", help="also time cold compiles")
+    parser.add_argument("--name", default="parameters", help="results file name")
     parser.add_argument("--measure", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.measure:
@@ -176,7 +177,7 @@ def main() -> None:
             rows.append(row(f"{n}-segment ({dyn}): cold compile, statics + dynamics", text))
         for r in rows[-4:]:
             print(f"{r['what']}: {r['measured']}  [target {r['target']}]", flush=True)
-    write("parameters", rows, figures)
+    write(args.name, rows, figures)
 
 
 if __name__ == "__main__":
