@@ -85,7 +85,8 @@ def compiled_functions(
     Parameters
     ----------
     key
-        JSON-able description of everything the functions depend on (robot spec, options).
+        JSON-able description of everything the functions depend on (a robot's topology,
+        options); not its parameters, which are inputs of the functions.
     build
         Builds the CasADi functions; called only on a cache miss (or without compiler).
     label
