@@ -89,9 +89,10 @@ def default_intervals(robot: Robot) -> int:
     24 N on a rod whose Euler load is ~0.4 N) and the inertia c0²ρA, whose modes grow along
     an interval like exp(λ L) with λ ≈ 8–12 /m; on half-metre intervals Newton's basin
     after a jump in tensions was too small (3-segment bang-bang: 17 of 20 runs failed with 2
-    intervals per segment, 0 of 10 with 4; ramp-and-hold 0.95× / 1.23× the time per step on 1 /
-    3 segments, the same solution to 1e-10 m). The paper's dynamics: 2 (its failures came
-    from the start, not the conditioning: 5 or 10 intervals did not help)."""
+    intervals per segment, 0 of 20 with 4; ramp-and-hold 1.09× / 1.10× the time per step on 1 /
+    3 segments in ``benchmarks/intervals.py``, the same solution to 2e-10 m). The paper's
+    dynamics: 2 (its failures came from the start, not the conditioning: 5 or 10 intervals did
+    not help)."""
     return 4 if robot.translational_inertia else 2
 
 
