@@ -185,11 +185,9 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     if sensor is not None and sensor.points_per_segment != points_per_segment:
         raise ValueError(f"the sensor measures {sensor.points_per_segment} points per segment, "
                          f"the loop {points_per_segment}")
-    measure = sensor.measure if sensor is not None else (
-        lambda s: Measurement.from_shape(s, points_per_segment))
     shape = sim.reset()
     true = Measurement.from_shape(shape, points_per_segment)
-    meas = measure(shape)
+    meas = true if sensor is None else sensor.perturb(true)
     controller.reset(meas, target)
     logger = None
     if rrd is not None:
@@ -229,7 +227,7 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
                 timed = {"preparation_time": step.preparation_seconds,
                          "feedback_time": step.feedback_seconds}
             true = Measurement.from_shape(shape, points_per_segment)
-            meas = measure(shape)
+            meas = true if sensor is None else sensor.perturb(true)
             mse.append(shape_mse(true.points, target.points))
             points.append(true.points)
             if logger is not None:

@@ -109,7 +109,10 @@ class NoisySensor:
 
     def measure(self, shape: Shape) -> Measurement:
         """The measurement of ``shape``: exact when σ = 0."""
-        exact = Measurement.from_shape(shape, self.points_per_segment)
+        return self.perturb(Measurement.from_shape(shape, self.points_per_segment))
+
+    def perturb(self, exact: Measurement) -> Measurement:
+        """The noisy reading of an exact measurement (``exact`` itself when σ = 0)."""
         if self.sigma == 0:
             return exact
         noise = self.rng.normal(0.0, self.sigma, exact.points.shape)

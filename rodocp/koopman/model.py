@@ -173,7 +173,7 @@ class KoopmanModel:
                 gram.add(np.hstack([theta, v]), y)
             grams.append(gram)
         validation = grams[1] if n_val else None
-        candidates = {}
+        candidates, score = {}, None
         if alpha is None:
             if not n_val:
                 raise ValueError("choosing alpha needs validation trajectories "
@@ -181,17 +181,19 @@ class KoopmanModel:
             grid = (1e-8, 1e-6, 1e-4) if alphas is None else tuple(float(a) for a in alphas)
             best = None
             for a in grid:
-                K_a, _ = fit_koopman(grams[0], alpha=a, ridge=ridge, progress=progress)
-                trial = cls.from_coefficients(lifting, K_a)
-                score = multistep_validation(trial, dataset, val_idx, horizon)
-                candidates[f"{a:.3g}"] = dict(score, spectral_radius=trial.spectral_radius())
-                if best is None or score["rmse_m"] < best[1]:
-                    best = (a, score["rmse_m"])
-            alpha = best[0]
-        K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge, progress=progress,
-                              validation=validation)
-        if candidates:
+                fitted = fit_koopman(grams[0], alpha=a, ridge=ridge, progress=progress,
+                                     validation=validation)
+                trial = cls.from_coefficients(lifting, fitted[0])
+                trial_score = multistep_validation(trial, dataset, val_idx, horizon)
+                candidates[f"{a:.3g}"] = dict(trial_score,
+                                              spectral_radius=trial.spectral_radius())
+                if best is None or trial_score["rmse_m"] < best[1]["rmse_m"]:
+                    best = (fitted, trial_score)
+            (K, info), score = best  # the chosen candidate's fit and score, not recomputed
             info["candidates"] = candidates
+        else:
+            K, info = fit_koopman(grams[0], alpha=alpha, ridge=ridge, progress=progress,
+                                  validation=validation)
         robot_desc = dataset.attrs["robot"]
         info.update(dataset=str(dataset.path), dataset_robot_hash=dataset.robot_hash,
                     robot=robot_desc["name"], dynamics=Robot.dynamics_of(robot_desc),
@@ -202,7 +204,7 @@ class KoopmanModel:
                     regressors=int(K.shape[1]))
         model = cls.from_coefficients(lifting, K, info)
         if n_val:
-            model.provenance["multistep_validation"] = multistep_validation(
+            model.provenance["multistep_validation"] = score or multistep_validation(
                 model, dataset, val_idx, horizon)
         model.provenance["spectral_radius"] = model.spectral_radius()
         model.provenance["warnings"] = warn_about(model)
