@@ -34,6 +34,7 @@ from rodocp.rod.parameters import (
     SEGMENT_QUANTITIES,
     TENDON_QUANTITIES,
     parameter_vector,
+    routing_kind,
     segment_parameters,
 )
 
@@ -158,8 +159,7 @@ class SegmentPhysics:
         seg = self.robot.segments[self.k]
         own = set(range(self.robot.tension_slices()[self.k].start,
                         self.robot.tension_slices()[self.k].stop))
-        kinds = [(t.tendon.describe()["routing"] if callable(t.tendon.routing)
-                  else t.tendon.routing, t.tendon.span, t.index in own) for t in self.tendons]
+        kinds = [(routing_kind(t.tendon), t.tendon.span, t.index in own) for t in self.tendons]
         return repr((self.dynamic, seg.nodes, self.robot.translational_inertia,
                      self.robot.shear_coupling, kinds))
 

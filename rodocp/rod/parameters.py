@@ -35,7 +35,7 @@ import numpy as np
 from rodocp.robot import Robot, Tendon
 
 __all__ = ["parameter_names", "parameter_vector", "topology", "topology_label",
-           "segment_parameters",
+           "routing_kind", "segment_parameters",
            "SEGMENT_QUANTITIES", "TENDON_QUANTITIES"]
 
 ROBOT_PARAMETERS = ("gravity_x", "gravity_y", "gravity_z", "tip_force_x", "tip_force_y",
@@ -75,7 +75,9 @@ def parameter_vector(robot: Robot) -> np.ndarray:
     return np.asarray(values, dtype=float)
 
 
-def _routing_kind(tendon: Tendon) -> str:
+def routing_kind(tendon: Tendon) -> str:
+    """``"straight"``, ``"helical"``, or a custom routing's expression (the part of a tendon
+    that belongs to the topology)."""
     if callable(tendon.routing):  # its numbers are in the expression: part of the topology
         return tendon.describe()["routing"]
     return tendon.routing
@@ -85,7 +87,7 @@ def topology(robot: Robot) -> dict[str, Any]:
     """Everything the structure of the compiled code depends on (JSON-able; no parameter)."""
     return {
         "segments": [{"nodes": s.nodes,
-                      "tendons": [[_routing_kind(t), t.span] for t in s.tendons]}
+                      "tendons": [[routing_kind(t), t.span] for t in s.tendons]}
                      for s in robot.segments],
         "translational_inertia": robot.translational_inertia,
         "shear_coupling": robot.shear_coupling,
@@ -117,21 +119,14 @@ def segment_parameters(robot: Robot, k: int, params: Any, tendons: list) -> Any:
     out = [length, E * inertia, E * inertia, 2.0 * shear * inertia, damping, rho * area,
            rho * inertia, rho * inertia, 2.0 * rho * inertia, params[0], params[1], params[2],
            params[9]]
-    lengths = [params[first_seg + n_seg * j] for j in range(robot.num_segments)]
+    # the tendon's own arclength at this segment's base: a tendon from the robot base has
+    # crossed every segment before this one; a segment's own tendon runs only in it
+    before = sum((params[first_seg + n_seg * j] for j in range(k)), 0.0 * length)
     for t in tendons:
         j = t.index
         geometry = params[first_tendon + n_ten * j:first_tendon + n_ten * (j + 1)]
-        # the tendon's arclength at this segment's base: the segments it has crossed
-        home = _segment_of_tendon(robot, j)
-        crossed = range(0 if t.tendon.span == "base" else home, k)
-        lead = sum((lengths[i] for i in crossed), 0.0 * length)
+        lead = before if t.tendon.span == "base" else 0.0 * length
         angle = geometry[1] * (math.pi / 180.0)
         out += [geometry[0] * ca.cos(angle), geometry[0] * ca.sin(angle), geometry[2], lead]
     return ca.vertcat(*out)
 
-
-def _segment_of_tendon(robot: Robot, index: int) -> int:
-    for k, part in enumerate(robot.tension_slices()):
-        if part.start <= index < part.stop:
-            return k
-    raise IndexError(f"robot {robot.name!r} has no tendon {index}")
