@@ -15,6 +15,18 @@ def test_readme_results_table_is_generated_from_the_results_files():
     text = (ROOT / "README.md").read_text()
     assert results_table.readme_table(text) == results_table.table(), (
         "README.md's results table is stale: run python tools/results_table.py --write")
+    quality = results_table.readme_table(text, results_table.QUALITY_BEGIN,
+                                         results_table.QUALITY_END)
+    assert quality == results_table.quality_table(), (
+        "README.md's control-quality table is stale: run python tools/results_table.py --write")
+    # the realistic rows lead: the control-quality table comes before the paper's claims
+    assert text.index(results_table.QUALITY_BEGIN) < text.index(results_table.BEGIN)
+
+
+def test_control_quality_cells_never_show_a_figure_below_the_floor():
+    row = {"final_rms_mm_median": 0.2, "final_rms_mm_p90": 3.4, "runs": 3, "failed_runs": 1}
+    assert results_table.quality_cell(row, 0.5, 50) == "≤ 0.5 (3.4) [3 targets], 1 failed"
+    assert results_table.quality_cell(dict(row, runs=50, failed_runs=0), 1e-3, 50) == "0.2 (3.4)"
 
 
 def test_readme_is_a_short_front_page():

@@ -48,7 +48,11 @@ def test_the_noisy_sensor_has_its_sigma_and_keeps_frames_rotations():
     R, R0 = sensor.measure(shape).base_rotations, exact.base_rotations
     np.testing.assert_allclose(np.einsum("sji,sjk->sik", R, R),
                                np.einsum("sji,sjk->sik", R0, R0), rtol=0, atol=1e-12)
-    assert np.max(np.abs(R - R0)) > 1e-3  # and it does turn them
+    assert np.max(np.abs(R[1:] - R0[1:])) > 1e-3  # and it does turn them
+    # but not the mount: the first segment's base frame is known exactly
+    reading = sensor.measure(shape)
+    np.testing.assert_array_equal(reading.base_rotations[0], exact.base_rotations[0])
+    np.testing.assert_array_equal(reading.base_positions[0], exact.base_positions[0])
 
 
 def test_the_closed_loop_records_the_true_error_not_the_noisy_measurement():

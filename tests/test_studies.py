@@ -276,3 +276,54 @@ def test_koopman_vs_nmpc_keeps_the_rows_of_an_earlier_log(monkeypatch):
     assert "from_earlier_log" not in rti
     assert rti["final_mse_ratio_to_koopman"] == pytest.approx(5e-4)
     assert rti["solve_time_ratio_to_koopman"] == pytest.approx(10.0)
+
+
+def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, monkeypatch):
+    data, results = tmp_path / "data", tmp_path / "results"
+    argv = ["--data", str(data), *PAPER, "--scenario", "mismatch", "--segments", "1",
+            "--targets", "2", "--trajectories", "6", "--steps", "30", "--workers", "1",
+            "--controllers", "Koopman MPC;open loop;oracle: true target tensions",
+            "--results", str(results)]
+    run_study("control_quality.py", argv, monkeypatch)
+    out = json.loads((results / "control_quality_mismatch.json").read_text())
+    assert out["scenario"]["name"] == "mismatch" and out["dynamics"] == "paper"
+    assert out["scenario"]["mismatch"] == 1.0 and out["scenario"]["true_robot_seeds"] == [0, 1]
+    assert out["protocol"]["data"] == {"trajectories": 6, "steps": 250}
+    rows = out["table"]["tendon_1seg"]
+    for row in rows.values():
+        assert row["runs"] == 2 and row["failed_runs"] == 0 and len(row["final_rms_mm"]) == 2
+        assert row["final_rms_mm_median"] <= row["final_rms_mm_p90"]
+    assert rows["Koopman MPC"]["data_driven"] and not rows["open loop"]["data_driven"]
+    oracle = rows["oracle: true target tensions"]
+    assert oracle["oracle"] and not rows["open loop"]["oracle"]
+    # the true robot's own tensions land on its own static shape; the nominal robot's do not
+    assert oracle["final_rms_mm_median"] < 1e-3 < rows["open loop"]["final_rms_mm_median"]
+    assert oracle["settle_steps_median"] is not None
+    # each true robot's model was fitted on its own data, and says so
+    assert sorted(out["models"]) == ["tendon_1seg, true0_m1_p0g_noise0mm",
+                                     "tendon_1seg, true1_m1_p0g_noise0mm"]
+    log = data / "control_quality_mismatch_paper_runs.jsonl"
+    assert len(log.read_text().splitlines()) == 6
+    run_study("control_quality.py", argv, monkeypatch)  # resumes: nothing left to run
+    assert len(log.read_text().splitlines()) == 6
+
+
+def test_the_protocol_cycles_true_robots_and_caps_at_the_floor():
+    sys.path.insert(0, str(STUDIES))
+    import protocol
+
+    worlds = [protocol.world("realistic", s) for s in range(5)]
+    assert [w.seed for w in worlds] == [0, 1, 2, 0, 1]
+    assert protocol.world_key(worlds[1]) == "true1_m1_p0g_noise0.5mm"
+    # without parameter errors every target runs on the one nominal robot
+    assert {protocol.world_key(protocol.world("noisy", s)) for s in range(3)} == {
+        "nominal_noise0.5mm"}
+    assert protocol.world("mismatch", 4, mismatch=2.0, payload_g=20).payload_g == 20.0
+    run = {"error": None, "final_rms_mm": 0.1, "settle_steps": None, "solves_seconds": [0.01],
+           "initial_mse": 1e-2, "final_mse": 1e-12, "failed_solves": 0, "rms_mm": [1.0, 0.1],
+           "seed": 0}
+    row = protocol.summarize_runs([run, dict(run, seed=1, settle_steps=3, final_rms_mm=0.3),
+                                   dict(run, seed=2)], noise_mm=0.5)
+    assert row["settle_steps_median"] is None and row["settled_fraction"] == pytest.approx(1 / 3)
+    # the reduction is capped at the sensor's floor σ²: 1e-2 m² / (0.5 mm)²
+    assert row["median_reduction_capped"] == pytest.approx(1e-2 / 0.25e-6)

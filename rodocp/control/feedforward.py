@@ -23,17 +23,27 @@ class TargetTensions:
     ----------
     num_inputs
         Number of tendons m.
+    tensions
+        Hold these instead of the target's own (e.g. a nominal model's inverse statics of the
+        target: the open loop of a robot that differs from its model).
     """
 
-    def __init__(self, num_inputs: int):
+    def __init__(self, num_inputs: int, tensions: np.ndarray | None = None):
         if int(num_inputs) < 1:
             raise ValueError(f"num_inputs must be >= 1, got {num_inputs!r}")
         self.num_inputs = int(num_inputs)
+        self.fixed = None if tensions is None else np.asarray(tensions, dtype=float).copy()
+        if self.fixed is not None and self.fixed.shape != (self.num_inputs,):
+            raise ValueError(f"tensions has shape {self.fixed.shape}, expected "
+                             f"({self.num_inputs},)")
         self._tensions: np.ndarray | None = None
 
     def reset(self, measurement: Measurement, target: Target,
               tensions: np.ndarray | None = None) -> None:
-        """Start a run towards ``target``, whose tensions must be known."""
+        """Start a run towards ``target``, whose tensions must be known (unless fixed)."""
+        if self.fixed is not None:
+            self._tensions = self.fixed.copy()
+            return
         if target.tensions is None:
             raise ValueError("TargetTensions needs a target made by known tensions "
                              "(for a drawn curve, use inverse_statics first)")

@@ -4,8 +4,11 @@ In the ``ideal`` scenario the plant is the model every controller was built from
 sensors are perfect, so errors fall to the solver's tolerance. On hardware neither holds:
 
 * **measurement noise**: Gaussian σ on every measured coordinate (0.5 mm, as from a motion-capture
-  or EM tracker), and on each segment's base frame the orientation error of three markers 50 mm
-  apart (σ / 50 mm rad about each axis);
+  or EM tracker), and on the base frame of every segment after the first the orientation error of
+  three markers 50 mm apart (σ / 50 mm rad about each axis). The first segment's base frame is
+  the robot's mount, calibrated once: it is not measured and carries no noise. (With noise on
+  it, a projected model's points 0.5 m from the base moved by 5 mm RMS for every 0.01 rad, ten
+  times the sensor's σ.)
 * **model mismatch**: the plant is a *true robot*, the nominal one with seeded parameter errors
   (at scale 1: Young's modulus ±10 %, tendon offsets ±1 mm, bending damping ×[0.5, 2], segment
   lengths ±1 %, uniform draws), optionally with an unmodelled tip payload under gravity
@@ -95,10 +98,12 @@ class Scenario:
         return replace(nominal, segments=tuple(segments), tip_force=tuple(force.tolist()),
                        name=f"{nominal.name}_true{self.seed}")
 
-    def sensor(self, points_per_segment: int) -> NoisySensor:
-        """The measurement of this scenario (seeded)."""
+    def sensor(self, points_per_segment: int, run: int | None = None) -> NoisySensor:
+        """The measurement of this scenario, seeded by the scenario's seed and, when given,
+        ``run`` (e.g. a target's seed: every run of a study then gets its own noise draw)."""
+        key = [int(self.seed), 29] if run is None else [int(self.seed), 29, int(run)]
         return NoisySensor(points_per_segment, 1e-3 * self.noise_mm,
-                           np.random.default_rng([int(self.seed), 29]))
+                           np.random.default_rng(key))
 
 
 class NoisySensor:
@@ -118,6 +123,7 @@ class NoisySensor:
         noise = self.rng.normal(0.0, self.sigma, exact.points.shape)
         base_noise = self.rng.normal(0.0, self.sigma, exact.base_positions.shape)
         angles = self.rng.normal(0.0, self.sigma / MARKER_SPAN, exact.base_positions.shape)
+        base_noise[0] = angles[0] = 0.0  # the mount: known, not measured
         rotations = Rotation.from_rotvec(angles).as_matrix() @ exact.base_rotations
         return Measurement(exact.points + noise, exact.base_positions + base_noise, rotations)
 

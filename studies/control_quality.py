@@ -1,0 +1,194 @@
+"""Study: how close each controller brings the robot to its target, in mm, in a scenario.
+
+The comparison of issue #28, run as on hardware: in the ``realistic`` scenario the plant is a
+true robot (the nominal robot with seeded parameter errors, three of them per nominal robot)
+and every measured coordinate has 0.5 mm of sensor noise. The model-based controllers (NMPC,
+RTI, quasi-static, open loop) are built from the nominal robot; the Koopman models are fitted
+on data collected from the true robot with the same noise (studies/protocol.py has the whole
+protocol). ``ideal``, ``noisy`` and ``mismatch`` show each effect on its own; ``--mismatch``
+and ``--payload-g`` scale the parameter errors and add an unmodelled tip payload (the mismatch
+sweep, ``studies/mismatch_sweep.py``).
+
+Per controller and robot it reports the median and p90 over targets of the final RMS shape
+error (mm, mean over the last 20 steps), the median steps until the error stays within 2 mm,
+the compute per step and the failed runs. Runs go to a resumable JSON-lines log in ``--data``:
+
+    python studies/control_quality.py --dynamics paper --scenario realistic --targets 50
+    python studies/control_quality.py --dynamics paper --scenario realistic --plot-only
+
+``--targets-of NAME=K`` runs an expensive controller on the first K targets only. Writes
+``control_quality_<scenario>.json`` and ``.png`` into the dynamics' results folder.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import protocol  # noqa: E402
+from common import (  # noqa: E402
+    add_logged_options,
+    read_run_log,
+    recorded_commands,
+    results_folder,
+    rollout_parser,
+    run_logged,
+    write_results,
+)
+
+DEFAULT_CONTROLLERS = (protocol.KOOPMAN, protocol.OFFSET_FREE, protocol.RTI_SHORT,
+                       protocol.QUASI_STATIC, protocol.OPEN_LOOP, protocol.ORACLE)
+
+
+def _run(item: tuple) -> dict:
+    """One closed loop (worker process)."""
+    data, segments, dynamics, name, seed, steps, scenario, mismatch, payload_g, traj = item
+    w = protocol.world(scenario, seed, mismatch=mismatch, payload_g=payload_g)
+    return protocol.run_target(Path(data), segments, dynamics, name, seed, steps, w, traj)
+
+
+def cell_name(scenario: str, mismatch: float | None, payload_g: float | None) -> str:
+    """``control_quality_<scenario>``, with the sweep's overrides when given."""
+    name = f"control_quality_{scenario}"
+    if mismatch is not None:
+        name += f"_m{mismatch:g}"
+    if payload_g is not None:
+        name += f"_p{payload_g:g}g"
+    return name
+
+
+def parse_limits(texts: list[str], known) -> dict[str, int]:
+    """``NAME=K`` options: run controller NAME on the first K targets only."""
+    limits = {}
+    for text in texts:
+        name, _, k = text.rpartition("=")
+        if name not in known or not k.isdigit():
+            raise ValueError(f"--targets-of wants NAME=K with NAME one of {list(known)}, "
+                             f"got {text!r}")
+        limits[name] = int(k)
+    return limits
+
+
+def plot(results: dict, path: Path) -> None:
+    """Median RMS error over time per robot, and the final RMS (median, p90) per robot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table, floor = results["table"], results["floor_rms_mm"]
+    names = list(protocol.CONTROLLERS)
+    colors = {n: f"C{i}" for i, n in enumerate(names)}
+    fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.2 * (len(table) + 1), 4.0),
+                             squeeze=False)
+    for ax, (robot, rows) in zip(axes[0], table.items(), strict=False):
+        for name, row in rows.items():
+            med = np.array(row["rms_mm_median"])
+            ax.semilogy(np.arange(med.size) * results["protocol"]["dt"], med,
+                        color=colors[name], label=f"{name} ({row['runs']})")
+        ax.axhline(floor, color="k", lw=0.8, ls=":")
+        ax.axhline(2.0, color="k", lw=0.8, ls="--")
+        ax.set_title(f"{robot}: median over targets", fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].set_ylabel("RMS shape error [mm]")
+    axes[0, 0].legend(fontsize=6)
+    ax = axes[0, -1]
+    segs = {robot: int(robot.split("_")[1][:-3]) for robot in table}
+    for i, name in enumerate(names):
+        xs = [segs[r] + 0.08 * (i - len(names) / 2) for r in table if name in table[r]]
+        med = [table[r][name]["final_rms_mm_median"] for r in table if name in table[r]]
+        p90 = [table[r][name]["final_rms_mm_p90"] for r in table if name in table[r]]
+        if xs:
+            ax.errorbar(xs, med, yerr=[np.zeros(len(med)), np.subtract(p90, med)], fmt="o",
+                        color=colors[name], ms=4, capsize=2, label=name)
+    ax.axhline(floor, color="k", lw=0.8, ls=":", label="floor")
+    ax.set_yscale("log")
+    ax.set_xlabel("segments")
+    ax.set_ylabel("final RMS error [mm] (median, bar to p90)")
+    ax.set_title(f"{results['scenario']['name']} scenario, {results['dynamics']} dynamics",
+                 fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=6)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    from rodocp.control.scenario import SCENARIOS
+
+    parser = rollout_parser(__doc__)
+    parser.add_argument("--scenario", choices=tuple(SCENARIOS), default="realistic")
+    parser.add_argument("--mismatch", type=float, help="scale of the parameter errors "
+                        "(default: the scenario's)")
+    parser.add_argument("--payload-g", type=float, help="unmodelled tip payload, g")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--targets", type=int, default=50)
+    parser.add_argument("--controllers", default=";".join(DEFAULT_CONTROLLERS),
+                        help=f"names separated by ';', of: {'; '.join(protocol.CONTROLLERS)}")
+    parser.add_argument("--trajectories", type=int, default=protocol.DATA_TRAJECTORIES,
+                        help="trajectories collected from each true robot for its model")
+    parser.add_argument("--targets-of", action="append", default=[], metavar="NAME=K",
+                        help="run controller NAME on the first K targets only")
+    add_logged_options(parser)
+    args = parser.parse_args(argv)
+    controllers = args.controllers.split(";")
+    unknown = [c for c in controllers if c not in protocol.CONTROLLERS]
+    if unknown:
+        parser.error(f"unknown controllers {unknown}; known: {list(protocol.CONTROLLERS)}")
+    try:
+        limits = parse_limits(args.targets_of, protocol.CONTROLLERS)
+    except ValueError as exc:
+        parser.error(str(exc))
+    data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
+    name = cell_name(args.scenario, args.mismatch, args.payload_g)
+    log = data / f"{name}_{args.dynamics}_runs.jsonl"
+    worlds = [protocol.world(args.scenario, k, mismatch=args.mismatch, payload_g=args.payload_g)
+              for k in range(min(protocol.TRUE_ROBOTS, args.targets))]
+    done = read_run_log(log)
+    data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
+    for n in segments if not args.plot_only else []:
+        items = [(str(data), n, args.dynamics, c, s, args.steps, args.scenario, args.mismatch,
+                  args.payload_g, args.trajectories)
+                 for s in range(args.targets) for c in controllers
+                 if s < limits.get(c, args.targets) and (n, c, s) not in done]
+        if not items:
+            continue
+        if data_driven:
+            for w in worlds:
+                protocol.ensure_data(data, n, args.dynamics, w, args.trajectories,
+                                     workers=args.workers)
+                protocol.ensure_model(data, n, args.dynamics, w, args.trajectories)
+        print(f"{n} segments: {len(items)} runs to go", flush=True)
+        run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
+                   describe=lambda r: (
+                       f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final RMS "
+                       f"{r['final_rms_mm']:.2f} mm, solve median {r['solve_ms_median']:.1f} ms"))
+    out = results_folder(args) / f"{name}.json"
+    scenario = dict(worlds[0].describe(), seed=None,
+                    true_robot_seeds=[w.seed for w in worlds])
+    runs = list(done.values())
+    results = {"commands": recorded_commands(out, argv, args), "log": log.name,
+               "scenario": scenario, "dynamics": args.dynamics, "steps": args.steps,
+               "floor_rms_mm": protocol.floor_rms_mm(worlds[0].noise_mm),
+               "protocol": protocol.settings_record(args.trajectories),
+               "models": protocol.model_descriptions(data, sorted({r["segments"] for r in runs}),
+                                                     worlds, args.trajectories),
+               "table": protocol.summarize(runs, worlds[0].noise_mm)}
+    write_results(results_folder(args), name, results, plot)
+    for robot, rows in results["table"].items():
+        for c, row in rows.items():
+            settle = row["settle_steps_median"]
+            print(f"{robot:12s} {c:52s} runs {row['runs']:3d} (failed {row['failed_runs']})  "
+                  f"final RMS median {row['final_rms_mm_median']:7.3f} mm, p90 "
+                  f"{row['final_rms_mm_p90']:7.3f} mm, settle "
+                  f"{'never' if settle is None else f'{settle:.0f} steps'}, solve "
+                  f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
