@@ -28,7 +28,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-
 from common import study_robot
 
 TRUE_ROBOTS = 3
@@ -315,7 +314,8 @@ def summarize(runs: list[dict], noise_mm: float) -> dict:
 def settings_record(trajectories: int) -> dict:
     """The protocol's settings, as recorded in every results file."""
     return {"true_robots": TRUE_ROBOTS, "points_per_segment": POINTS_PER_SEGMENT, "dt": DT,
-            "data": {"trajectories": trajectories, "steps": DATA_STEPS}, "koopman_mpc": MPC_SETTINGS,
+            "data": {"trajectories": trajectories, "steps": DATA_STEPS},
+            "koopman_mpc": MPC_SETTINGS,
             "offset_free_gain": OFFSET_FREE_GAIN, "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
             "rti_short": RTI_SHORT_SETTINGS,
             "controllers": {n: {"data_driven": s.data_driven, "oracle": s.oracle,
