@@ -140,7 +140,7 @@ def ensure_data(data: Path, segments: int, dynamics: str, w, trajectories: int,
                                   seed=w.seed, noise_mm=w.noise_mm)
     if path.exists():
         ds = TrajectoryDataset(path, plant)
-        if ds.complete.size + ds.failed.size >= trajectories:
+        if ds.complete.size + len(ds.failures) >= trajectories:
             return path
     print(f"collecting {trajectories} trajectories of {plant.name} ({dynamics} "
           f"dynamics, noise {w.noise_mm:g} mm) into {path}", flush=True)
