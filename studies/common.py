@@ -8,8 +8,6 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
 RESULTS = Path(__file__).parent / "results"
 RESULTS_BY_DYNAMICS = {"full": RESULTS, "paper": RESULTS / "paper_dynamics"}
 """Where each rod dynamics' results go: the same file names and schema in both."""
@@ -125,94 +123,6 @@ def study_robot(segments: int | str, dynamics: str):
 
     name = f"tendon_{segments}seg" if isinstance(segments, int) else segments
     return rodocp.load_robot(name, dynamics=dynamics)
-
-
-FITS = ("least squares", "LASSO")
-"""How the studies' Koopman models are regressed: α = 0, or LASSO with α from
-:func:`lasso_alpha`."""
-
-
-def model_path(data: Path, segments: int, projection: bool, input: str = "delta",
-               fit: str = "least squares") -> Path:
-    """The cached model of one robot and lifting in ``<data>/models``."""
-    tag = "ls" if fit == "least squares" else "lasso"
-    return (Path(data) / "models"
-            / f"koopman_{segments}seg_{input}_{'on' if projection else 'off'}_{tag}.npz")
-
-
-def ensure_model(data: Path, segments: int, projection: bool, *, dynamics: str,
-                 input: str = "delta", fit: str = "least squares"):
-    """The one Koopman model of a robot, dynamics and lifting that every study uses: fitted
-    on all complete trajectories of ``<data>/<N>seg.zarr`` (2 delays, 10 points per segment)
-    and cached. A cached model of other data (another robot or dynamics) is an error."""
-    from rodocp.dataset import TrajectoryDataset
-    from rodocp.koopman import KoopmanModel, Lifting
-
-    if fit not in FITS:
-        raise ValueError(f"fit must be one of {FITS}, got {fit!r}")
-    robot = study_robot(segments, dynamics)
-    path = model_path(data, segments, projection, input, fit)
-    if path.is_file():
-        model = KoopmanModel.load(path)
-        model.check_robot(robot)
-        return model
-    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
-    lifting = Lifting(segments, ds.settings["points_per_segment"], projection, 2, input)
-    alpha = 0.0 if fit == "least squares" else lasso_alpha(data, segments, dynamics)
-    model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.0)
-    model.save(path)
-    return model
-
-
-LASSO_ALPHAS = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
-"""Candidate L1 weights (per snapshot, scaled features) of the LASSO models."""
-LASSO_SELECTION_HORIZON = 200
-"""α is chosen on the open-loop prediction error at this horizon, the closed loops' length.
-One-step residuals favour the smallest α, whose models can be unstable (ρ(A) = 1.46 on 1
-segment at α = 1e-9); at horizon 50 an unstable 3-segment model (ρ(A) = 1.12, α = 1e-8) still
-scored best and then diverged by horizon 197."""
-
-
-def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
-    """The LASSO weight of a robot: the candidate whose projected Δu model, fitted on the
-    first 90 % of the training trajectories, predicts the other 10 % best at
-    :data:`LASSO_SELECTION_HORIZON` steps (world-frame MSE); never the held-out test data or a
-    study's targets. Cached in ``<data>/models/lasso_alpha_<N>seg.json`` with every
-    candidate's score, spectral radius and fit time."""
-    import time
-
-    from rodocp.dataset import TrajectoryDataset
-    from rodocp.koopman import KoopmanModel, Lifting
-    from rodocp.koopman.evaluation import prediction_errors
-
-    path = Path(data) / "models" / f"lasso_alpha_{segments}seg.json"
-    if path.is_file():
-        return float(json.loads(path.read_text())["alpha"])
-    robot = study_robot(segments, dynamics)
-    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
-    lifting = Lifting(segments, ds.settings["points_per_segment"], True, 2, "delta")
-    val = ds.complete[-int(round(0.1 * ds.complete.size)):]
-    scores, t0 = {}, time.perf_counter()
-    for alpha in LASSO_ALPHAS:
-        model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.1)
-        with np.errstate(over="ignore", invalid="ignore"):  # diverging candidates
-            err, _ = prediction_errors(model, ds, LASSO_SELECTION_HORIZON, indices=val)
-        scores[f"{alpha:g}"] = {"validation_mse_at_horizon": float(err[:, -1].mean()),
-                                "one_step_validation_mse": model.provenance["validation_mse"],
-                                "spectral_radius": model.spectral_radius(),
-                                "fit_seconds": model.provenance["fit_seconds"]}
-        print(f"tendon_{segments}seg LASSO α = {alpha:g}: validation MSE @"
-              f"{LASSO_SELECTION_HORIZON} {err[:, -1].mean():.3e}, ρ(A) = "
-              f"{model.spectral_radius():.4f}", flush=True)
-    # a diverging model's error overflows to inf or NaN: never the best
-    best = min(scores, key=lambda a: np.nan_to_num(scores[a]["validation_mse_at_horizon"],
-                                                   nan=np.inf))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"alpha": float(best), "horizon": LASSO_SELECTION_HORIZON,
-                                "candidates": scores, "seconds": time.perf_counter() - t0,
-                                "dataset": str(ds.path), "validation_trajectories": len(val)},
-                               indent=1))
-    return float(best)
 
 
 def add_logged_options(parser, *, also_from: bool = False) -> None:

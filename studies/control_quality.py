@@ -159,9 +159,9 @@ def main(argv=None) -> int:
             continue
         if data_driven:
             for w in worlds:
-                protocol.ensure_data(data, n, args.dynamics, w, args.trajectories,
+                protocol.ensure_true_data(data, n, args.dynamics, w, args.trajectories,
                                      workers=args.workers)
-                protocol.ensure_model(data, n, args.dynamics, w, args.trajectories)
+                protocol.ensure_true_model(data, n, args.dynamics, w, args.trajectories)
         print(f"{n} segments: {len(items)} runs to go", flush=True)
         run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
                    describe=lambda r: (
@@ -175,8 +175,8 @@ def main(argv=None) -> int:
                "scenario": scenario, "dynamics": args.dynamics, "steps": args.steps,
                "floor_rms_mm": protocol.floor_rms_mm(worlds[0].noise_mm),
                "protocol": protocol.settings_record(args.trajectories),
-               "models": protocol.model_descriptions(data, sorted({r["segments"] for r in runs}),
-                                                     worlds, args.trajectories),
+               "models": protocol.true_model_descriptions(
+                   data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
                "table": protocol.summarize(runs, worlds[0].noise_mm)}
     write_results(results_folder(args), name, results, plot)
     for robot, rows in results["table"].items():

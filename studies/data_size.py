@@ -33,7 +33,7 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from shape_control import MPC_SETTINGS, closed_loop  # noqa: E402
+from protocol import MPC_SETTINGS, closed_loop  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 

@@ -5,7 +5,7 @@ start of held-out trajectories, mean and ±1 std over trajectories, for each hor
 models are rebuilt from their own predicted state (relative base rotations included) and, as a
 dashed comparison, with the measured segment base frames (an oracle the model does not have).
 
-The models are the studies' shared ones (``common.ensure_model``: fitted on all of
+The models are the studies' shared ones (``protocol.ensure_model``: fitted on all of
 ``<data>/<N>seg.zarr`` and cached in ``<data>/models``); the test data is
 ``<data>/<N>seg_test.zarr`` (``rodocp collect ... --trajectories 200 --steps 200 --seed 1``):
 
@@ -29,23 +29,18 @@ import numpy as np
 from rodocp.dataset import TrajectoryDataset
 from rodocp.koopman.evaluation import prediction_errors
 
-VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     command,
-    ensure_model,
     results_folder,
     study_parser,
     study_robot,
     write_results,
 )
+from protocol import VARIANTS, ensure_model, label  # noqa: E402
 
 DELAYS = 2
-"""Delays of the studies' shared models (common.ensure_model)."""
-
-
-def label(inp: str, projection: bool) -> str:
-    return f"{'Δu' if inp == 'delta' else 'u'}, {'projected' if projection else 'not projected'}"
+"""Delays of the studies' shared models (protocol.ensure_model)."""
 
 
 def table(folder: Path) -> dict:

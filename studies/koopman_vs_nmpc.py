@@ -39,8 +39,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
-    ensure_model,
-    model_path,
     read_run_log,
     recorded_commands,
     results_folder,
@@ -49,27 +47,19 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from shape_control import MPC_SETTINGS  # noqa: E402
+from protocol import (  # noqa: E402
+    MPC_SETTINGS,
+    NMPC_SETTINGS,
+    RTI,
+    RTI_SETTINGS,
+    RTI_SHORT,
+    RTI_SHORT_SETTINGS,
+    ensure_model,
+    model_path,
+)
 
-NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
-                 "q": "weighted", "max_iter": 10}
-"""NonlinearMPC's defaults, written out so the results record them: 0.5 s horizon of 0.02 s
-steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, |Δu| ≤ 1 N per step (simple bounds IPOPT keeps at
-its trial points), r = 30 (see NonlinearMPC for the measurements behind each choice)."""
-RTI = "NMPC, RTI, 5 nodes/segment"
-RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
                RTI_SHORT, "quasi-static")
-RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
-"""The real-time iteration's settings: the NMPC's problem, one QP per re-plan (OSQP)."""
-RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")
-"""A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s, blocks 1, 1, 1,
-1, 1, 5, 5) and its QP by qpOASES. Chosen on the tuning target of ``benchmarks/nmpc.py`` (seed
-1000; nodes 3 or 5 × horizon 15 or 25, ``nmpc_sweep.json``) as the fastest setting of that
-sweep, the only one near the issue's 10 ms per re-plan on 1 segment (9.9 to 11.0 ms median in
-three runs on the shared machine)."""
-
-
 def koopman_q(segments: int, dynamics: str) -> str:
     """The projected controller: on the full physics the one with the best median reduction
     in shape_control; on the paper's dynamics the paper's own best (weighted Q), chosen

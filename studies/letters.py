@@ -39,8 +39,7 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from koopman_vs_nmpc import NMPC_SETTINGS  # noqa: E402
-from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
+from protocol import MPC_SETTINGS, NMPC_SETTINGS, make_mpc  # noqa: E402
 
 SEGMENTS = 4
 """The paper draws the letters with the 4-segment robot."""

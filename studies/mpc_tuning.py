@@ -24,7 +24,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
-    ensure_model,
     read_run_log,
     recorded_commands,
     results_folder,
@@ -32,7 +31,7 @@ from common import (  # noqa: E402
     study_parser,
     write_results,
 )
-from shape_control import closed_loop  # noqa: E402
+from protocol import closed_loop, ensure_model  # noqa: E402
 
 CONTROLLERS = ("projected, Q = 20 I", "projected, weighted Q")
 TUNING_SEED = 1000

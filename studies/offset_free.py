@@ -28,14 +28,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    ensure_model,
     read_run_log,
     recorded_commands,
     results_folder,
     run_logged,
     write_results,
 )
-from shape_control import PAPER_CONTROLLERS, _run, protocol_parser  # noqa: E402
+from protocol import PAPER_CONTROLLERS, ensure_model, protocol_parser, run_koopman_target  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
 EXTRA_FIXES = ("projected, weighted Q, offset-free",)
@@ -147,7 +146,8 @@ def main(argv=None) -> int:
                  for s in range(args.targets) for n in segments
                  for c in (*paper, *fixes) if (n, c, s) not in done]
         print(f"{len(items)} runs to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
+        run_logged(run_koopman_target, items, log, done, args.workers, every=10,
+                   scheduler=args.scheduler,
                    describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
                                        f"{r['seed']}: reduction {r['reduction']:.3g}"))
     commands = recorded_commands(results_folder(args) / "offset_free.json", argv, args)

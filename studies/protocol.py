@@ -23,12 +23,13 @@ One home for what the comparison studies share (issue #28):
 
 from __future__ import annotations
 
+import argparse
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from common import study_robot
+from common import RESULTS_BY_DYNAMICS, add_logged_options, study_parser, study_robot
 
 TRUE_ROBOTS = 3
 """True robots per nominal robot (seeds 0, 1, 2 of the scenario)."""
@@ -36,8 +37,8 @@ POINTS_PER_SEGMENT = 10
 DT = 0.01
 
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
-"""The Koopman MPC of the paper (horizon 0.6 s, R = 300, 0 ≤ u ≤ 8 N; move blocks 5, 5, 10,
-20, 20 so the QP stays small on 5 segments)."""
+"""Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
+2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
 OFFSET_FREE_GAIN = 0.02
 """Gain of the offset-free Koopman MPC's input-disturbance observer (``LinearMPC``)."""
 NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
@@ -57,6 +58,244 @@ issue's first try used 160; the paper 480)."""
 DATA_STEPS = 250
 
 
+# -- the studies' shared Koopman models (fitted on the nominal robot's data) ------------------
+FITS = ("least squares", "LASSO")
+"""How the studies' Koopman models are regressed: α = 0, or LASSO with α from
+:func:`lasso_alpha`."""
+
+
+VARIANTS = [("u", False), ("u", True), ("delta", False), ("delta", True)]
+"""The liftings the accuracy studies compare: (input, projection)."""
+
+
+def label(inp: str, projection: bool) -> str:
+    """A lifting's name in the results: "Δu, projected" etc."""
+    return f"{'Δu' if inp == 'delta' else 'u'}, {'projected' if projection else 'not projected'}"
+
+
+def model_path(data: Path, segments: int, projection: bool, input: str = "delta",
+               fit: str = "least squares") -> Path:
+    """The cached model of one robot and lifting in ``<data>/models``."""
+    tag = "ls" if fit == "least squares" else "lasso"
+    return (Path(data) / "models"
+            / f"koopman_{segments}seg_{input}_{'on' if projection else 'off'}_{tag}.npz")
+
+
+def ensure_model(data: Path, segments: int, projection: bool, *, dynamics: str,
+                 input: str = "delta", fit: str = "least squares"):
+    """The one Koopman model of a robot, dynamics and lifting that every study uses: fitted
+    on all complete trajectories of ``<data>/<N>seg.zarr`` (2 delays, 10 points per segment)
+    and cached. A cached model of other data (another robot or dynamics) is an error."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+
+    if fit not in FITS:
+        raise ValueError(f"fit must be one of {FITS}, got {fit!r}")
+    robot = study_robot(segments, dynamics)
+    path = model_path(data, segments, projection, input, fit)
+    if path.is_file():
+        model = KoopmanModel.load(path)
+        model.check_robot(robot)
+        return model
+    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
+    lifting = Lifting(segments, ds.settings["points_per_segment"], projection, 2, input)
+    alpha = 0.0 if fit == "least squares" else lasso_alpha(data, segments, dynamics)
+    model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.0)
+    model.save(path)
+    return model
+
+
+LASSO_ALPHAS = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+"""Candidate L1 weights (per snapshot, scaled features) of the LASSO models."""
+LASSO_SELECTION_HORIZON = 200
+"""α is chosen on the open-loop prediction error at this horizon, the closed loops' length.
+One-step residuals favour the smallest α, whose models can be unstable (ρ(A) = 1.46 on 1
+segment at α = 1e-9); at horizon 50 an unstable 3-segment model (ρ(A) = 1.12, α = 1e-8) still
+scored best and then diverged by horizon 197."""
+
+
+def lasso_alpha(data: Path, segments: int, dynamics: str) -> float:
+    """The LASSO weight of a robot: the candidate whose projected Δu model, fitted on the
+    first 90 % of the training trajectories, predicts the other 10 % best at
+    :data:`LASSO_SELECTION_HORIZON` steps (world-frame MSE); never the held-out test data or a
+    study's targets. Cached in ``<data>/models/lasso_alpha_<N>seg.json`` with every
+    candidate's score, spectral radius and fit time."""
+    import time
+
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import KoopmanModel, Lifting
+    from rodocp.koopman.evaluation import prediction_errors
+
+    path = Path(data) / "models" / f"lasso_alpha_{segments}seg.json"
+    if path.is_file():
+        return float(json.loads(path.read_text())["alpha"])
+    robot = study_robot(segments, dynamics)
+    ds = TrajectoryDataset(Path(data) / f"{segments}seg.zarr", robot)
+    lifting = Lifting(segments, ds.settings["points_per_segment"], True, 2, "delta")
+    val = ds.complete[-int(round(0.1 * ds.complete.size)):]
+    scores, t0 = {}, time.perf_counter()
+    for alpha in LASSO_ALPHAS:
+        model = KoopmanModel.fit(ds, lifting, alpha=alpha, validation_fraction=0.1)
+        with np.errstate(over="ignore", invalid="ignore"):  # diverging candidates
+            err, _ = prediction_errors(model, ds, LASSO_SELECTION_HORIZON, indices=val)
+        scores[f"{alpha:g}"] = {"validation_mse_at_horizon": float(err[:, -1].mean()),
+                                "one_step_validation_mse": model.provenance["validation_mse"],
+                                "spectral_radius": model.spectral_radius(),
+                                "fit_seconds": model.provenance["fit_seconds"]}
+        print(f"tendon_{segments}seg LASSO α = {alpha:g}: validation MSE @"
+              f"{LASSO_SELECTION_HORIZON} {err[:, -1].mean():.3e}, ρ(A) = "
+              f"{model.spectral_radius():.4f}", flush=True)
+    # a diverging model's error overflows to inf or NaN: never the best
+    best = min(scores, key=lambda a: np.nan_to_num(scores[a]["validation_mse_at_horizon"],
+                                                   nan=np.inf))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"alpha": float(best), "horizon": LASSO_SELECTION_HORIZON,
+                                "candidates": scores, "seconds": time.perf_counter() - t0,
+                                "dataset": str(ds.path), "validation_trajectories": len(val)},
+                               indent=1))
+    return float(best)
+
+
+
+# -- the Koopman MPC variants of shape_control and the studies built on it -------------------
+KOOPMAN_CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
+    "not projected, weighted Q": (False, "weighted", {}),
+    "projected, Q = 20 I": (True, "identity", {}),
+    "projected, weighted Q": (True, "weighted", {}),
+    # beyond the paper (issue #8): the input-disturbance observer, gain chosen on seeds 1000+
+    "projected, Q = 20 I, offset-free": (True, "identity", {"offset_free": 0.02}),
+    "projected, weighted Q, offset-free": (True, "weighted", {"offset_free": 0.02}),
+    # an oracle pregain: the input reference is the target's own tensions (what a perfect
+    # static map's inverse would give); w = r, not tuned
+    "projected, Q = 20 I, pregain": (True, "identity", {"input_target_weight": 300.0}),
+    # the paper's projected controllers with R and H chosen per robot on tuning targets
+    # (studies/mpc_tuning.py; the paper gives no R)
+    "projected, Q = 20 I, tuned R": (True, "identity", {"tuned_from": "projected, Q = 20 I"}),
+    "projected, weighted Q, tuned R": (True, "weighted",
+                                       {"tuned_from": "projected, weighted Q"}),
+    # both: the tuned controller with the observer (gain as above, not re-tuned)
+    "projected, weighted Q, tuned R, offset-free": (
+        True, "weighted", {"tuned_from": "projected, weighted Q", "offset_free": 0.02}),
+}
+PAPER_CONTROLLERS = list(KOOPMAN_CONTROLLERS)[:3]
+FEEDFORWARD = "open loop: target tensions"
+"""Baseline without feedback (rodocp.control.TargetTensions): how fast the rod itself settles."""
+LASSO_SUFFIX = ", LASSO"
+"""A controller name ending in this uses the LASSO model instead of least squares."""
+LASSO_CONTROLLERS = [f"{c}{LASSO_SUFFIX}" for c in PAPER_CONTROLLERS[1:]]
+"""The projected paper controllers with the LASSO model (the paper's regression)."""
+NAMES = [*KOOPMAN_CONTROLLERS, *LASSO_CONTROLLERS, FEEDFORWARD]
+
+
+def tuning_results(dynamics: str) -> Path:
+    """The mpc_tuning results of one rod dynamics (the "tuned R" controllers read them)."""
+    return RESULTS_BY_DYNAMICS[dynamics] / "mpc_tuning.json"
+
+
+def tuned_settings(segments: int, controller: str, results_file: Path) -> dict:
+    """The ``{"r", "horizon", "blocks"}`` that studies/mpc_tuning.py chose for one robot and
+    projected paper controller (the best median reduction on its tuning targets)."""
+    if not results_file.is_file():
+        raise FileNotFoundError(f"{results_file} not found: run studies/mpc_tuning.py first")
+    best = json.loads(results_file.read_text())["best"]
+    try:
+        row = best[f"tendon_{segments}seg"][controller]
+    except KeyError:
+        raise KeyError(f"{results_file} has no tuned setting for {segments} segments and "
+                       f"{controller!r}") from None
+    return {"r": row["r"], "horizon": row["horizon"], "blocks": "auto"}
+
+
+_CACHE: dict = {}
+
+
+def mpc_settings(segments: int, controller: str, tuning: Path | None = None,
+                 override: dict | None = None) -> tuple[bool, str, dict]:
+    """(projection, Q preset, LinearMPC keyword settings) of a named controller on a robot:
+    :data:`MPC_SETTINGS` with the controller's extras, then its R and H tuned in ``tuning``
+    or, if given, ``override`` (the tuning file is then not read)."""
+    projection, q, extra = KOOPMAN_CONTROLLERS[controller]
+    extra = dict(extra)
+    base = extra.pop("tuned_from", None)
+    if base and override is None and tuning is None:
+        raise ValueError(f"{controller!r} needs the tuning results (mpc_tuning.json)")
+    tuned = tuned_settings(segments, base, tuning) if base and override is None else {}
+    return projection, q, {**MPC_SETTINGS, **extra, **tuned, **(override or {})}
+
+
+def controller_fit(controller: str) -> tuple[str, str]:
+    """(base controller name, "least squares" | "LASSO") of a study controller name."""
+    if controller.endswith(LASSO_SUFFIX):
+        return controller[:-len(LASSO_SUFFIX)], "LASSO"
+    return controller, "least squares"
+
+
+def make_mpc(data: Path, segments: int, controller: str, dynamics: str):
+    """The LinearMPC of a named controller on a robot, with its (cached or fitted) model."""
+    from rodocp.control import LinearMPC
+
+    base, fit = controller_fit(controller)
+    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics))
+    model = ensure_model(data, segments, projection, dynamics=dynamics, fit=fit)
+    return LinearMPC(model, q=q, **settings)
+
+
+def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
+                dynamics: str, model_file: Path | None = None, settings: dict | None = None):
+    """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
+    MPCs are cached per process). ``model_file``: another model than the study's own;
+    ``settings``: LinearMPC settings replacing the controller's (a "tuned R" controller's are
+    then not read from the tuning file)."""
+    import rodocp
+    from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
+    from rodocp.koopman import KoopmanModel
+
+    robot = study_robot(segments, dynamics)
+    if ("sim", segments, dynamics) not in _CACHE:
+        _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
+    sim = _CACHE["sim", segments, dynamics]
+    target = random_target(robot, seed)
+    if controller == FEEDFORWARD:
+        return run_closed_loop(robot, TargetTensions(robot.num_tendons), target, steps,
+                               simulator=sim)
+    base, fit = controller_fit(controller)
+    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics),
+                                           override=settings)
+    path = model_file or model_path(data, segments, projection, fit=fit)
+    key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
+    if key not in _CACHE:
+        model = (KoopmanModel.load(model_file) if model_file else
+                 ensure_model(data, segments, projection, dynamics=dynamics, fit=fit))
+        _CACHE[key] = LinearMPC(model, q=q, **settings)
+    _CACHE[key].input_target = target.tensions
+    return run_closed_loop(robot, _CACHE[key], target, steps, simulator=sim)
+
+
+def run_koopman_target(item: tuple) -> dict:
+    """One closed loop of the study, as a JSON-able record."""
+    # settings: resolved by main()
+    data, segments, controller, seed, steps, settings, dynamics = item
+    res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
+                      settings=settings)
+    out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
+           "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
+           "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
+    if settings:
+        out["settings"] = settings
+    return out
+
+
+def protocol_parser(doc: str) -> argparse.ArgumentParser:
+    """Options of the shape_control protocol (shared with offset_free)."""
+    parser = study_parser(doc, "folder with <N>seg.zarr datasets")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--targets", type=int, default=200)
+    add_logged_options(parser, also_from=True)  # the log is shared with offset_free
+    return parser
+
+
+
+# -- the comparison of controllers in a scenario (control_quality) ----------------------------
 @dataclass(frozen=True)
 class ControllerSpec:
     """A study controller: whether it is data-driven, and an oracle (knows the true robot)."""
@@ -123,11 +362,11 @@ def true_robot(segments: int, dynamics: str, w):
 
 
 def data_path(data: Path, segments: int, w, trajectories: int) -> Path:
-    """The data set of a world's true robot (collected by :func:`ensure_data`)."""
+    """The data set of a world's true robot (collected by :func:`ensure_true_data`)."""
     return Path(data) / f"{world_key(w)}_{trajectories}traj" / f"{segments}seg.zarr"
 
 
-def ensure_data(data: Path, segments: int, dynamics: str, w, trajectories: int,
+def ensure_true_data(data: Path, segments: int, dynamics: str, w, trajectories: int,
                 workers: int = 1) -> Path:
     """Collect (or resume) the true robot's ramp-and-hold data with the world's sensor
     noise: ``trajectories`` of :data:`DATA_STEPS` steps, seed = the true robot's number."""
@@ -149,19 +388,19 @@ def ensure_data(data: Path, segments: int, dynamics: str, w, trajectories: int,
     return path
 
 
-def model_file(data: Path, segments: int, w, trajectories: int) -> Path:
-    """The cached Koopman model of a world's true robot (:func:`ensure_model`)."""
+def true_model_file(data: Path, segments: int, w, trajectories: int) -> Path:
+    """The cached Koopman model of a world's true robot (:func:`ensure_true_model`)."""
     return data_path(data, segments, w, trajectories).with_name(f"koopman_{segments}seg.npz")
 
 
-def ensure_model(data: Path, segments: int, dynamics: str, w, trajectories: int):
+def ensure_true_model(data: Path, segments: int, dynamics: str, w, trajectories: int):
     """The Koopman model of a world's true robot: projected, Δu input, 2 delays, least
     squares, fitted on all its data (cached beside the data)."""
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
 
     _, plant = true_robot(segments, dynamics, w)
-    path = model_file(data, segments, w, trajectories)
+    path = true_model_file(data, segments, w, trajectories)
     if path.is_file():
         model = KoopmanModel.load(path)
         model.check_robot(plant)
@@ -187,7 +426,7 @@ def make_controller(name: str, data: Path, segments: int, dynamics: str, w, targ
 
     nominal, plant = true_robot(segments, dynamics, w)
     if name in (KOOPMAN, OFFSET_FREE):
-        model = ensure_model(data, segments, dynamics, w, trajectories)
+        model = ensure_true_model(data, segments, dynamics, w, trajectories)
         extra = {"offset_free": OFFSET_FREE_GAIN} if name == OFFSET_FREE else {}
         return LinearMPC(model, q="weighted", **MPC_SETTINGS, **extra)
     if name == NMPC:
@@ -323,14 +562,14 @@ def settings_record(trajectories: int) -> dict:
                             for n, s in CONTROLLERS.items()}}
 
 
-def model_descriptions(data: Path, segments: list[int], worlds, trajectories: int) -> dict:
+def true_model_descriptions(data: Path, segments: list[int], worlds, trajectories: int) -> dict:
     """How every cached model of the study was made, from its own provenance."""
     from rodocp.koopman import KoopmanModel
 
     out = {}
     for n in segments:
         for w in worlds:
-            path = model_file(data, n, w, trajectories)
+            path = true_model_file(data, n, w, trajectories)
             if path.is_file():
                 out[f"tendon_{n}seg, {world_key(w)}"] = KoopmanModel.load(path).describe()
     return out

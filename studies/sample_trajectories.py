@@ -30,7 +30,7 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from shape_control import MPC_SETTINGS, make_mpc  # noqa: E402
+from protocol import MPC_SETTINGS, make_mpc  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 

@@ -30,8 +30,6 @@ cached in ``<data>/models``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -39,147 +37,26 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    RESULTS_BY_DYNAMICS,
-    add_logged_options,
-    ensure_model,
-    model_path,
     read_run_log,
     recorded_commands,
     results_folder,
     run_logged,
-    study_parser,
-    study_robot,
     write_results,
 )
-
-CONTROLLERS = {  # name: (projection, Q preset, extra LinearMPC settings)
-    "not projected, weighted Q": (False, "weighted", {}),
-    "projected, Q = 20 I": (True, "identity", {}),
-    "projected, weighted Q": (True, "weighted", {}),
-    # beyond the paper (issue #8): the input-disturbance observer, gain chosen on seeds 1000+
-    "projected, Q = 20 I, offset-free": (True, "identity", {"offset_free": 0.02}),
-    "projected, weighted Q, offset-free": (True, "weighted", {"offset_free": 0.02}),
-    # an oracle pregain: the input reference is the target's own tensions (what a perfect
-    # static map's inverse would give); w = r, not tuned
-    "projected, Q = 20 I, pregain": (True, "identity", {"input_target_weight": 300.0}),
-    # the paper's projected controllers with R and H chosen per robot on tuning targets
-    # (studies/mpc_tuning.py; the paper gives no R)
-    "projected, Q = 20 I, tuned R": (True, "identity", {"tuned_from": "projected, Q = 20 I"}),
-    "projected, weighted Q, tuned R": (True, "weighted",
-                                       {"tuned_from": "projected, weighted Q"}),
-    # both: the tuned controller with the observer (gain as above, not re-tuned)
-    "projected, weighted Q, tuned R, offset-free": (
-        True, "weighted", {"tuned_from": "projected, weighted Q", "offset_free": 0.02}),
-}
-PAPER_CONTROLLERS = list(CONTROLLERS)[:3]
-FEEDFORWARD = "open loop: target tensions"
-"""Baseline without feedback (rodocp.control.TargetTensions): how fast the rod itself settles."""
-LASSO_SUFFIX = ", LASSO"
-"""A controller name ending in this uses the LASSO model instead of least squares."""
-LASSO_CONTROLLERS = [f"{c}{LASSO_SUFFIX}" for c in PAPER_CONTROLLERS[1:]]
-"""The projected paper controllers with the LASSO model (the paper's regression)."""
-NAMES = [*CONTROLLERS, *LASSO_CONTROLLERS, FEEDFORWARD]
-MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
-"""Chosen on tuning targets (seeds 1000–1002, disjoint from the study's) of the 1- and
-2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
-
-
-def tuning_results(dynamics: str) -> Path:
-    """The mpc_tuning results of one rod dynamics (the "tuned R" controllers read them)."""
-    return RESULTS_BY_DYNAMICS[dynamics] / "mpc_tuning.json"
-
-
-def tuned_settings(segments: int, controller: str, results_file: Path) -> dict:
-    """The ``{"r", "horizon", "blocks"}`` that studies/mpc_tuning.py chose for one robot and
-    projected paper controller (the best median reduction on its tuning targets)."""
-    if not results_file.is_file():
-        raise FileNotFoundError(f"{results_file} not found: run studies/mpc_tuning.py first")
-    best = json.loads(results_file.read_text())["best"]
-    try:
-        row = best[f"tendon_{segments}seg"][controller]
-    except KeyError:
-        raise KeyError(f"{results_file} has no tuned setting for {segments} segments and "
-                       f"{controller!r}") from None
-    return {"r": row["r"], "horizon": row["horizon"], "blocks": "auto"}
-
-
-_CACHE: dict = {}
-
-
-def mpc_settings(segments: int, controller: str, tuning: Path | None = None,
-                 override: dict | None = None) -> tuple[bool, str, dict]:
-    """(projection, Q preset, LinearMPC keyword settings) of a named controller on a robot:
-    :data:`MPC_SETTINGS` with the controller's extras, then its R and H tuned in ``tuning``
-    or, if given, ``override`` (the tuning file is then not read)."""
-    projection, q, extra = CONTROLLERS[controller]
-    extra = dict(extra)
-    base = extra.pop("tuned_from", None)
-    if base and override is None and tuning is None:
-        raise ValueError(f"{controller!r} needs the tuning results (mpc_tuning.json)")
-    tuned = tuned_settings(segments, base, tuning) if base and override is None else {}
-    return projection, q, {**MPC_SETTINGS, **extra, **tuned, **(override or {})}
-
-
-def controller_fit(controller: str) -> tuple[str, str]:
-    """(base controller name, "least squares" | "LASSO") of a study controller name."""
-    if controller.endswith(LASSO_SUFFIX):
-        return controller[:-len(LASSO_SUFFIX)], "LASSO"
-    return controller, "least squares"
-
-
-def make_mpc(data: Path, segments: int, controller: str, dynamics: str):
-    """The LinearMPC of a named controller on a robot, with its (cached or fitted) model."""
-    from rodocp.control import LinearMPC
-
-    base, fit = controller_fit(controller)
-    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics))
-    model = ensure_model(data, segments, projection, dynamics=dynamics, fit=fit)
-    return LinearMPC(model, q=q, **settings)
-
-
-def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
-                dynamics: str, model_file: Path | None = None, settings: dict | None = None):
-    """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
-    MPCs are cached per process). ``model_file``: another model than the study's own;
-    ``settings``: LinearMPC settings replacing the controller's (a "tuned R" controller's are
-    then not read from the tuning file)."""
-    import rodocp
-    from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
-    from rodocp.koopman import KoopmanModel
-
-    robot = study_robot(segments, dynamics)
-    if ("sim", segments, dynamics) not in _CACHE:
-        _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
-    sim = _CACHE["sim", segments, dynamics]
-    target = random_target(robot, seed)
-    if controller == FEEDFORWARD:
-        return run_closed_loop(robot, TargetTensions(robot.num_tendons), target, steps,
-                               simulator=sim)
-    base, fit = controller_fit(controller)
-    projection, q, settings = mpc_settings(segments, base, tuning_results(dynamics),
-                                           override=settings)
-    path = model_file or model_path(data, segments, projection, fit=fit)
-    key = ("mpc", segments, controller, str(path), repr(sorted(settings.items())))
-    if key not in _CACHE:
-        model = (KoopmanModel.load(model_file) if model_file else
-                 ensure_model(data, segments, projection, dynamics=dynamics, fit=fit))
-        _CACHE[key] = LinearMPC(model, q=q, **settings)
-    _CACHE[key].input_target = target.tensions
-    return run_closed_loop(robot, _CACHE[key], target, steps, simulator=sim)
-
-
-def _run(item: tuple) -> dict:
-    """One closed loop of the study, as a JSON-able record."""
-    # settings: resolved by main()
-    data, segments, controller, seed, steps, settings, dynamics = item
-    res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
-                      settings=settings)
-    out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
-           "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
-           "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
-    if settings:
-        out["settings"] = settings
-    return out
+from protocol import (  # noqa: E402
+    FEEDFORWARD,
+    KOOPMAN_CONTROLLERS,
+    MPC_SETTINGS,
+    NAMES,
+    PAPER_CONTROLLERS,
+    controller_fit,
+    ensure_model,
+    model_path,
+    mpc_settings,
+    protocol_parser,
+    run_koopman_target,
+    tuning_results,
+)
 
 
 def model_descriptions(data: Path, segments: list[int]) -> dict:
@@ -286,15 +163,6 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def protocol_parser(doc: str) -> argparse.ArgumentParser:
-    """Options of the shape_control protocol (shared with offset_free)."""
-    parser = study_parser(doc, "folder with <N>seg.zarr datasets")
-    parser.add_argument("--segments", default="1,2,3,4,5")
-    parser.add_argument("--targets", type=int, default=200)
-    add_logged_options(parser, also_from=True)  # the log is shared with offset_free
-    return parser
-
-
 def main(argv=None) -> int:
     parser = protocol_parser(__doc__)
     parser.add_argument("--controllers", default="paper",
@@ -321,12 +189,14 @@ def main(argv=None) -> int:
                 for fit in fits:
                     ensure_model(data, n, projection, dynamics=args.dynamics, fit=fit)
         settings = {(n, c): mpc_settings(n, c, tuning)[2] for n in segments
-                    for c in controllers if c in CONTROLLERS and "tuned_from" in CONTROLLERS[c][2]}
+                    for c in controllers
+                    if c in KOOPMAN_CONTROLLERS and "tuned_from" in KOOPMAN_CONTROLLERS[c][2]}
         items = [(str(data), n, c, s, args.steps, settings.get((n, c)), args.dynamics)
                  for s in range(args.targets) for n in segments for c in controllers
                  if (n, c, s) not in done]
         print(f"{len(done)} runs done, {len(items)} to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, every=10, scheduler=args.scheduler,
+        run_logged(run_koopman_target, items, log, done, args.workers, every=10,
+                   scheduler=args.scheduler,
                    describe=lambda r: (f"last: {r['segments']} seg, {r['controller']}, seed "
                                        f"{r['seed']}: reduction {r['reduction']:.3g}"))
     runs = list(done.values())  # every run in the log: robots may have different target counts

@@ -25,13 +25,12 @@ from rodocp.koopman import KoopmanModel
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     command,
-    ensure_model,
     results_folder,
     study_parser,
     study_robot,
     write_results,
 )
-from koopman_accuracy import VARIANTS, label  # noqa: E402
+from protocol import VARIANTS, ensure_model, label  # noqa: E402
 
 
 def drift(model: KoopmanModel, rest: Measurement, steps: int) -> np.ndarray:
