@@ -163,10 +163,15 @@ def main(argv=None) -> int:
                                      workers=args.workers)
                 protocol.ensure_true_model(data, n, args.dynamics, w, args.trajectories)
         print(f"{n} segments: {len(items)} runs to go", flush=True)
-        run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
-                   describe=lambda r: (
-                       f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final RMS "
-                       f"{r['final_rms_mm']:.2f} mm, solve median {r['solve_ms_median']:.1f} ms"))
+        try:
+            run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
+                       describe=lambda r: (
+                           f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final "
+                           f"RMS {r['final_rms_mm']:.2f} mm, solve median "
+                           f"{r['solve_ms_median']:.1f} ms"))
+        except KeyboardInterrupt:  # keep what is done: the log has every finished run
+            print("interrupted: writing the results of the finished runs", flush=True)
+            break
     out = results_folder(args) / f"{name}.json"
     scenario = dict(worlds[0].describe(), seed=None,
                     true_robot_seeds=[w.seed for w in worlds])

@@ -458,9 +458,12 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
                w, trajectories: int = DATA_TRAJECTORIES) -> dict:
     """One closed loop of ``name`` towards target ``seed`` of the world ``w`` (its true robot
     and sensor), as a JSON-able record; simulators and controllers are cached per process."""
+    import time
+
     import rodocp
     from rodocp.control import random_target, run_closed_loop
 
+    t0 = time.perf_counter()
     _, plant = true_robot(segments, dynamics, w)
     sim_key = ("sim", plant.spec_hash())
     if sim_key not in _CACHE:
@@ -469,21 +472,20 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
     key = (name, segments, dynamics, world_key(w) if CONTROLLERS[name].data_driven else "")
     if not reusable(name) or key not in _CACHE:
         ctrl = make_controller(name, data, segments, dynamics, w, target, trajectories)
-        if not reusable(name):
-            return _record(name, segments, seed, w, ctrl, run_closed_loop(
-                plant, ctrl, target, steps, simulator=_CACHE[sim_key],
-                sensor=w.sensor(POINTS_PER_SEGMENT, run=seed)))
-        _CACHE[key] = ctrl
-    ctrl = _CACHE[key]
+        if reusable(name):
+            _CACHE[key] = ctrl
+    else:
+        ctrl = _CACHE[key]
     res = run_closed_loop(plant, ctrl, target, steps, simulator=_CACHE[sim_key],
                           sensor=w.sensor(POINTS_PER_SEGMENT, run=seed))
-    return _record(name, segments, seed, w, ctrl, res)
+    return _record(name, segments, seed, w, ctrl, res, time.perf_counter() - t0)
 
 
-def _record(name: str, segments: int, seed: int, w, ctrl, res) -> dict:
+def _record(name: str, segments: int, seed: int, w, ctrl, res, seconds: float) -> dict:
     rms_mm = 1e3 * np.sqrt(res.mse)
     return {"segments": segments, "controller": name, "seed": seed,
-            "true_robot": w.seed, "world": world_key(w), **res.summary(),
+            "true_robot": w.seed, "world": world_key(w), "wall_seconds": round(seconds, 2),
+            **res.summary(),
             "rms_mm": np.round(rms_mm, 4).tolist(),
             "solves_seconds": res.solves.tolist(),
             "model_resets": int(getattr(ctrl, "model_resets", 0)),
