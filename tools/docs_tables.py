@@ -48,6 +48,12 @@ STUDIES = {
                    "python studies/mpc_tuning.py --data DATA", "mpc_tuning.json/.png"),
     "data_size": ("does more training data help the multi-segment Koopman MPC?",
                   "python studies/data_size.py --data DATA", "data_size.json/.png"),
+    **{f"control_quality_{scenario}": (
+        f"beyond the paper: every controller in the {scenario} scenario, final RMS in mm",
+        f"python studies/control_quality.py --data DATA --scenario {scenario}"
+        + (" --targets 50" if scenario == "realistic" else " --segments 3 --targets 20"),
+        f"control_quality_{scenario}.json/.png")
+       for scenario in ("realistic", "ideal", "noisy", "mismatch")},
 }
 NOT_RECORDED = "not recorded"
 NO_CLOSED_LOOPS = "— (model fits and open-loop predictions only)"

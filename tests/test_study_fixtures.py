@@ -1,0 +1,69 @@
+"""The committed study results are what the repository's code computes (issue #28).
+
+The fitted models behind the cheapest committed cell of the control-quality study (1 segment,
+the paper's dynamics, realistic scenario: one model per true robot, ``tests/data/
+control_quality``) are shipped as fixtures. The default suite re-runs two of that cell's
+targets with them and checks the committed per-target final errors, so that edited or stale
+JSON fails a test; a slow test re-collects a true robot's data set, refits, and checks that
+the model equals the fixture.
+"""
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURES = Path(__file__).parent / "data" / "control_quality"
+RESULTS = ROOT / "studies" / "results" / "paper_dynamics" / "control_quality_realistic.json"
+sys.path.insert(0, str(ROOT / "studies"))
+
+import protocol  # noqa: E402
+
+
+def committed() -> dict:
+    results = json.loads(RESULTS.read_text())
+    assert results["scenario"]["name"] == "realistic" and results["dynamics"] == "paper"
+    return results
+
+
+def fixture_data(tmp_path: Path, trajectories: int) -> Path:
+    """A data folder laid out as the study's, holding the fixture models only."""
+    for k in range(protocol.TRUE_ROBOTS):
+        w = protocol.world("realistic", k)
+        path = protocol.true_model_file(tmp_path, 1, w, trajectories)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(FIXTURES / f"true{k}_1seg.npz", path)
+    return tmp_path
+
+
+@pytest.mark.parametrize("controller", [protocol.KOOPMAN, protocol.OFFSET_FREE])
+def test_committed_control_quality_figures_are_what_the_code_computes(controller, tmp_path):
+    results = committed()
+    trajectories = results["protocol"]["data"]["trajectories"]
+    data = fixture_data(tmp_path, trajectories)
+    row = results["table"]["tendon_1seg"][controller]
+    by_seed = dict(zip(row["seeds"], row["final_rms_mm"], strict=True))
+    for seed in (0, 1):  # true robots 0 and 1
+        w = protocol.world("realistic", seed)
+        run = protocol.run_target(data, 1, "paper", controller, seed, results["steps"], w,
+                                  trajectories)
+        assert run["error"] is None
+        assert run["final_rms_mm"] == pytest.approx(by_seed[seed], rel=1e-4, abs=1e-4)
+
+
+@pytest.mark.slow
+def test_recollected_data_refit_to_the_fixture_model(tmp_path):
+    from rodocp.koopman import KoopmanModel
+
+    results = committed()
+    trajectories = results["protocol"]["data"]["trajectories"]
+    w = protocol.world("realistic", 0)
+    protocol.ensure_true_data(tmp_path, 1, "paper", w, trajectories, workers=2)
+    model = protocol.ensure_true_model(tmp_path, 1, "paper", w, trajectories)
+    fixture = KoopmanModel.load(FIXTURES / "true0_1seg.npz")
+    np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
