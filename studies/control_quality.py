@@ -117,6 +117,119 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
+SWEEP_SCALES = (0.0, 0.5, 1.0, 2.0, 4.0)
+"""The mismatch sweep's scales of the parameter errors (no payload)."""
+SWEEP_PAYLOADS_G = (5.0, 20.0, 50.0)
+"""The mismatch sweep's unmodelled tip payloads, on the nominal parameters (with scale 0 and
+no payload, the 0 g point)."""
+
+
+def sweep_cells() -> list[tuple[float, float]]:
+    """(scale, payload g) of every cell of the mismatch sweep."""
+    return [(s, 0.0) for s in SWEEP_SCALES] + [(0.0, g) for g in SWEEP_PAYLOADS_G]
+
+
+def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float | None,
+             controllers: list[str], limits: dict[str, int]) -> dict:
+    """Run (or resume) one scenario cell and write its ``control_quality_<cell>.json``."""
+    data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
+    name = cell_name(scenario, mismatch, payload_g)
+    data.mkdir(parents=True, exist_ok=True)
+    log = data / f"{name}_{args.dynamics}_runs.jsonl"
+    worlds = [protocol.world(scenario, k, mismatch=mismatch, payload_g=payload_g)
+              for k in range(min(protocol.TRUE_ROBOTS, args.targets))]
+    done = read_run_log(log)
+    data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
+    for n in segments if not args.plot_only else []:
+        items = [(str(data), n, args.dynamics, c, s, args.steps, scenario, mismatch,
+                  payload_g, args.trajectories)
+                 for s in range(args.targets) for c in controllers
+                 if s < limits.get(c, args.targets) and (n, c, s) not in done]
+        if not items:
+            continue
+        if data_driven:
+            for w in worlds:
+                protocol.ensure_true_data(data, n, args.dynamics, w, args.trajectories,
+                                          workers=args.workers)
+                protocol.ensure_true_model(data, n, args.dynamics, w, args.trajectories)
+        print(f"{name}, {n} segments: {len(items)} runs to go", flush=True)
+        try:
+            run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
+                       describe=lambda r: (
+                           f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final "
+                           f"RMS {r['final_rms_mm']:.2f} mm, solve median "
+                           f"{r['solve_ms_median']:.1f} ms"))
+        except KeyboardInterrupt:  # keep what is done: the log has every finished run
+            print("interrupted: writing the results of the finished runs", flush=True)
+            args.interrupted_now = True
+            break
+    out = results_folder(args) / f"{name}.json"
+    scenario_record = dict(worlds[0].describe(), seed=None,
+                           true_robot_seeds=[w.seed for w in worlds])
+    runs = list(done.values())
+    results = {"commands": recorded_commands(out, argv, args), "log": log.name,
+               "scenario": scenario_record, "dynamics": args.dynamics, "steps": args.steps,
+               "floor_rms_mm": protocol.floor_rms_mm(worlds[0].noise_mm),
+               "protocol": protocol.settings_record(args.trajectories),
+               "models": protocol.true_model_descriptions(
+                   data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
+               "table": protocol.summarize(runs, worlds[0].noise_mm)}
+    write_results(results_folder(args), name, results, plot)
+    for robot, rows in results["table"].items():
+        for c, row in rows.items():
+            settle = row["settle_steps_median"]
+            print(f"{robot:12s} {c:52s} runs {row['runs']:3d} (failed {row['failed_runs']})  "
+                  f"final RMS median {row['final_rms_mm_median']:7.3f} mm, p90 "
+                  f"{row['final_rms_mm_p90']:7.3f} mm, settle "
+                  f"{'never' if settle is None else f'{settle:.0f} steps'}, solve "
+                  f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
+    return results
+
+
+def sweep_summary(cells: dict[tuple[float, float], dict]) -> dict:
+    """Per robot and controller, the final RMS (median, p90) and runs of every sweep cell."""
+    out: dict = {}
+    for (scale, payload), results in cells.items():
+        for robot, rows in results["table"].items():
+            for c, row in rows.items():
+                out.setdefault(robot, {}).setdefault(c, []).append(
+                    {"mismatch": scale, "payload_g": payload, "runs": row["runs"],
+                     "failed_runs": row["failed_runs"],
+                     "final_rms_mm_median": row["final_rms_mm_median"],
+                     "final_rms_mm_p90": row["final_rms_mm_p90"],
+                     "settle_steps_median": row["settle_steps_median"]})
+    return out
+
+
+def plot_sweep(results: dict, path: Path) -> None:
+    """Median final RMS against the error scale and against the payload, per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(protocol.CONTROLLERS)
+    robots = list(results["table"])
+    fig, axes = plt.subplots(len(robots), 2, figsize=(10, 3.8 * len(robots)), squeeze=False)
+    for row_axes, robot in zip(axes, robots, strict=True):
+        for c, cells in results["table"][robot].items():
+            color = f"C{names.index(c)}"
+            for ax, key, keep in ((row_axes[0], "mismatch", lambda e: e["payload_g"] == 0),
+                                  (row_axes[1], "payload_g", lambda e: e["mismatch"] == 0)):
+                pts = sorted((e[key], e["final_rms_mm_median"]) for e in cells if keep(e))
+                if pts:
+                    ax.semilogy(*zip(*pts, strict=True), "o-", color=color, ms=4, label=c)
+        row_axes[0].set_xlabel("scale of the parameter errors (1: E ±10 %, offsets ±1 mm, …)")
+        row_axes[1].set_xlabel("unmodelled tip payload [g]")
+        for ax in row_axes:
+            ax.set_ylabel(f"{robot}: final RMS [mm], median")
+            ax.axhline(2.0, color="k", lw=0.8, ls="--")
+            ax.grid(alpha=0.3, which="both")
+        row_axes[0].legend(fontsize=6)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     from rodocp.control.scenario import SCENARIOS
 
@@ -125,6 +238,11 @@ def main(argv=None) -> int:
     parser.add_argument("--mismatch", type=float, help="scale of the parameter errors "
                         "(default: the scenario's)")
     parser.add_argument("--payload-g", type=float, help="unmodelled tip payload, g")
+    parser.add_argument("--mismatch-sweep", action="store_true",
+                        help="run the mismatch sweep (scenario mismatch, scales "
+                             f"{', '.join(f'{s:g}' for s in SWEEP_SCALES)}; payloads "
+                             f"{', '.join(f'{g:g}' for g in SWEEP_PAYLOADS_G)} g) and write "
+                             "mismatch_sweep.json")
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=50)
     parser.add_argument("--controllers", default=";".join(DEFAULT_CONTROLLERS),
@@ -143,55 +261,22 @@ def main(argv=None) -> int:
         limits = parse_limits(args.targets_of, protocol.CONTROLLERS)
     except ValueError as exc:
         parser.error(str(exc))
-    data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
-    name = cell_name(args.scenario, args.mismatch, args.payload_g)
-    log = data / f"{name}_{args.dynamics}_runs.jsonl"
-    worlds = [protocol.world(args.scenario, k, mismatch=args.mismatch, payload_g=args.payload_g)
-              for k in range(min(protocol.TRUE_ROBOTS, args.targets))]
-    done = read_run_log(log)
-    data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
-    for n in segments if not args.plot_only else []:
-        items = [(str(data), n, args.dynamics, c, s, args.steps, args.scenario, args.mismatch,
-                  args.payload_g, args.trajectories)
-                 for s in range(args.targets) for c in controllers
-                 if s < limits.get(c, args.targets) and (n, c, s) not in done]
-        if not items:
-            continue
-        if data_driven:
-            for w in worlds:
-                protocol.ensure_true_data(data, n, args.dynamics, w, args.trajectories,
-                                     workers=args.workers)
-                protocol.ensure_true_model(data, n, args.dynamics, w, args.trajectories)
-        print(f"{n} segments: {len(items)} runs to go", flush=True)
-        try:
-            run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
-                       describe=lambda r: (
-                           f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final "
-                           f"RMS {r['final_rms_mm']:.2f} mm, solve median "
-                           f"{r['solve_ms_median']:.1f} ms"))
-        except KeyboardInterrupt:  # keep what is done: the log has every finished run
-            print("interrupted: writing the results of the finished runs", flush=True)
+    if not args.mismatch_sweep:
+        run_cell(args, argv, args.scenario, args.mismatch, args.payload_g, controllers, limits)
+        return 0
+    cells = {}
+    for scale, payload in sweep_cells():
+        cells[scale, payload] = run_cell(args, argv, "mismatch", scale, payload, controllers,
+                                         limits)
+        if getattr(args, "interrupted_now", False):
             break
-    out = results_folder(args) / f"{name}.json"
-    scenario = dict(worlds[0].describe(), seed=None,
-                    true_robot_seeds=[w.seed for w in worlds])
-    runs = list(done.values())
-    results = {"commands": recorded_commands(out, argv, args), "log": log.name,
-               "scenario": scenario, "dynamics": args.dynamics, "steps": args.steps,
-               "floor_rms_mm": protocol.floor_rms_mm(worlds[0].noise_mm),
+    out = results_folder(args) / "mismatch_sweep.json"
+    results = {"commands": recorded_commands(out, argv, args), "dynamics": args.dynamics,
+               "scales": list(SWEEP_SCALES), "payloads_g": [0.0, *SWEEP_PAYLOADS_G],
+               "cells": [cell_name("mismatch", s, p) for s, p in cells],
                "protocol": protocol.settings_record(args.trajectories),
-               "models": protocol.true_model_descriptions(
-                   data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
-               "table": protocol.summarize(runs, worlds[0].noise_mm)}
-    write_results(results_folder(args), name, results, plot)
-    for robot, rows in results["table"].items():
-        for c, row in rows.items():
-            settle = row["settle_steps_median"]
-            print(f"{robot:12s} {c:52s} runs {row['runs']:3d} (failed {row['failed_runs']})  "
-                  f"final RMS median {row['final_rms_mm_median']:7.3f} mm, p90 "
-                  f"{row['final_rms_mm_p90']:7.3f} mm, settle "
-                  f"{'never' if settle is None else f'{settle:.0f} steps'}, solve "
-                  f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
+               "table": sweep_summary(cells)}
+    write_results(results_folder(args), "mismatch_sweep", results, plot_sweep)
     return 0
 
 

@@ -350,8 +350,10 @@ def world_key(w) -> str:
     """Folder name of a world's data and models: what the plant and the sensor are (the
     scenario's name does not matter: ``ideal`` and ``noisy`` share a plant, and a world without
     parameter errors has one true robot, the nominal one)."""
-    mismatched = w.mismatch > 0 or w.payload_g > 0
-    robot = f"true{w.seed}_m{w.mismatch:g}_p{w.payload_g:g}g" if mismatched else "nominal"
+    if w.mismatch > 0:
+        robot = f"true{w.seed}_m{w.mismatch:g}_p{w.payload_g:g}g"
+    else:  # every seed gives the same plant
+        robot = f"nominal_p{w.payload_g:g}g" if w.payload_g > 0 else "nominal"
     return f"{robot}_noise{w.noise_mm:g}mm"
 
 

@@ -327,3 +327,29 @@ def test_the_protocol_cycles_true_robots_and_caps_at_the_floor():
     assert row["settle_steps_median"] is None and row["settled_fraction"] == pytest.approx(1 / 3)
     # the reduction is capped at the sensor's floor σ²: 1e-2 m² / (0.5 mm)²
     assert row["median_reduction_capped"] == pytest.approx(1e-2 / 0.25e-6)
+
+
+def test_mismatch_sweep_finds_the_open_loop_error_growing_with_the_mismatch(tmp_path,
+                                                                            monkeypatch):
+    results = tmp_path / "results"
+    run_study("control_quality.py", [
+        "--data", str(tmp_path / "data"), *PAPER, "--mismatch-sweep", "--segments", "1",
+        "--targets", "1", "--steps", "60", "--workers", "1",
+        "--controllers", "open loop;oracle: true target tensions", "--results", str(results)],
+        monkeypatch)
+    out = json.loads((results / "mismatch_sweep.json").read_text())
+    assert len(out["cells"]) == 8 and out["dynamics"] == "paper"
+    cells = out["table"]["tendon_1seg"]
+    by_scale = {e["mismatch"]: e["final_rms_mm_median"] for e in cells["open loop"]
+                if e["payload_g"] == 0}
+    by_payload = {e["payload_g"]: e["final_rms_mm_median"] for e in cells["open loop"]
+                  if e["mismatch"] == 0}
+    assert list(by_scale) == [0.0, 0.5, 1.0, 2.0, 4.0] and list(by_payload) == [0.0, 5.0,
+                                                                                  20.0, 50.0]
+    # the nominal robot's inverse statics hold its own target; errors grow with the mismatch
+    assert by_scale[0.0] < 0.1 < by_scale[0.5] < by_scale[1.0] < by_scale[2.0] < by_scale[4.0]
+    # (each payload has its own target: the loaded robot's shape, so no order among them)
+    assert min(by_payload[g] for g in (5.0, 20.0, 50.0)) > 1.0 > by_payload[0.0]
+    # the oracle knows the true robot: it lands on its target in every cell
+    assert max(e["final_rms_mm_median"] for e in cells["oracle: true target tensions"]) < 1e-3
+    assert (results / "mismatch_sweep.png").stat().st_size > 1000

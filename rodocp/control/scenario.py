@@ -95,8 +95,11 @@ class Scenario:
                                     length=seg.length * (1.0 + 0.01 * s * rng.uniform(-1, 1))))
         force = np.asarray(nominal.tip_force) + [0.0, 0.0,
                                                  -1e-3 * self.payload_g * STANDARD_GRAVITY]
+        # with a payload only, every seed gives the same robot: its name says so
+        name = (f"{nominal.name}_true{self.seed}" if s > 0
+                else f"{nominal.name}_payload{self.payload_g:g}g")
         return replace(nominal, segments=tuple(segments), tip_force=tuple(force.tolist()),
-                       name=f"{nominal.name}_true{self.seed}")
+                       name=name)
 
     def sensor(self, points_per_segment: int, run: int | None = None) -> NoisySensor:
         """The measurement of this scenario, seeded by the scenario's seed and, when given,
