@@ -128,6 +128,8 @@ def main() -> None:
     parser.add_argument("--horizons", default=str(HORIZON), help="prediction steps, e.g. 15,25")
     parser.add_argument("--schemes", default="ipopt,rti",
                         help="ipopt, rti (OSQP) and/or rti-qpoases, separated by commas")
+    parser.add_argument("--dynamics", choices=("full", "paper"), default="full",
+                        help="the plant's and the prediction model's rod dynamics")
     parser.add_argument("--name", default="nmpc",
                         help="results file benchmarks/results/NAME.json (a sweep: another name)")
     args = parser.parse_args()
@@ -139,13 +141,16 @@ def main() -> None:
         parser.error(f"unknown schemes {sorted(unknown)}; known: {', '.join(benches)}")
     rows, figures = [], {}
     for n in (int(s) for s in args.segments.split(",")):
-        robot = rodocp.load_robot(f"tendon_{n}seg")
+        robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=args.dynamics)
         for nodes in (int(s) for s in args.nodes.split(",")):
             for horizon in (int(s) for s in args.horizons.split(",")):
                 for scheme in schemes:
                     fig, line = benches[scheme](robot, nodes, args.steps, horizon)
-                    key = f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != HORIZON))
+                    key = (f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != HORIZON))
+                           + ("_paper" * (args.dynamics == "paper")))
                     figures[key] = fig
+                    if args.dynamics == "paper":
+                        line = dict(line, what=f"{line['what']}, the paper's dynamics")
                     rows.append(line)
     write(args.name, rows, figures)
 
