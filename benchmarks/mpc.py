@@ -7,7 +7,7 @@ p99 of the controller's solve time, the QP size, and the closed-loop real-time f
 (simulated time / wall time of simulation and control; median and lowest over the targets).
 Target (issue #6): 5 segments median ≤ 1 ms, p99 ≤ 5 ms; closed loop ≥ 2× real time.
 
-    python benchmarks/mpc.py --data /work/data [--dynamics paper] [--segments 1,2,3,4,5]
+    python benchmarks/mpc.py --data DATA [--dynamics paper] [--segments 1,2,3,4,5]
 """
 
 from __future__ import annotations

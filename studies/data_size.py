@@ -7,8 +7,8 @@ seed 0, so its first 480 trajectories are the paper-size set) and runs the proje
 controller of shape_control on the same seeded targets with each model:
 
     rodocp collect tendon_2seg --trajectories 1920 --steps 250 --seed 0 --workers 2 \\
-        --out /work/data/exp/2seg_x4.zarr
-    python studies/data_size.py --data /work/data --dataset exp/2seg_x4.zarr --segments 2 \\
+        --out DATA/exp/2seg_x4.zarr
+    python studies/data_size.py --data DATA --dataset exp/2seg_x4.zarr --segments 2 \\
         --sizes 480,960,1920 --targets 20 --workers 2
 
 Runs are appended to ``<data>/data_size_runs.jsonl`` (re-running resumes); models are cached

@@ -9,8 +9,8 @@ The models are the studies' shared ones (``protocol.ensure_model``: fitted on al
 ``<data>/<N>seg.zarr`` and cached in ``<data>/models``); the test data is
 ``<data>/<N>seg_test.zarr`` (``rodocp collect ... --trajectories 200 --steps 200 --seed 1``):
 
-    python studies/koopman_accuracy.py --data /work/data --segments 3 [--lasso]
-    python studies/koopman_accuracy.py --data /work/data_paper --dynamics paper --segments 3
+    python studies/koopman_accuracy.py --data DATA --segments 3 [--lasso]
+    python studies/koopman_accuracy.py --data DATA_PAPER --dynamics paper --segments 3
 
 Writes studies/results/koopman_accuracy_<robot>.json and .png (paper dynamics:
 studies/results/paper_dynamics/); ``--table`` collects the robots' results into

@@ -20,12 +20,12 @@ reach 10× and 100× error reduction, solve times (per solve: a multi-rate contr
 steps are not solves) and the real-time factor. Runs go to a resumable JSON-lines log
 ``<data>/koopman_vs_nmpc_runs.jsonl``:
 
-    python studies/koopman_vs_nmpc.py --data /work/data --targets 20 --workers 2
-    python studies/koopman_vs_nmpc.py --data /work/data --plot-only
+    python studies/koopman_vs_nmpc.py --data DATA --targets 20 --workers 2
+    python studies/koopman_vs_nmpc.py --data DATA --plot-only
 
 Writes studies/results/koopman_vs_nmpc.json and .png (median MSE over time per robot, and final
 MSE vs solve time, log–log). Needs the Koopman models of ``shape_control``
-(``<data>/models/koopman_<N>seg_on.npz``).
+(``<data>/models/koopman_<N>seg_delta_on_ls.npz``, fitted when missing).
 """
 
 from __future__ import annotations

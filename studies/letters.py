@@ -7,7 +7,7 @@ controller, and the nonlinear MPC on the rod physics (5 nodes per segment, koopm
 settings). Records the RMS distance to the reachable shape and to the letter over time, and
 writes one ``.rrd`` per run.
 
-    python studies/letters.py --data /work/data [--steps 200] [--rrd-dir /work/data/rrd]
+    python studies/letters.py --data DATA [--steps 200] [--rrd-dir DATA/rrd]
 
 Writes studies/results/letters.json and .png.
 """

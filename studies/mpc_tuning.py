@@ -6,7 +6,7 @@ study runs the two projected paper controllers over a grid of R = r I and horizo
 *tuning* targets (seeds 1000, 1001, …, disjoint from the studies' seeds 0–199) and records the
 median error reduction after 200 steps, so that every robot's setting is chosen by measurement:
 
-    python studies/mpc_tuning.py --data /work/data --targets 8 --workers 2
+    python studies/mpc_tuning.py --data DATA --targets 8 --workers 2
 
 Runs are appended to ``<data>/mpc_tuning_runs.jsonl`` (re-running resumes); writes
 studies/results/mpc_tuning.json (per robot, controller, horizon and r: the median reduction,

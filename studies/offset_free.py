@@ -12,7 +12,7 @@ not fixed) with the two steady-state fixes built in rodocp:
 
 Runs share shape_control's log (``<data>/shape_control_runs.jsonl``) and are resumable:
 
-    python studies/offset_free.py --data /work/data --targets 20 --workers 2
+    python studies/offset_free.py --data DATA --targets 20 --workers 2
 
 Writes studies/results/offset_free.json and .png: per robot the median final MSE, median
 lowest MSE along the run, median final / lowest, the ratio of the best paper controller's

@@ -4,7 +4,7 @@ Three seeded targets each for the 3-, 4- and 5-segment robots, driven by the Koo
 (projected Δu model; the controller of studies/shape_control.py): backbone snapshots vs the
 dashed target and the MSE over time, plus one Rerun ``.rrd`` per run.
 
-    python studies/sample_trajectories.py --data /work/data [--rrd-dir /work/data/rrd]
+    python studies/sample_trajectories.py --data DATA [--rrd-dir DATA/rrd]
 
 Needs the models cached by studies/shape_control.py (``<data>/models``). Writes
 studies/results/sample_trajectories.json and .png; the ``.rrd`` files (several MB each) go to

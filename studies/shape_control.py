@@ -12,15 +12,15 @@ made by studies/mpc_tuning.py on disjoint tuning targets), the offset-free and o
 variants (studies/offset_free.py), and the open-loop baseline that applies the target's own
 tensions from the first step (``open loop: target tensions``):
 
-    python studies/shape_control.py --data /work/data --targets 200 --controllers \
+    python studies/shape_control.py --data DATA --targets 200 --controllers \
         "projected, Q = 20 I, tuned R;projected, weighted Q, tuned R;open loop: target tensions"
 
 Every run is appended to a JSON-lines log as soon as it finishes (re-running resumes), runs are
 interleaved over robots so a partial run still covers all of them, and the summary JSON and
 figure are rebuilt from the log:
 
-    python studies/shape_control.py --data /work/data --targets 200 --workers 2
-    python studies/shape_control.py --data /work/data --plot-only
+    python studies/shape_control.py --data DATA --targets 200 --workers 2
+    python studies/shape_control.py --data DATA --plot-only
 
 Writes studies/results/shape_control.json and .png from every run in the log (robots may have
 different numbers of targets; the table gives the count). Datasets: ``<data>/<N>seg.zarr`` from

@@ -5,8 +5,8 @@ every model variant {u, Δu} × {projected, not projected} predicts open loop wi
 at zero; the figure shows how far the predicted world-frame shape drifts from the rest shape,
 ‖P̂_k − P_0‖_F (and the RMS point distance), over time.
 
-    python studies/steady_state_error.py --data /work/data --segments 3 [--steps 1000]
-    python studies/steady_state_error.py --data /work/data_paper --dynamics paper --segments 3
+    python studies/steady_state_error.py --data DATA --segments 3 [--steps 1000]
+    python studies/steady_state_error.py --data DATA_PAPER --dynamics paper --segments 3
 
 Writes studies/results/steady_state_error_<robot>.json and .png.
 """

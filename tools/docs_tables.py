@@ -94,6 +94,15 @@ def studies_table() -> str:
     return "\n".join(lines)
 
 
+def portable(command: str) -> str:
+    """A recorded command as a user runs it: the machine's folders become placeholders (DATA
+    for a data folder, OLD_CHECKOUT for a baseline worktree)."""
+    import re
+
+    command = re.sub(r"--data /\S+", "--data DATA", command)
+    return re.sub(r"--baseline /\S+", "--baseline OLD_CHECKOUT", command)
+
+
 def _benchmark(name: str) -> dict | None:
     path = BENCHMARKS / f"{name}.json"
     return json.loads(path.read_text()) if path.is_file() else None
@@ -111,7 +120,7 @@ def performance_table() -> str:
             load = result.get("note", "not recorded") if load is None else (
                 f"{load} on {result.get('machine', '?')}")
             lines.append(f"| {row['what']} | {row['measured']} | {row.get('target', '—')} | "
-                         f"{load} | `{result['command']}` |")
+                         f"{load} | `{portable(result['command'])}` |")
     lines.append(END)
     return "\n".join(lines)
 
