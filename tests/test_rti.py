@@ -1,5 +1,8 @@
 """Real-time iteration NMPC: one Gauss–Newton step of the NMPC problem per re-plan."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -183,3 +186,54 @@ def test_newton_starts_from_the_previous_rollout_change_the_start_not_the_soluti
 def test_model_tolerance_must_be_positive(tol):
     with pytest.raises(ValueError, match="model_tol"):
         RealTimeNMPC(load_robot("tendon_1seg"), model_tol=tol)
+
+
+REFERENCE = Path(__file__).parent / "data" / "rti_reference.json"
+
+
+def test_multi_level_rti_with_refresh_period_1_is_the_exact_rti():
+    # the reference was made by the RTI before the multi-level option (tools/rti_reference.py)
+    ref = json.loads(REFERENCE.read_text())
+    robot = load_robot("tendon_1seg")
+    for rti in (RealTimeNMPC(robot, nodes_per_segment=5, refresh=1),
+                RealTimeNMPC(robot, nodes_per_segment=5, refresh=4, refresh_threshold=1e-12)):
+        res = run_closed_loop(robot, rti, random_target(robot, 0), len(ref["tensions"]))
+        np.testing.assert_allclose(res.tensions, ref["tensions"], rtol=0, atol=1e-9)
+        assert all(rti.refreshed)  # the tiny threshold refreshes at every moving re-plan
+
+
+def test_residual_level_with_fresh_sensitivities_is_the_exact_qp():
+    robot = load_robot("tendon_1seg")
+    rti = RealTimeNMPC(robot, nodes_per_segment=5, refresh=3)
+    target = random_target(robot, 2)
+    sim = Simulator(robot, dt=0.01)
+    meas = Measurement.from_shape(sim.reset(), 10)
+    rti.reset(meas, target)
+    state, u_prev = rti.prediction.sim.save_state(), np.zeros(robot.num_tendons)
+    V0 = np.tile([1.0, 0.5, 2.0], len(rti.blocks))
+    exact = rti.prepare(state, u_prev, V0)
+    residual = rti.prepare(state, u_prev, V0)  # the second re-plan of the period: no S
+    assert rti.refreshed == [True, False]
+    # equal to the model steps' Newton tolerance (1e-8): the second rollout starts from the first
+    np.testing.assert_allclose(residual.g0, exact.g0, rtol=1e-6)
+    np.testing.assert_array_equal(residual.H, exact.H)
+    # along another plan the points are new, the Hessian is the stored one
+    moved = rti.prepare(state, u_prev, V0 + np.tile([0.3, 0.0, 0.0], len(rti.blocks)))
+    assert rti.refreshed == [True, False, False]
+    assert np.max(np.abs(moved.Y0 - exact.Y0)) > 1e-4 and moved.H is exact.H
+    assert rti.prepare(state, u_prev, V0).S is not exact.S  # the period is over: refreshed
+
+
+def test_multi_level_rti_refreshes_every_k_re_plans_and_still_converges():
+    robot = load_robot("tendon_1seg")
+    rti = RealTimeNMPC(robot, nodes_per_segment=5, refresh=4)
+    res = run_closed_loop(robot, rti, random_target(robot, 0), 200)
+    assert rti.refreshed[:8] == [True, False, False, False] * 2
+    assert res.error is None and res.failed_solves == 0 and res.reduction >= 100
+
+
+@pytest.mark.parametrize("kwargs", [{"refresh": 0}, {"refresh": 1.5},
+                                    {"refresh_threshold": -1.0}])
+def test_multi_level_settings_are_checked(kwargs):
+    with pytest.raises(ValueError):
+        RealTimeNMPC(load_robot("tendon_1seg"), nodes_per_segment=3, **kwargs)

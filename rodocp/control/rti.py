@@ -16,6 +16,12 @@ The cost, bounds, move blocks, prediction model and state estimate are those of
 :class:`~rodocp.control.nmpc.NonlinearMPC`: the same problem, solved approximately but in
 bounded time. With no active constraint, one step equals one Gauss–Newton step of the IPOPT
 problem (tested).
+
+**Multi-level iteration** (``refresh=k``, as acados' multi-level RTI): the sensitivities S and
+the QP's Hessian are refreshed only every k re-plans, or sooner when the linearization's block
+tensions have moved by more than ``refresh_threshold`` N; in between the preparation rolls the
+model out along the shifted plan *without* sensitivities (the residual level: new predicted
+points, so a new gradient, with the stored S and Hessian). ``refresh=1`` is the exact RTI.
 """
 
 from __future__ import annotations
@@ -62,6 +68,12 @@ class RealTimeNMPC(NonlinearMPC):
         CasADi conic plugin for the QP: ``"osqp"`` (default) or ``"qpoases"``.
     solver_options
         Options of that plugin (merged over rodocp's defaults).
+    refresh
+        Refresh the sensitivities and the Hessian every that many re-plans (1: every re-plan,
+        the exact RTI).
+    refresh_threshold
+        Also refresh when a block tension of the linearization has moved by more than this
+        since the last refresh, N (None: by the period only).
     model_tol
         Newton tolerance (``max |F|``) of the prediction model's steps. The IPOPT NMPC solves
         them to 1e-11, which its line search needs for gradients consistent with the cost;
@@ -75,12 +87,22 @@ class RealTimeNMPC(NonlinearMPC):
     ----------
     preparation_seconds, feedback_seconds : list of float
         Wall time of the two phases at every re-plan.
+    refreshed : list of bool
+        Whether each re-plan's preparation refreshed the sensitivities.
     """
 
     def __init__(self, robot, *, solver: str = "osqp", solver_options: dict | None = None,
-                 model_tol: float = 1e-8, **kwargs):
+                 model_tol: float = 1e-8, refresh: int = 1,
+                 refresh_threshold: float | None = None, **kwargs):
         if not (np.isfinite(model_tol) and model_tol > 0):
             raise ValueError(f"model_tol must be a positive number, got {model_tol!r}")
+        if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
+            raise ValueError(f"refresh must be an integer >= 1, got {refresh!r}")
+        if refresh_threshold is not None and not (np.isfinite(refresh_threshold)
+                                                  and refresh_threshold > 0):
+            raise ValueError(f"refresh_threshold must be a positive number or None, "
+                             f"got {refresh_threshold!r}")
+        self.refresh, self.refresh_threshold = refresh, refresh_threshold
         self._qp_solver, self._qp_options = solver, dict(solver_options or {})
         super().__init__(robot, **kwargs)
         self.prediction.sim.newton.tol = float(model_tol)
@@ -123,8 +145,12 @@ class RealTimeNMPC(NonlinearMPC):
         """Forget the phase times, the QP warm start and the last rollout's states."""
         self.preparation_seconds: list[float] = []
         self.feedback_seconds: list[float] = []
+        self.refreshed: list[bool] = []
         self._qp_warm: tuple | None = None
         self._previous: RolloutTrace | None = None
+        self._linearization: Prepared | None = None  # the last refresh's S and Hessian
+        self._stored_WSL: np.ndarray | None = None
+        self._since_refresh = 0
 
     # -- the two phases ---------------------------------------------------------------------------
     def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
@@ -136,14 +162,40 @@ class RealTimeNMPC(NonlinearMPC):
         attempts = [(V0, self._previous), (V0, None), (np.tile(u_prev, len(self.blocks)), None)]
         if self._previous is None:
             attempts.pop(0)
+        refresh = self._needs_refresh(np.asarray(V0, float))
         for V, previous in attempts:
-            Y, S = self.prediction.rollout(state, V, previous=previous)
+            Y, S = self.prediction.rollout(state, V, sensitivities=refresh, previous=previous)
             self._cost.rollouts += 1
             if np.all(np.isfinite(Y)):
                 self._previous = self.prediction.last_rollout
-                return self._condense(Y, S, np.asarray(V, float), u_prev)
+                if refresh:
+                    self._linearization = self._condense(Y, S, np.asarray(V, float), u_prev)
+                    self._stored_WSL = None
+                    self._since_refresh = 1
+                    self.refreshed.append(True)
+                    return self._linearization
+                self._since_refresh += 1
+                self.refreshed.append(False)
+                return self._residual_level(Y, np.asarray(V, float), u_prev)
         self._previous = None
+        self._linearization = None  # refresh at the next re-plan
         return None
+
+    def _needs_refresh(self, V0: np.ndarray) -> bool:
+        """Whether this re-plan takes new sensitivities (see ``refresh``)."""
+        lin = self._linearization
+        if lin is None or self._since_refresh >= self.refresh:
+            return True
+        return (self.refresh_threshold is not None
+                and float(np.max(np.abs(V0 - lin.V0))) > self.refresh_threshold)
+
+    def _residual_level(self, Y0: np.ndarray, V0: np.ndarray, u_prev: np.ndarray) -> Prepared:
+        """The QP at new predicted points with the last refresh's sensitivities and Hessian."""
+        lin = self._linearization
+        if self._stored_WSL is None:  # once per refresh: W S L
+            self._stored_WSL = self._cost.weights[:, None] * (lin.S @ self.L)
+        e0 = Y0 + lin.S @ (np.tile(u_prev, len(self.blocks)) - V0)
+        return Prepared(Y0, lin.S, V0, lin.H, self._stored_WSL.T @ e0, lin.G)
 
     def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
                   ) -> Prepared:
