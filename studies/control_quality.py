@@ -45,19 +45,21 @@ DEFAULT_CONTROLLERS = (protocol.KOOPMAN, protocol.OFFSET_FREE, protocol.RTI_SHOR
 
 def _run(item: tuple) -> dict:
     """One closed loop (worker process)."""
-    data, segments, dynamics, name, seed, steps, scenario, mismatch, payload_g, traj = item
+    data, segments, dynamics, name, seed, steps, scenario, mismatch, payload_g, traj, exact = item
     w = protocol.world(scenario, seed, mismatch=mismatch, payload_g=payload_g)
-    return protocol.run_target(Path(data), segments, dynamics, name, seed, steps, w, traj)
+    return protocol.run_target(Path(data), segments, dynamics, name, seed, steps, w, traj,
+                               exact_sensor=exact)
 
 
-def cell_name(scenario: str, mismatch: float | None, payload_g: float | None) -> str:
+def cell_name(scenario: str, mismatch: float | None, payload_g: float | None,
+              exact_sensor: bool = False) -> str:
     """``control_quality_<scenario>``, with the sweep's overrides when given."""
     name = f"control_quality_{scenario}"
     if mismatch is not None:
         name += f"_m{mismatch:g}"
     if payload_g is not None:
         name += f"_p{payload_g:g}g"
-    return name
+    return name + ("_exact_sensor" if exact_sensor else "")
 
 
 def parse_limits(texts: list[str], known) -> dict[str, int]:
@@ -133,7 +135,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
              controllers: list[str], limits: dict[str, int]) -> dict:
     """Run (or resume) one scenario cell and write its ``control_quality_<cell>.json``."""
     data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
-    name = cell_name(scenario, mismatch, payload_g)
+    name = cell_name(scenario, mismatch, payload_g, args.exact_sensor)
     data.mkdir(parents=True, exist_ok=True)
     log = data / f"{name}_{args.dynamics}_runs.jsonl"
     worlds = [protocol.world(scenario, k, mismatch=mismatch, payload_g=payload_g)
@@ -142,7 +144,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
     for n in segments if not args.plot_only else []:
         items = [(str(data), n, args.dynamics, c, s, args.steps, scenario, mismatch,
-                  payload_g, args.trajectories)
+                  payload_g, args.trajectories, args.exact_sensor)
                  for s in range(args.targets) for c in controllers
                  if s < limits.get(c, args.targets) and (n, c, s) not in done]
         if not items:
@@ -169,11 +171,14 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     runs = list(done.values())
     results = {"commands": recorded_commands(out, argv, args), "log": log.name,
                "scenario": scenario_record, "dynamics": args.dynamics, "steps": args.steps,
-               "floor_rms_mm": protocol.floor_rms_mm(worlds[0].noise_mm),
+               "exact_sensor": args.exact_sensor,
+               "floor_rms_mm": protocol.floor_rms_mm(
+                   0.0 if args.exact_sensor else worlds[0].noise_mm),
                "protocol": protocol.settings_record(args.trajectories),
                "models": protocol.true_model_descriptions(
                    data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
-               "table": protocol.summarize(runs, worlds[0].noise_mm)}
+               "table": protocol.summarize(runs, 0.0 if args.exact_sensor
+                                           else worlds[0].noise_mm)}
     write_results(results_folder(args), name, results, plot)
     for robot, rows in results["table"].items():
         for c, row in rows.items():
@@ -243,6 +248,9 @@ def main(argv=None) -> int:
                              f"{', '.join(f'{s:g}' for s in SWEEP_SCALES)}; payloads "
                              f"{', '.join(f'{g:g}' for g in SWEEP_PAYLOADS_G)} g) and write "
                              "mismatch_sweep.json")
+    parser.add_argument("--exact-sensor", action="store_true",
+                        help="the controllers measure exactly (the models still come from the "
+                             "scenario's noisy data): what the noise costs at run time")
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=50)
     parser.add_argument("--controllers", default=";".join(DEFAULT_CONTROLLERS),

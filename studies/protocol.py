@@ -457,9 +457,11 @@ _CACHE: dict = {}
 
 
 def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, steps: int,
-               w, trajectories: int = DATA_TRAJECTORIES) -> dict:
+               w, trajectories: int = DATA_TRAJECTORIES, exact_sensor: bool = False) -> dict:
     """One closed loop of ``name`` towards target ``seed`` of the world ``w`` (its true robot
-    and sensor), as a JSON-able record; simulators and controllers are cached per process."""
+    and sensor), as a JSON-able record; simulators and controllers are cached per process.
+    ``exact_sensor``: the controller measures exactly (its model still comes from the world's
+    noisy data), which separates what the noise costs at run time."""
     import time
 
     import rodocp
@@ -479,7 +481,7 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
     else:
         ctrl = _CACHE[key]
     res = run_closed_loop(plant, ctrl, target, steps, simulator=_CACHE[sim_key],
-                          sensor=w.sensor(POINTS_PER_SEGMENT, run=seed))
+                          sensor=None if exact_sensor else w.sensor(POINTS_PER_SEGMENT, run=seed))
     return _record(name, segments, seed, w, ctrl, res, time.perf_counter() - t0)
 
 
