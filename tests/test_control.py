@@ -255,3 +255,27 @@ def test_input_target_weight_pulls_the_plan_to_the_input_target(rng):
                                atol=1e-5)
     with pytest.raises(ValueError, match="input_target_weight"):
         LinearMPC(model, input_target_weight=-1.0)
+
+
+def test_integral_action_removes_the_steady_state_error_of_a_mismatched_model():
+    # a model fitted on a true robot's noisy data (tests/data/control_quality): with exact
+    # measurements its own gain errors leave the paper's controller a steady offset; the
+    # integral action drives the measured shape to the target
+    from pathlib import Path
+
+    from rodocp.control import random_target
+    from rodocp.control.scenario import scenario
+
+    world = scenario("realistic", 0)
+    plant = world.true_robot(rodocp.load_robot("tendon_1seg", dynamics="paper"))
+    model = KoopmanModel.load(Path(__file__).parent / "data" / "control_quality" /
+                              "true0_1seg.npz")
+    target = random_target(plant, 6)
+    sim = rodocp.Simulator(plant, dt=0.01)
+    plain, integral = (run_closed_loop(plant, LinearMPC(model, integral=beta), target, 300,
+                                       simulator=sim)
+                       for beta in (None, 0.03))
+    assert plain.final_rms_mm() > 0.2
+    assert integral.final_rms_mm() < 0.05 * plain.final_rms_mm()
+    with pytest.raises(ValueError, match="integral"):
+        LinearMPC(model, integral=1.5)

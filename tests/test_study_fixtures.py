@@ -36,7 +36,8 @@ def fixture_data(tmp_path: Path, trajectories: int) -> Path:
         w = protocol.world("realistic", k)
         path = protocol.true_model_file(tmp_path, 1, w, trajectories)
         path.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(FIXTURES / f"true{k}_1seg.npz", path)
+        for suffix in (".npz", ".json"):  # a model is its matrices and its provenance
+            shutil.copy(FIXTURES / f"true{k}_1seg{suffix}", path.with_suffix(suffix))
     return tmp_path
 
 

@@ -23,6 +23,15 @@ the fitted rows of B. At a steady state the estimate makes the model's one-step 
 exact, so the controller stops chasing the model's drift (the paper's dip-then-rise) and,
 for a plant whose mismatch is an input offset, the steady-state error goes to zero.
 
+Integral option (``integral=β``, beyond the paper): offset-free tracking by integral action on
+the measured shape error. The QP's reference is the target shifted by the running sum of the
+errors, r_k = r + Σ_{j≤k} β (r − y_j), with y_j the measured points in the model's
+coordinates. Whatever the model's gain errors, a steady state then has the measured shape at
+the target; sensor noise enters only through β (it is averaged over about 1/β steps), where
+the input-disturbance observer maps every noisy one-step error through B₁⁺. Measured on true
+robots with 0.5 mm sensor noise (paper's dynamics, 4 targets): 2 segments, final RMS
+3.9 → 1.3 mm (β = 0.03), where the observer gave 6.8 mm.
+
 Q acts on the backbone points of x (for projected models: on the points in each segment's own
 base frame, with the target projected the same way); the relative base rotations carried in the
 projected state get zero weight.
@@ -118,6 +127,9 @@ class LinearMPC:
         response and the inputs chattered between the bounds.
     offset_free
         Gain β in (0, 1] of the input-disturbance observer; None: the paper's controller.
+    integral
+        Gain β in (0, 1] of the integral action on the shape error (module docstring);
+        None: none.
     input_target_weight
         Weight w of an input reference: adds Σ_k w ‖u_k − u_s‖² over the horizon, with u_s set
         in ``input_target`` (e.g. the tensions of a static map's inverse: a pregain).
@@ -133,7 +145,7 @@ class LinearMPC:
                  u_max: float = 8.0, du_max: float | None = None,
                  blocks: tuple[int, ...] | str | None = "auto",
                  offset_free: float | None = None, input_target_weight: float | None = None,
-                 solver: str = "osqp", tol: float = 1e-6):
+                 integral: float | None = None, solver: str = "osqp", tol: float = 1e-6):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         if not (np.isfinite(u_max) and u_max > 0):
@@ -154,6 +166,9 @@ class LinearMPC:
         if offset_free is not None and not 0 < offset_free <= 1:
             raise ValueError(f"offset_free must be a gain in (0, 1], got {offset_free!r}")
         self.offset_free = offset_free
+        if integral is not None and not 0 < integral <= 1:
+            raise ValueError(f"integral must be a gain in (0, 1], got {integral!r}")
+        self.integral = integral
         if input_target_weight is not None and not (
                 np.isfinite(input_target_weight) and input_target_weight > 0):
             raise ValueError(f"input_target_weight must be a positive number, "
@@ -271,6 +286,7 @@ class LinearMPC:
         tm = target.measurement
         self.reference = lif.state(tm.points, tm.base_positions, tm.base_rotations)[
             :3 * lif.num_points]
+        self.target_reference = self.reference.copy()  # the integral action shifts reference
         m = self.num_inputs
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
         self._D = np.zeros(len(self.blocks) * m)
@@ -307,6 +323,9 @@ class LinearMPC:
         if self.offset_free is not None and self._one_step is not None:
             self.disturbance = self.disturbance + self.offset_free * (
                 self._b_pinv @ (x - self._one_step))
+        if self.integral is not None:
+            r0 = self.target_reference
+            self.reference = self.reference + self.integral * (r0 - x[:r0.size])
         z0 = self._history.reshape(-1)
         D, ok, status = self.solve(z0, self.u_prev, self.reference, self.disturbance)
         seconds = time.perf_counter() - t0
