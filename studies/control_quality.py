@@ -178,7 +178,11 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
                "models": protocol.true_model_descriptions(
                    data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
                "table": protocol.summarize(runs, 0.0 if args.exact_sensor
-                                           else worlds[0].noise_mm)}
+                                           else worlds[0].noise_mm),
+               # every run in the log, whichever process did it (run_times: those that
+               # wrote this file)
+               "runs_in_log": len(runs),
+               "run_seconds_in_log": round(sum(r.get("wall_seconds", 0.0) for r in runs), 1)}
     write_results(results_folder(args), name, results, plot)
     for robot, rows in results["table"].items():
         for c, row in rows.items():

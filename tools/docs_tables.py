@@ -71,7 +71,11 @@ def run_time(dynamics: str, study: str) -> str:
     path = RESULTS[dynamics] / f"{study}.json"
     if not path.is_file():
         return NO_CLOSED_LOOPS if any(RESULTS[dynamics].glob(f"{study}_*.json")) else "not run"
-    times = json.loads(path.read_text()).get("run_times", [])
+    results = json.loads(path.read_text())
+    if "run_seconds_in_log" in results:  # every run of the log, by its own wall time
+        return (f"{fmt(results['run_seconds_in_log'] / 60)} min of runs for "
+                f"{results['runs_in_log']} runs (sum of per-run wall times; 2 workers)")
+    times = results.get("run_times", [])
     if not times:
         return NOT_RECORDED
     seconds = sum(t["seconds"] for t in times)
