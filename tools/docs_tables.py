@@ -74,7 +74,7 @@ def run_time(dynamics: str, study: str) -> str:
     results = json.loads(path.read_text())
     if "run_seconds_in_log" in results:  # every run of the log, by its own wall time
         return (f"{fmt(results['run_seconds_in_log'] / 60)} min of runs for "
-                f"{results['runs_in_log']} runs (sum of per-run wall times; 2 workers)")
+                f"{results['runs_in_log']} runs (sum of per-run wall times)")
     times = results.get("run_times", [])
     if not times:
         return NOT_RECORDED
