@@ -119,6 +119,49 @@ def bench_rti(robot, nodes: int, steps: int, horizon: int, qp: str = "osqp"
         + " ms", target)
 
 
+def bench_rti_parallel(robot, nodes: int, steps: int, horizon: int, qp: str = "osqp",
+                       refresh: int = 1) -> tuple[dict, dict]:
+    """The RTI with its preparation in a worker process (rodocp.control.rti_parallel): the
+    worker's preparation, the control thread's time per re-plan (feedback plus any wait), the
+    late preparations and whether the closed loop keeps up with simulated time."""
+    from rodocp.control.rti_parallel import ParallelRTI
+
+    rti = ParallelRTI(robot, nodes_per_segment=nodes, horizon=horizon, solver=qp,
+                      refresh=refresh)
+    try:
+        res = run_closed_loop(robot, rti, random_target(robot, 1000), steps)
+    finally:
+        rti.close()
+    prep, feed = res.preparation_seconds * 1e3, res.feedback_seconds * 1e3
+    wait = np.asarray(rti.wait_seconds) * 1e3
+    fig = {"variables": rti.prediction.nv, "refresh": refresh,
+           "preparation_ms_median": float(np.median(prep)),
+           "preparation_ms_p99": float(np.percentile(prep, 99)),
+           "feedback_ms_median": float(np.median(feed)),
+           "feedback_ms_p99": float(np.percentile(feed, 99)),
+           "wait_ms_median": float(np.median(wait)), "late": int(rti.late),
+           "replans": int(prep.size), "reduction": float(res.reduction),
+           "real_time_factor": res.real_time_factor}
+    n = robot.num_segments
+    name = f"RTI, preparation on the 2nd core, refresh {refresh}" + (
+        "" if qp == "osqp" else f", {QP_NAMES[qp]} QP")
+    print(f"{robot.name} {name}, {setting(nodes, horizon)}: preparation "
+          f"{fig['preparation_ms_median']:.1f} ms (p99 {fig['preparation_ms_p99']:.1f}), "
+          f"control thread {fig['feedback_ms_median']:.2f} ms (p99 {fig['feedback_ms_p99']:.1f}), "
+          f"late {rti.late}/{prep.size}, reduction {res.reduction:.3g}, "
+          f"{res.real_time_factor:.3f}× real time", flush=True)
+    target = (f"preparation p99 ≤ 20 ms ({verdict(fig['preparation_ms_p99'], 20.0)}); "
+              f"feedback ≤ {FEEDBACK_TARGET_MS:g} ms "
+              f"({verdict(fig['feedback_ms_median'], FEEDBACK_TARGET_MS)})")
+    return fig, row(
+        f"NMPC ({name}) per re-plan, {n} segment{'s' * (n > 1)}, {setting(nodes, horizon)}, "
+        f"{steps} steps, target seed 1000",
+        f"preparation {fig['preparation_ms_median']:.1f} ms (p99 "
+        f"{fig['preparation_ms_p99']:.1f}); control thread {fig['feedback_ms_median']:.2f} ms "
+        f"(p99 {fig['feedback_ms_p99']:.1f}); late {rti.late} of {prep.size}; "
+        f"{res.real_time_factor:.2f}× real time", target)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -127,14 +170,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--horizons", default=str(HORIZON), help="prediction steps, e.g. 15,25")
     parser.add_argument("--schemes", default="ipopt,rti",
-                        help="ipopt, rti (OSQP) and/or rti-qpoases, separated by commas")
+                        help="ipopt, rti (OSQP), rti-qpoases, rti-parallel and/or "
+                             "rti-parallel-qpoases, separated by commas")
+    parser.add_argument("--refresh", type=int, default=1,
+                        help="sensitivity refresh period of the rti-parallel scheme")
     parser.add_argument("--dynamics", choices=("full", "paper"), default="full",
                         help="the plant's and the prediction model's rod dynamics")
     parser.add_argument("--name", default="nmpc",
                         help="results file benchmarks/results/NAME.json (a sweep: another name)")
     args = parser.parse_args()
     benches = {"ipopt": bench_ipopt, "rti": bench_rti,
-               "rti-qpoases": functools.partial(bench_rti, qp="qpoases")}
+               "rti-qpoases": functools.partial(bench_rti, qp="qpoases"),
+               "rti-parallel": functools.partial(bench_rti_parallel, refresh=args.refresh),
+               "rti-parallel-qpoases": functools.partial(bench_rti_parallel, qp="qpoases",
+                                                         refresh=args.refresh)}
     schemes = args.schemes.split(",")
     unknown = set(schemes) - set(benches)
     if unknown:
@@ -147,7 +196,8 @@ def main() -> None:
                 for scheme in schemes:
                     fig, line = benches[scheme](robot, nodes, args.steps, horizon)
                     key = (f"{scheme}_{n}seg_{nodes}nodes" + (f"_H{horizon}" * (horizon != HORIZON))
-                           + ("_paper" * (args.dynamics == "paper")))
+                           + ("_paper" * (args.dynamics == "paper"))
+                           + (f"_refresh{args.refresh}" * ("parallel" in scheme)))
                     figures[key] = fig
                     if args.dynamics == "paper":
                         line = dict(line, what=f"{line['what']}, the paper's dynamics")

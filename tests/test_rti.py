@@ -237,3 +237,23 @@ def test_multi_level_rti_refreshes_every_k_re_plans_and_still_converges():
 def test_multi_level_settings_are_checked(kwargs):
     with pytest.raises(ValueError):
         RealTimeNMPC(load_robot("tendon_1seg"), nodes_per_segment=3, **kwargs)
+
+
+def test_parallel_preparation_gives_the_serial_rti_s_inputs():
+    from rodocp.control.rti_parallel import ParallelRTI
+
+    robot = load_robot("tendon_1seg")
+    target = random_target(robot, 0)
+    serial = run_closed_loop(robot, RealTimeNMPC(robot, nodes_per_segment=5, refresh=3),
+                             target, 40)
+    rti = ParallelRTI(robot, nodes_per_segment=5, refresh=3)
+    try:
+        for _ in range(2):  # a second run on the same controller starts afresh
+            res = run_closed_loop(robot, rti, target, 40)
+            np.testing.assert_allclose(res.tensions, serial.tensions, rtol=0, atol=1e-12)
+            assert len(rti.wait_seconds) == len(rti.preparation_seconds) == 20
+            assert rti.refreshed[:6] == [True, False, False] * 2
+            assert 0 <= rti.late <= 20
+    finally:
+        rti.close()
+    assert rti._worker is None

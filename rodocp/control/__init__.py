@@ -7,6 +7,7 @@ from rodocp.control.linear_mpc import ControlStep, LinearMPC, q_weights
 from rodocp.control.nmpc import NonlinearMPC
 from rodocp.control.quasi_static import QuasiStaticController, inverse_statics
 from rodocp.control.rti import RealTimeNMPC
+from rodocp.control.rti_parallel import ParallelRTI
 from rodocp.control.targets import (
     Measurement,
     Target,
@@ -17,7 +18,7 @@ from rodocp.control.targets import (
 
 __all__ = [
     "ClosedLoopResult", "ControlStep", "Controller", "CurveTarget", "LinearMPC", "Measurement",
-    "NonlinearMPC", "RealTimeNMPC", "curve_target", "letter", "load_curve",
+    "NonlinearMPC", "ParallelRTI", "RealTimeNMPC", "curve_target", "letter", "load_curve",
     "QuasiStaticController", "Target", "TargetTensions", "inverse_statics", "q_weights",
     "random_target", "run_closed_loop", "shape_mse", "target_from_shape",
 ]

@@ -583,9 +583,13 @@ class NonlinearMPC:
             self._advance_model()
         return None
 
-    def _update_disturbance(self, measurement: Measurement) -> None:
-        """Filter the output disturbance: the measured points minus the model's."""
-        offset = np.asarray(measurement.points, float).ravel() - self.prediction.points()
+    def _update_disturbance(self, measurement: Measurement,
+                            model_points: np.ndarray | None = None) -> None:
+        """Filter the output disturbance: the measured points minus the model's (its current
+        points, or ``model_points`` when the model runs elsewhere)."""
+        if model_points is None:
+            model_points = self.prediction.points()
+        offset = np.asarray(measurement.points, float).ravel() - model_points
         if self.disturbance is None:
             self.disturbance = offset
         self.disturbance += self.disturbance_gain * (offset - self.disturbance)
