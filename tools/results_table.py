@@ -248,21 +248,22 @@ def quality_rows(scenario: str = "realistic") -> list[str]:
     for dyn, label in (("paper", "paper's"), ("full", "full")):
         r = load(dyn, f"control_quality_{scenario}")
         if r is None:
-            lines.append(f"| {label} | – | {' | '.join(NOT_RUN for _ in QUALITY_COLUMNS)} |")
+            lines.append(f"| {label} | – | – | {' | '.join(NOT_RUN for _ in QUALITY_COLUMNS)} |")
             continue
         for robot, rows in r["table"].items():
             most = max(row["runs"] for row in rows.values())
             cells = [quality_cell(rows.get(c), r["floor_rms_mm"], most)
                      for c in QUALITY_COLUMNS]
-            lines.append(f"| {label} | {robot.split('_')[1][:-3]} | {' | '.join(cells)} |")
+            lines.append(f"| {label} | {robot.split('_')[1][:-3]} | {most} | "
+                         f"{' | '.join(cells)} |")
     return lines
 
 
 def quality_table() -> str:
     """The markdown table of the realistic scenario: final RMS shape error per controller."""
     lines = [QUALITY_BEGIN,
-             f"| dynamics | segments | {' | '.join(QUALITY_HEADERS)} |",
-             "|---|---|" + "---|" * len(QUALITY_HEADERS),
+             f"| dynamics | segments | targets | {' | '.join(QUALITY_HEADERS)} |",
+             "|---|---|---|" + "---|" * len(QUALITY_HEADERS),
              *quality_rows(), QUALITY_END]
     return "\n".join(lines)
 
