@@ -60,11 +60,11 @@ def test_committed_control_quality_figures_are_what_the_code_computes(controller
 def test_recollected_data_refit_to_the_fixture_model(tmp_path):
     from rodocp.koopman import KoopmanModel
 
-    results = committed()
-    trajectories = results["protocol"]["data"]["trajectories"]
+    fixture = KoopmanModel.load(FIXTURES / "true0_1seg.npz")
+    trajectories = fixture.provenance["trajectories"]
     w = protocol.world("realistic", 0)
     protocol.ensure_true_data(tmp_path, 1, "paper", w, trajectories, workers=2)
     model = protocol.ensure_true_model(tmp_path, 1, "paper", w, trajectories)
-    fixture = KoopmanModel.load(FIXTURES / "true0_1seg.npz")
+    assert model.provenance["dataset_robot_hash"] == fixture.provenance["dataset_robot_hash"]
     np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
