@@ -176,7 +176,8 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
                    0.0 if args.exact_sensor else worlds[0].noise_mm),
                "protocol": protocol.settings_record(args.trajectories),
                "models": protocol.true_model_descriptions(
-                   data, sorted({r["segments"] for r in runs}), worlds, args.trajectories),
+                   data, sorted({r["segments"] for r in runs}), args.dynamics, worlds,
+                   args.trajectories),
                "table": protocol.summarize(runs, 0.0 if args.exact_sensor
                                            else worlds[0].noise_mm),
                # every run in the log, whichever process did it (run_times: those that

@@ -371,9 +371,9 @@ def true_robot(segments: int, dynamics: str, w):
     return nominal, w.true_robot(nominal)
 
 
-def data_path(data: Path, segments: int, w, trajectories: int) -> Path:
+def data_path(data: Path, segments: int, dynamics: str, w, trajectories: int) -> Path:
     """The data set of a world's true robot (collected by :func:`ensure_true_data`)."""
-    return Path(data) / f"{world_key(w)}_{trajectories}traj" / f"{segments}seg.zarr"
+    return Path(data) / f"{world_key(w)}_{trajectories}traj" / f"{segments}seg_{dynamics}.zarr"
 
 
 def ensure_true_data(data: Path, segments: int, dynamics: str, w, trajectories: int,
@@ -384,7 +384,7 @@ def ensure_true_data(data: Path, segments: int, dynamics: str, w, trajectories: 
     from rodocp.dataset import TrajectoryDataset
 
     _, plant = true_robot(segments, dynamics, w)
-    path = data_path(data, segments, w, trajectories)
+    path = data_path(data, segments, dynamics, w, trajectories)
     settings = CollectionSettings(trajectories=trajectories, steps=DATA_STEPS,
                                   seed=w.seed, noise_mm=w.noise_mm)
     if path.exists():
@@ -398,9 +398,10 @@ def ensure_true_data(data: Path, segments: int, dynamics: str, w, trajectories: 
     return path
 
 
-def true_model_file(data: Path, segments: int, w, trajectories: int) -> Path:
+def true_model_file(data: Path, segments: int, dynamics: str, w, trajectories: int) -> Path:
     """The cached Koopman model of a world's true robot (:func:`ensure_true_model`)."""
-    return data_path(data, segments, w, trajectories).with_name(f"koopman_{segments}seg.npz")
+    return data_path(data, segments, dynamics, w, trajectories).with_name(
+        f"koopman_{segments}seg_{dynamics}.npz")
 
 
 def ensure_true_model(data: Path, segments: int, dynamics: str, w, trajectories: int):
@@ -410,12 +411,12 @@ def ensure_true_model(data: Path, segments: int, dynamics: str, w, trajectories:
     from rodocp.koopman import KoopmanModel, Lifting
 
     _, plant = true_robot(segments, dynamics, w)
-    path = true_model_file(data, segments, w, trajectories)
+    path = true_model_file(data, segments, dynamics, w, trajectories)
     if path.is_file():
         model = KoopmanModel.load(path)
         model.check_robot(plant)
         return model
-    ds = TrajectoryDataset(data_path(data, segments, w, trajectories), plant)
+    ds = TrajectoryDataset(data_path(data, segments, dynamics, w, trajectories), plant)
     lifting = Lifting(segments, POINTS_PER_SEGMENT, True, 2, "delta")
     model = KoopmanModel.fit(ds, lifting, alpha=0.0, validation_fraction=0.0)
     model.save(path)
@@ -578,14 +579,15 @@ def settings_record(trajectories: int) -> dict:
                             for n, s in CONTROLLERS.items()}}
 
 
-def true_model_descriptions(data: Path, segments: list[int], worlds, trajectories: int) -> dict:
+def true_model_descriptions(data: Path, segments: list[int], dynamics: str, worlds,
+                            trajectories: int) -> dict:
     """How every cached model of the study was made, from its own provenance."""
     from rodocp.koopman import KoopmanModel
 
     out = {}
     for n in segments:
         for w in worlds:
-            path = true_model_file(data, n, w, trajectories)
+            path = true_model_file(data, n, dynamics, w, trajectories)
             if path.is_file():
                 out[f"tendon_{n}seg, {world_key(w)}"] = KoopmanModel.load(path).describe()
     return out

@@ -34,7 +34,7 @@ def fixture_data(tmp_path: Path, trajectories: int) -> Path:
     """A data folder laid out as the study's, holding the fixture models only."""
     for k in range(protocol.TRUE_ROBOTS):
         w = protocol.world("realistic", k)
-        path = protocol.true_model_file(tmp_path, 1, w, trajectories)
+        path = protocol.true_model_file(tmp_path, 1, "paper", w, trajectories)
         path.parent.mkdir(parents=True, exist_ok=True)
         for suffix in (".npz", ".json"):  # a model is its matrices and its provenance
             shutil.copy(FIXTURES / f"true{k}_1seg{suffix}", path.with_suffix(suffix))
