@@ -101,9 +101,10 @@ def plot(results: dict, path: Path) -> None:
     ax = axes[0, -1]
     segs = {robot: int(robot.split("_")[1][:-3]) for robot in table}
     for i, name in enumerate(names):
-        xs = [segs[r] + 0.08 * (i - len(names) / 2) for r in table if name in table[r]]
-        med = [table[r][name]["final_rms_mm_median"] for r in table if name in table[r]]
-        p90 = [table[r][name]["final_rms_mm_p90"] for r in table if name in table[r]]
+        robots = [r for r in table if table[r].get(name, {}).get("final_rms_mm_median")]
+        xs = [segs[r] + 0.08 * (i - len(names) / 2) for r in robots]
+        med = [table[r][name]["final_rms_mm_median"] for r in robots]
+        p90 = [table[r][name]["final_rms_mm_p90"] for r in robots]
         if xs:
             ax.errorbar(xs, med, yerr=[np.zeros(len(med)), np.subtract(p90, med)], fmt="o",
                         color=colors[name], ms=4, capsize=2, label=name)
@@ -188,6 +189,10 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     for robot, rows in results["table"].items():
         for c, row in rows.items():
             settle = row["settle_steps_median"]
+            if row["final_rms_mm_median"] is None:
+                print(f"{robot:12s} {c:52s} runs {row['runs']:3d}, all failed: "
+                      f"{'; '.join(row['errors'])[:200]}")
+                continue
             print(f"{robot:12s} {c:52s} runs {row['runs']:3d} (failed {row['failed_runs']})  "
                   f"final RMS median {row['final_rms_mm_median']:7.3f} mm, p90 "
                   f"{row['final_rms_mm_p90']:7.3f} mm, settle "
@@ -226,7 +231,8 @@ def plot_sweep(results: dict, path: Path) -> None:
             color = f"C{names.index(c)}"
             for ax, key, keep in ((row_axes[0], "mismatch", lambda e: e["payload_g"] == 0),
                                   (row_axes[1], "payload_g", lambda e: e["mismatch"] == 0)):
-                pts = sorted((e[key], e["final_rms_mm_median"]) for e in cells if keep(e))
+                pts = sorted((e[key], e["final_rms_mm_median"]) for e in cells
+                             if keep(e) and e["final_rms_mm_median"] is not None)
                 if pts:
                     ax.semilogy(*zip(*pts, strict=True), "o-", color=color, ms=4, label=c)
         row_axes[0].set_xlabel("scale of the parameter errors (1: E ±10 %, offsets ±1 mm, …)")

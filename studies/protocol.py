@@ -476,13 +476,22 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
 
     import rodocp
     from rodocp.control import random_target, run_closed_loop
+    from rodocp.rod.statics import StaticsError
 
     t0 = time.perf_counter()
     _, plant = true_robot(segments, dynamics, w)
     sim_key = ("sim", plant.spec_hash())
     if sim_key not in _CACHE:
         _CACHE[sim_key] = rodocp.Simulator(plant, dt=DT)
-    target = random_target(plant, seed)
+    try:
+        target = random_target(plant, seed)
+    except StaticsError as exc:  # no target to run to: a failed run, with the reason
+        return {"segments": segments, "controller": name, "seed": seed,
+                "true_robot": w.seed, "world": world_key(w),
+                "wall_seconds": round(time.perf_counter() - t0, 2),
+                "error": f"target: {exc}", "final_rms_mm": None, "settle_steps": None,
+                "initial_mse": None, "final_mse": None, "failed_solves": 0,
+                "solve_ms_median": 0.0, "rms_mm": [], "solves_seconds": []}
     key = (name, segments, dynamics, world_key(w) if CONTROLLERS[name].data_driven else "")
     if not reusable(name) or key not in _CACHE:
         ctrl = make_controller(name, data, segments, dynamics, w, target, trajectories)
@@ -528,7 +537,14 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
     runs never do), the compute per step, and the failed runs (stopped by an error; their
     errors are left out of the RMS figures)."""
     failed = [r for r in rs if r["error"]]
-    ok = [r for r in rs if not r["error"]] or rs
+    ok = [r for r in rs if not r["error"]]
+    if not ok:  # every run failed: nothing to measure
+        return {"runs": len(rs), "failed_runs": len(failed), "seeds": [r["seed"] for r in rs],
+                "final_rms_mm_median": None, "final_rms_mm_p90": None,
+                "settle_steps_median": None, "settled_fraction": 0.0,
+                "median_reduction_capped": None, "solve_ms_median": None,
+                "solve_ms_p99": None, "failed_solves": 0, "final_rms_mm": [],
+                "rms_mm_median": [], "errors": sorted({r["error"] for r in failed})}
     final = np.array([r["final_rms_mm"] for r in ok])
     settle = np.array([np.inf if r["settle_steps"] is None else r["settle_steps"] for r in ok])
     settle_median = float(np.median(settle))

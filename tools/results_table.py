@@ -234,6 +234,8 @@ def quality_cell(row: dict | None, floor: float, most: int) -> str:
     runs when any."""
     if row is None:
         return "–"
+    if row["final_rms_mm_median"] is None:
+        return f"all {row['runs']} failed"
     text = (f"{mm(row['final_rms_mm_median'], floor)} "
             f"({mm(row['final_rms_mm_p90'], floor)})")
     if row["runs"] < most:
