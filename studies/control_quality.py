@@ -51,6 +51,15 @@ def _run(item: tuple) -> dict:
                                exact_sensor=exact)
 
 
+def describe_run(r: dict) -> str:
+    """One progress line about a finished run."""
+    head = f"{r['segments']} seg, {r['controller']}, target {r['seed']}"
+    if r["final_rms_mm"] is None:
+        return f"{head}: failed ({r['error'][:120]})"
+    return (f"{head}: final RMS {r['final_rms_mm']:.2f} mm, solve median "
+            f"{r['solve_ms_median']:.1f} ms")
+
+
 def cell_name(scenario: str, mismatch: float | None, payload_g: float | None,
               exact_sensor: bool = False) -> str:
     """``control_quality_<scenario>``, with the sweep's overrides when given."""
@@ -158,10 +167,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
         print(f"{name}, {n} segments: {len(items)} runs to go", flush=True)
         try:
             run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
-                       describe=lambda r: (
-                           f"{r['segments']} seg, {r['controller']}, target {r['seed']}: final "
-                           f"RMS {r['final_rms_mm']:.2f} mm, solve median "
-                           f"{r['solve_ms_median']:.1f} ms"))
+                       describe=describe_run)
         except KeyboardInterrupt:  # keep what is done: the log has every finished run
             print("interrupted: writing the results of the finished runs", flush=True)
             args.interrupted_now = True
