@@ -27,6 +27,8 @@ def test_control_quality_cells_never_show_a_figure_below_the_floor():
     row = {"final_rms_mm_median": 0.2, "final_rms_mm_p90": 3.4, "runs": 3, "failed_runs": 1}
     assert results_table.quality_cell(row, 0.5, 50) == "≤ 0.5 (3.4) [3 targets], 1 failed"
     assert results_table.quality_cell(dict(row, runs=50, failed_runs=0), 1e-3, 50) == "0.2 (3.4)"
+    assert results_table.quality_cell(dict(row, runs=1, failed_runs=0), 1e-3, 50) == (
+        "0.2 (3.4) [1 target]")
 
 
 def test_readme_is_a_short_front_page():

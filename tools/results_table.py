@@ -239,7 +239,7 @@ def quality_cell(row: dict | None, floor: float, most: int) -> str:
     text = (f"{mm(row['final_rms_mm_median'], floor)} "
             f"({mm(row['final_rms_mm_p90'], floor)})")
     if row["runs"] < most:
-        text += f" [{row['runs']} targets]"
+        text += f" [{row['runs']} target{'s' * (row['runs'] != 1)}]"
     if row["failed_runs"]:
         text += f", {row['failed_runs']} failed"
     return text
