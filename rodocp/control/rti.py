@@ -149,7 +149,7 @@ class RealTimeNMPC(NonlinearMPC):
         self._qp_warm: tuple | None = None
         self._previous: RolloutTrace | None = None
         self._linearization: Prepared | None = None  # the last refresh's S and Hessian
-        self._stored_WSL: np.ndarray | None = None
+        self._stored_WSL: np.ndarray | None = None  # its W S L
         self._since_refresh = 0
 
     # -- the two phases ---------------------------------------------------------------------------
@@ -169,8 +169,8 @@ class RealTimeNMPC(NonlinearMPC):
             if np.all(np.isfinite(Y)):
                 self._previous = self.prediction.last_rollout
                 if refresh:
-                    self._linearization = self._condense(Y, S, np.asarray(V, float), u_prev)
-                    self._stored_WSL = None
+                    self._linearization, self._stored_WSL = self._condensed(
+                        Y, S, np.asarray(V, float), u_prev)
                     self._since_refresh = 1
                     self.refreshed.append(True)
                     return self._linearization
@@ -192,20 +192,29 @@ class RealTimeNMPC(NonlinearMPC):
     def _residual_level(self, Y0: np.ndarray, V0: np.ndarray, u_prev: np.ndarray) -> Prepared:
         """The QP at new predicted points with the last refresh's sensitivities and Hessian."""
         lin = self._linearization
-        if self._stored_WSL is None:  # once per refresh: W S L
-            self._stored_WSL = self._cost.weights[:, None] * (lin.S @ self.L)
-        e0 = Y0 + lin.S @ (np.tile(u_prev, len(self.blocks)) - V0)
-        return Prepared(Y0, lin.S, V0, lin.H, self._stored_WSL.T @ e0, lin.G)
+        return Prepared(Y0, lin.S, V0, lin.H,
+                        self._gradient(self._stored_WSL, Y0, lin.S, V0, u_prev), lin.G)
 
     def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
                   ) -> Prepared:
         """H = Lᵀ(SᵀWS)L + R and the gradient's parts: g = g₀ + G d for an output offset d."""
-        W = self._cost.weights
+        return self._condensed(Y0, S, V0, u_prev)[0]
+
+    def _condensed(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
+                   ) -> tuple[Prepared, np.ndarray]:
+        """:meth:`_condense`, and W S L, which the residual level reuses until the next
+        refresh."""
         SL = S @ self.L
-        WSL = W[:, None] * SL
-        e0 = Y0 + S @ (np.tile(u_prev, len(self.blocks)) - V0)  # at dV = 0, without d
+        WSL = self._cost.weights[:, None] * SL
         G = WSL.reshape(self.horizon, -1, WSL.shape[1]).sum(axis=0).T  # d is held over H
-        return Prepared(Y0, S, V0, SL.T @ WSL + self.R_moves, WSL.T @ e0, G)
+        return (Prepared(Y0, S, V0, SL.T @ WSL + self.R_moves,
+                         self._gradient(WSL, Y0, S, V0, u_prev), G), WSL)
+
+    def _gradient(self, WSL: np.ndarray, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray,
+                  u_prev: np.ndarray) -> np.ndarray:
+        """g₀ = (W S L)ᵀ e₀, with e₀ the linearized error at dV = 0 (the held input), without
+        the output offset."""
+        return WSL.T @ (Y0 + S @ (np.tile(u_prev, len(self.blocks)) - V0))
 
     @staticmethod
     def qp_data(prepared: Prepared, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
