@@ -142,8 +142,9 @@ def sweep_cells() -> list[tuple[float, float]]:
 
 
 def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float | None,
-             controllers: list[str], limits: dict[str, int]) -> dict:
-    """Run (or resume) one scenario cell and write its ``control_quality_<cell>.json``."""
+             controllers: list[str], limits: dict[str, int]) -> tuple[dict, bool]:
+    """Run (or resume) one scenario cell and write its ``control_quality_<cell>.json``; the
+    results, and whether Ctrl-C stopped the runs."""
     data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
     name = cell_name(scenario, mismatch, payload_g, args.exact_sensor)
     data.mkdir(parents=True, exist_ok=True)
@@ -152,6 +153,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
               for k in range(min(protocol.TRUE_ROBOTS, args.targets))]
     done = read_run_log(log)
     data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
+    interrupted = False
     for n in segments if not args.plot_only else []:
         items = [(str(data), n, args.dynamics, c, s, args.steps, scenario, mismatch,
                   payload_g, args.trajectories, args.exact_sensor)
@@ -170,7 +172,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
                        describe=describe_run)
         except KeyboardInterrupt:  # keep what is done: the log has every finished run
             print("interrupted: writing the results of the finished runs", flush=True)
-            args.interrupted_now = True
+            interrupted = True
             break
     out = results_folder(args) / f"{name}.json"
     scenario_record = dict(worlds[0].describe(), seed=None,
@@ -204,7 +206,7 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
                   f"{row['final_rms_mm_p90']:7.3f} mm, settle "
                   f"{'never' if settle is None else f'{settle:.0f} steps'}, solve "
                   f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
-    return results
+    return results, interrupted
 
 
 def sweep_summary(cells: dict[tuple[float, float], dict]) -> dict:
@@ -291,9 +293,9 @@ def main(argv=None) -> int:
         return 0
     cells = {}
     for scale, payload in sweep_cells():
-        cells[scale, payload] = run_cell(args, argv, "mismatch", scale, payload, controllers,
-                                         limits)
-        if getattr(args, "interrupted_now", False):
+        cells[scale, payload], interrupted = run_cell(args, argv, "mismatch", scale, payload,
+                                                      controllers, limits)
+        if interrupted:
             break
     out = results_folder(args) / "mismatch_sweep.json"
     results = {"commands": recorded_commands(out, argv, args), "dynamics": args.dynamics,

@@ -60,6 +60,8 @@ from protocol import (  # noqa: E402
 
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
                RTI_SHORT, "quasi-static")
+
+
 def koopman_q(segments: int, dynamics: str) -> str:
     """The projected controller: on the full physics the one with the best median reduction
     in shape_control; on the paper's dynamics the paper's own best (weighted Q), chosen

@@ -608,6 +608,3 @@ def true_model_descriptions(data: Path, segments: list[int], dynamics: str, worl
                 out[f"tendon_{n}seg, {world_key(w)}"] = KoopmanModel.load(path).describe()
     return out
 
-
-def read_json(path: Path) -> dict:
-    return json.loads(path.read_text()) if path.is_file() else {}
