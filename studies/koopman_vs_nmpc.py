@@ -12,6 +12,8 @@ U(0, 8) N) the 1–3 segment robots are driven from rest for 200 steps by
   problem as the 5-node NMPC, one Gauss–Newton QP per re-plan instead of IPOPT's solve;
 - a smaller real-time iteration ("NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES",
   ``RTI_SHORT_SETTINGS``), within the real-time budget on 1 segment;
+- the multi-level real-time iteration ("NMPC, RTI, 5 nodes/segment, refresh 3",
+  ``RTI_MULTI_SETTINGS``): the 5-node RTI with its sensitivities refreshed every 3 re-plans;
 - the quasi-static controller (inverse statics by IPOPT every step).
 
 Recorded per run: the MSE over time, final and lowest MSE (and the mean over the last 0.5 s:
@@ -51,6 +53,8 @@ from protocol import (  # noqa: E402
     MPC_SETTINGS,
     NMPC_SETTINGS,
     RTI,
+    RTI_MULTI,
+    RTI_MULTI_SETTINGS,
     RTI_SETTINGS,
     RTI_SHORT,
     RTI_SHORT_SETTINGS,
@@ -59,7 +63,7 @@ from protocol import (  # noqa: E402
 )
 
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
-               RTI_SHORT, "quasi-static")
+               RTI_SHORT, RTI_MULTI, "quasi-static")
 
 
 def koopman_q(segments: int, dynamics: str) -> str:
@@ -81,6 +85,8 @@ def make_controller(data: Path, segments: int, name: str, robot):
         return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_SETTINGS)
     if name == RTI_SHORT:
         return RealTimeNMPC(robot, **RTI_SHORT_SETTINGS)
+    if name == RTI_MULTI:
+        return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_MULTI_SETTINGS)
     if name.startswith("NMPC"):
         nodes = int(name.split(",")[1].split()[0])
         return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)
@@ -235,8 +241,8 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table = results["table"]
-    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C4", "C5", "C2"], strict=True))
-    markers = dict(zip(sorted(table), "os^D", strict=False))
+    colors = dict(zip(CONTROLLERS, ["C0", "C3", "C1", "C4", "C5", "C6", "C2"], strict=True))
+    markers = dict(zip(sorted(table), "os^Dv", strict=False))
     fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.6 * (len(table) + 1), 4.2),
                              squeeze=False)
     for ax, (robot, rows) in zip(axes[0], table.items(), strict=False):
@@ -311,6 +317,7 @@ def main(argv=None) -> int:
                                  for n in segments},
                            "models": models},
                "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS, "rti_short": RTI_SHORT_SETTINGS,
+               "rti_multi": RTI_MULTI_SETTINGS,
                "table": keep_earlier_rows(summarize(list(done.values())),
                                           previous.get("table", {}), previous.get("log"))}
     write_results(folder, "koopman_vs_nmpc", results, plot)

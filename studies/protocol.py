@@ -55,6 +55,9 @@ RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
 RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")
 """A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s) and its QP by
 qpOASES (the fastest setting of ``benchmarks/nmpc.py``'s sweep)."""
+RTI_MULTI_SETTINGS = dict(RTI_SETTINGS, refresh=3)
+"""The multi-level real-time iteration (issue #29): the RTI's problem with the sensitivities
+refreshed every 3 re-plans (``rodocp demo``'s and ``rodocp control --controller nmpc``'s)."""
 
 
 DATA_TRAJECTORIES = 160
@@ -316,6 +319,7 @@ OBSERVER = "Koopman MPC, input-disturbance observer"
 NMPC = "NMPC (IPOPT), 5 nodes/segment"
 RTI = "NMPC, RTI, 5 nodes/segment"
 RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
+RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
 QUASI_STATIC = "quasi-static"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
@@ -329,6 +333,8 @@ CONTROLLERS = {
     NMPC: ControllerSpec(False, "NonlinearMPC(nominal robot, 5 nodes/segment, NMPC_SETTINGS)"),
     RTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, RTI_SETTINGS)"),
     RTI_SHORT: ControllerSpec(False, "RealTimeNMPC(nominal robot, RTI_SHORT_SETTINGS)"),
+    RTI_MULTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, "
+                                     "RTI_MULTI_SETTINGS): sensitivities every 3 re-plans"),
     QUASI_STATIC: ControllerSpec(False, "QuasiStaticController(nominal robot): inverse "
                                         "statics by IPOPT every step"),
     OPEN_LOOP: ControllerSpec(False, "holds the nominal robot's inverse statics of the "
@@ -447,6 +453,8 @@ def make_controller(name: str, data: Path, segments: int, dynamics: str, w, targ
         return RealTimeNMPC(nominal, nodes_per_segment=5, **RTI_SETTINGS)
     if name == RTI_SHORT:
         return RealTimeNMPC(nominal, **RTI_SHORT_SETTINGS)
+    if name == RTI_MULTI:
+        return RealTimeNMPC(nominal, nodes_per_segment=5, **RTI_MULTI_SETTINGS)
     if name == QUASI_STATIC:
         return QuasiStaticController(nominal)
     if name == OPEN_LOOP:

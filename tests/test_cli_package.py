@@ -100,10 +100,13 @@ def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
     assert "collect tendon_1seg: 100% (3/3 traj" in text
 
 
-def test_control_with_the_real_time_iteration(tmp_path, capsys):
-    rrd = tmp_path / "rti.rrd"
-    assert main(["control", "tendon_1seg", "--controller", "rti", "--nmpc-nodes", "5",
+@pytest.mark.parametrize("controller, scheme", [("nmpc", "real-time iteration"),
+                                                ("nmpc-ipopt", "IPOPT")])
+def test_control_with_the_nmpc(tmp_path, capsys, controller, scheme):
+    rrd = tmp_path / "nmpc.rrd"
+    assert main(["control", "tendon_1seg", "--controller", controller, "--nmpc-nodes", "5",
                  "--steps", "20", "--save", str(rrd)]) == 0
     out = capsys.readouterr().out
-    assert "NMPC (real-time iteration, 5 nodes/segment" in out and "+ feedback" in out
+    assert f"NMPC ({scheme}, " in out and "5 nodes/segment" in out
+    assert ("+ feedback" in out) == (controller == "nmpc")
     assert rrd.stat().st_size > 1000  # and, as every .rrd of a test, rerun rrd verify passes

@@ -27,15 +27,15 @@ def add_parser(sub) -> None:
         "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
         "--plot nmpc.png",
         "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R",
-        "rodocp control tendon_2seg --controller rti --nmpc-nodes 5 --target-seed 3"])
+        "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 5 --target-seed 3"])
     add_robot_arguments(p)
-    p.add_argument("--controller", choices=("koopman", "nmpc", "rti", "quasistatic"),
-                   default="koopman",
-                   help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
-                        "of the rod dynamics (IPOPT), the same NMPC by the real-time "
-                        "iteration (one Gauss-Newton QP per re-plan; the --nmpc-* options "
-                        "apply), or the quasi-static baseline (inverse statics by IPOPT each "
-                        "step)")
+    p.add_argument("--controller", default="koopman",
+                   choices=("koopman", "nmpc", "nmpc-ipopt", "rti", "quasistatic"),
+                   help="Koopman linear MPC (needs --koopman); nonlinear MPC on a coarse copy of "
+                        "the rod dynamics by the real-time iteration (one Gauss-Newton QP per "
+                        "re-plan; the --nmpc-* options apply; 'rti' is the same); the same NMPC "
+                        "solved by IPOPT ('nmpc-ipopt', --max-iter applies); or the quasi-static "
+                        "baseline (inverse statics by IPOPT each step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
@@ -51,20 +51,30 @@ def add_parser(sub) -> None:
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
                         "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, five 1s then 5s "
                         "for nmpc)")
-    p.add_argument("--nmpc-nodes", type=int, default=10,
+    p.add_argument("--nmpc-nodes", type=int, default=5,
                    help="nmpc: spatial steps per segment of the prediction model")
+    p.add_argument("--nmpc-refresh", type=int, default=3,
+                   help="nmpc: re-plans per refresh of the model's sensitivities (multi-level "
+                        "real-time iteration; 1: exact sensitivities at every re-plan; default "
+                        "3, as accurate on the demo's targets and 2-3x faster)")
     p.add_argument("--nmpc-dt", type=float, default=0.02,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
-    p.add_argument("--max-iter", type=int, default=10, help="nmpc: IPOPT iterations per solve")
+    p.add_argument("--max-iter", type=int, default=10,
+                   help="nmpc-ipopt: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")
     p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
     p.add_argument("--du-max", type=float,
                    help="bound on |Δu| per step in N (default: none for koopman, 1 for nmpc)")
-    p.add_argument("--offset-free", type=float, metavar="GAIN", nargs="?", const=0.02,
-                   help="offset-free Koopman MPC: input-disturbance observer gain in (0, 1] "
-                        "(default when given without a value: 0.02)")
+    offset = p.add_mutually_exclusive_group()
+    offset.add_argument("--offset-free", type=float, metavar="GAIN", nargs="?", const=0.02,
+                        help="offset-free Koopman MPC: input-disturbance observer gain in "
+                             "(0, 1] (default when given without a value: 0.02)")
+    offset.add_argument("--integral", type=float, metavar="GAIN", nargs="?", const=0.03,
+                        help="offset-free Koopman MPC by integral action on the measured shape "
+                             "error, gain in (0, 1] (default when given without a value: 0.03, "
+                             "the control-quality study's, robust to sensor noise)")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="figure of the MSE over time and final shape (.png)")
     add_scenario_options(p)
@@ -106,21 +116,23 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
-    elif args.controller in ("nmpc", "rti"):
+    elif args.controller in ("nmpc", "nmpc-ipopt", "rti"):
         from rodocp.control import NonlinearMPC, RealTimeNMPC
 
         blocks = _blocks(args.blocks)
-        kind = NonlinearMPC if args.controller == "nmpc" else RealTimeNMPC
+        settings = dict(nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
+                        horizon=25 if args.horizon is None else args.horizon, blocks=blocks,
+                        q=args.q, r=30.0 if args.r is None else args.r, u_max=args.u_max,
+                        du_max=1.0 if args.du_max is None else args.du_max)
         try:
-            controller = kind(
-                robot, nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
-                horizon=25 if args.horizon is None else args.horizon, blocks=blocks, q=args.q,
-                r=30.0 if args.r is None else args.r, u_max=args.u_max,
-                du_max=1.0 if args.du_max is None else args.du_max,
-                max_iter=args.max_iter)
+            if args.controller == "nmpc-ipopt":
+                controller = NonlinearMPC(robot, max_iter=args.max_iter, **settings)
+            else:
+                controller = RealTimeNMPC(robot, refresh=args.nmpc_refresh, **settings)
         except ValueError as err:
             raise UserError(str(err)) from None
-        scheme = "" if args.controller == "nmpc" else "real-time iteration, "
+        scheme = ("IPOPT, " if args.controller == "nmpc-ipopt" else "real-time iteration, "
+                  + (f"refresh every {args.nmpc_refresh}, " if args.nmpc_refresh > 1 else ""))
         name = f"NMPC ({scheme}{args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
     else:
         if not args.koopman:
@@ -148,11 +160,13 @@ def cmd_control(args: argparse.Namespace) -> int:
                                    q=args.q,
                                    r=300.0 if args.r is None else args.r, u_max=args.u_max,
                                    du_max=args.du_max, blocks=_blocks(args.blocks),
-                                   offset_free=args.offset_free)
+                                   offset_free=args.offset_free, integral=args.integral)
         except ValueError as err:
             raise UserError(str(err)) from None
         points_per_segment = lif.points_per_segment
-        name = "offset-free Koopman MPC" if args.offset_free else "Koopman MPC"
+        name = ("offset-free Koopman MPC (observer)" if args.offset_free
+                else "offset-free Koopman MPC (integral action)" if args.integral
+                else "Koopman MPC")
     curve = None
     if args.target_curve:
         from rodocp.control.curves import curve_target, letter, load_curve

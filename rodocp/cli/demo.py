@@ -36,8 +36,21 @@ def add_parser(sub) -> None:
     p.add_argument("--nmpc-nodes", type=int, default=5,
                    help="spatial steps per segment of the NMPC's prediction model (0: no NMPC "
                         "comparison)")
+    p.add_argument("--nmpc", choices=("rti", "ipopt"), default="rti",
+                   help="how the NMPC is solved: the real-time iteration (one Gauss-Newton QP "
+                        "per re-plan; default) or IPOPT (capped at 0.5 s per re-plan)")
     add_progress_option(p)
     p.set_defaults(func=cmd_demo)
+
+
+DEMO_REFRESH = 3
+"""The demo's real-time iteration refreshes its sensitivities every 3 re-plans. On the
+2-segment robot (full physics, targets 0–3) it was as accurate as the exact RTI and as IPOPT
+(final RMS 5.1 / 5.7 / 6.5 mm on target 0) at 2–3× less time per re-plan than the exact RTI
+and 4–10× less than IPOPT (issue #29)."""
+NMPC_SCHEMES = {"rti": f"real-time iteration: one Gauss–Newton QP per re-plan (OSQP), "
+                       f"sensitivities refreshed every {DEMO_REFRESH} re-plans",
+                "ipopt": "IPOPT, Gauss–Newton, capped at 0.5 s per re-plan"}
 
 
 def _stage(text: str) -> float:
@@ -136,25 +149,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     nmpc_run = None
     if args.nmpc_nodes:
-        from rodocp.control.nmpc import NonlinearMPC
+        from rodocp.control import NonlinearMPC, RealTimeNMPC
 
+        scheme = NMPC_SCHEMES[args.nmpc]
         t0 = _stage(f"5/6 nonlinear MPC on the rod physics ({args.nmpc_nodes} nodes per segment, "
-                    f"0.02 s steps, 0.5 s horizon) to target seed {args.seed}")
-        # IPOPT capped at 0.5 s per re-plan (100 re-plans): the demo's time budget, not the
-        # controller's best
-        nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=0.5)
+                    f"0.02 s steps, 0.5 s horizon; {scheme}) to target seed {args.seed}")
+        if args.nmpc == "rti":
+            nmpc = RealTimeNMPC(robot, nodes_per_segment=args.nmpc_nodes, refresh=DEMO_REFRESH)
+        else:  # IPOPT capped at 0.5 s per re-plan: the demo's time budget, not its best
+            nmpc = NonlinearMPC(robot, nodes_per_segment=args.nmpc_nodes, max_seconds=0.5)
         target = random_target(robot, args.seed)
         res = run_closed_loop(robot, nmpc, target, args.steps, simulator=sim,
                               rrd=out / "nmpc_target_0.rrd", progress=args.progress)
         plot_closed_loop(res, out / "nmpc_target_0.png",
-                         title=f"{robot.name}, NMPC, target seed {args.seed}")
+                         title=f"{robot.name}, NMPC ({args.nmpc}), target seed {args.seed}")
         s = res.summary()
         nmpc_run = {"seed": args.seed, "nodes_per_segment": args.nmpc_nodes,
-                    "cut_short_solves": nmpc.cut_short, **s, "mse": res.mse.tolist()}
+                    "scheme": args.nmpc, "cut_short_solves": getattr(nmpc, "cut_short", 0),
+                    **s, "mse": res.mse.tolist()}
+        split = (f" (preparation {s['preparation_ms_median']:.0f} + feedback "
+                 f"{s['feedback_ms_median']:.1f} ms)" if "preparation_ms_median" in s else
+                 f" ({len(res.solves)} solves, {nmpc_run['cut_short_solves']} cut short by "
+                 "the caps)")
         print(f"   NMPC: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
-              f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); solve median "
-              f"{s['solve_ms_median']:.0f} ms ({len(res.solves)} solves, {nmpc.cut_short} cut "
-              f"short by the caps); {s['real_time_factor']:.2f}× real time")
+              f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}), final RMS "
+              f"{s['final_rms_mm']:.2f} mm; solve median {s['solve_ms_median']:.0f} ms{split}; "
+              f"{s['real_time_factor']:.2f}× real time")
         timings["nmpc"] = time.perf_counter() - t0
 
     _stage("6/6 report")
@@ -225,7 +245,7 @@ def _report(results: dict, runs: list[dict]) -> str:
         lines += ["", f"## Koopman MPC vs nonlinear MPC (target seed {n['seed']})", "",
                   "The NMPC predicts with the rod dynamics themselves (a copy of the robot with "
                   f"{n['nodes_per_segment']} spatial steps per segment, 0.02 s steps, 0.5 s "
-                  "horizon; IPOPT, Gauss–Newton, capped at 0.5 s per solve) and re-plans every "
+                  f"horizon; {NMPC_SCHEMES[n.get('scheme', 'ipopt')]}) and re-plans every "
                   "0.02 s.", "",
                   "| controller | final MSE | reduction | lowest MSE | solve median [ms] | "
                   "solve p99 [ms] | real-time factor | rollout |",
