@@ -29,6 +29,7 @@ from _results import row, write
 import rodocp
 from rodocp.control import Measurement
 from rodocp.control.nmpc import RodPrediction, coarse_robot, nmpc_blocks
+from rodocp.rod.statics import StaticsError
 from rodocp.sim import SimulationError
 
 INPUT_PERIOD = 0.04
@@ -95,7 +96,7 @@ def rollout_ms(robot, nodes: int, dt: float, horizon: float, starts: list[np.nda
             t0 = time.perf_counter()
             pred.rollout(state, V)
             times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return 1e3 * float(np.median(times)) if times else float("nan")
 
 
 def main() -> None:
@@ -127,7 +128,7 @@ def main() -> None:
             for c, sim in sims.items():
                 try:
                     ends[c].append(response(sim, u0, u))
-                except SimulationError:
+                except (SimulationError, StaticsError):  # the model cannot follow
                     ends[c].append(None)
         for c in candidates:
             fig = {"nodes_per_segment": c[0], "dt": c[1],

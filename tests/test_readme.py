@@ -21,6 +21,11 @@ def test_readme_results_table_is_generated_from_the_results_files():
         "README.md's control-quality table is stale: run python tools/results_table.py --write")
     # the realistic rows lead: the control-quality table comes before the paper's claims
     assert text.index(results_table.QUALITY_BEGIN) < text.index(results_table.BEGIN)
+    control = results_table.CONTROL_DOC.read_text()
+    assert results_table.readme_table(control, results_table.SCENARIO_BEGIN,
+                                      results_table.SCENARIO_END) == (
+        results_table.scenario_table()), (
+        "docs/control.md's scenario table is stale: run python tools/results_table.py --write")
 
 
 def test_control_quality_cells_never_show_a_figure_below_the_floor():

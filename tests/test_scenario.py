@@ -94,3 +94,14 @@ def test_control_cli_rejects_a_nominal_model_for_a_true_robot(tmp_path, capsys):
                  "--scenario", "mismatch", "--steps", "5"])
     assert code == 2
     assert "collect its data with the same --scenario" in capsys.readouterr().err
+
+
+def test_control_cli_integral_action_in_the_noisy_scenario(tmp_path, capsys):
+    data, model = tmp_path / "noisy.zarr", tmp_path / "noisy.npz"
+    assert main(["collect", "tendon_1seg", "--dynamics", "paper", "--trajectories", "4",
+                 "--steps", "30", "--out", str(data), "--scenario", "noisy"]) == 0
+    assert main(["fit", str(data), "--alpha", "0", "--out", str(model)]) == 0
+    capsys.readouterr()
+    assert main(["control", "tendon_1seg", "--dynamics", "paper", "--koopman", str(model),
+                 "--scenario", "noisy", "--integral", "--steps", "5"]) == 0
+    assert "offset-free Koopman MPC (integral action) solve median" in capsys.readouterr().out

@@ -51,7 +51,7 @@ STUDIES = {
     **{f"control_quality_{scenario}": (
         f"beyond the paper: every controller in the {scenario} scenario, final RMS in mm",
         f"python studies/control_quality.py --data DATA --scenario {scenario}"
-        + (" --targets 50" if scenario == "realistic" else " --segments 3 --targets 20"),
+        + (" --targets 50" if scenario == "realistic" else " --segments 3 --targets 50"),
         f"control_quality_{scenario}.json/.png")
        for scenario in ("realistic", "ideal", "noisy", "mismatch")},
 }

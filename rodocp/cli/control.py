@@ -56,7 +56,7 @@ def add_parser(sub) -> None:
     p.add_argument("--nmpc-refresh", type=int, default=3,
                    help="nmpc: re-plans per refresh of the model's sensitivities (multi-level "
                         "real-time iteration; 1: exact sensitivities at every re-plan; default "
-                        "3, as accurate on the demo's targets and 2-3x faster)")
+                        "3: as accurate on the demo's robot, and faster)")
     p.add_argument("--nmpc-dt", type=float, default=0.02,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
     p.add_argument("--max-iter", type=int, default=10,

@@ -44,10 +44,9 @@ def add_parser(sub) -> None:
 
 
 DEMO_REFRESH = 3
-"""The demo's real-time iteration refreshes its sensitivities every 3 re-plans. On the
-2-segment robot (full physics, targets 0–3) it was as accurate as the exact RTI and as IPOPT
-(final RMS 5.1 / 5.7 / 6.5 mm on target 0) at 2–3× less time per re-plan than the exact RTI
-and 4–10× less than IPOPT (issue #29)."""
+"""The demo's real-time iteration refreshes its sensitivities every 3 re-plans: on the demo's
+robot as accurate as the exact RTI and as IPOPT, at a fraction of their time per re-plan
+(``benchmarks/nmpc_setting.py``, issue #29)."""
 NMPC_SCHEMES = {"rti": f"real-time iteration: one Gauss–Newton QP per re-plan (OSQP), "
                        f"sensitivities refreshed every {DEMO_REFRESH} re-plans",
                 "ipopt": "IPOPT, Gauss–Newton, capped at 0.5 s per re-plan"}
