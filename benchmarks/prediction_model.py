@@ -89,7 +89,10 @@ def rollout_ms(robot, nodes: int, dt: float, horizon: float, starts: list[np.nda
                          [b for b, n in enumerate(blocks) for _ in range(n)])
     times = []
     for u0 in starts:
-        pred.sim.reset(u0)
+        try:
+            pred.sim.reset(u0)
+        except StaticsError:  # counted in the accuracy's failed samples
+            continue
         state = pred.sim.save_state()
         V = np.tile(u0, len(blocks))
         for _ in range(3):
