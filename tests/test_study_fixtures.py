@@ -5,7 +5,9 @@ the paper's dynamics, realistic scenario: one model per true robot, ``tests/data
 control_quality``) are shipped as fixtures. The default suite re-runs two of that cell's
 targets with them and checks the committed per-target final errors, so that edited or stale
 JSON fails a test; a slow test re-collects a true robot's data set, refits, and checks that
-the model equals the fixture.
+the model equals the fixture. The same for koopman_vs_nmpc's cheapest cell (1 segment, full
+physics, the Koopman MPC's model fitted on the 480 training trajectories,
+``tests/data/koopman_vs_nmpc``).
 """
 
 import json
@@ -66,5 +68,54 @@ def test_recollected_data_refit_to_the_fixture_model(tmp_path):
     protocol.ensure_true_data(tmp_path, 1, "paper", w, trajectories, workers=2)
     model = protocol.ensure_true_model(tmp_path, 1, "paper", w, trajectories)
     assert model.provenance["dataset_robot_hash"] == fixture.provenance["dataset_robot_hash"]
+    np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
+
+
+# -- koopman_vs_nmpc: the full physics, 1 segment, the Koopman MPC's model (480 trajectories) --
+KVN_RESULTS = ROOT / "studies" / "results" / "koopman_vs_nmpc.json"
+KVN_FIXTURE = Path(__file__).parent / "data" / "koopman_vs_nmpc"
+KVN_MODEL = "koopman_1seg_delta_on_ls"
+
+
+def kvn_data(tmp_path: Path) -> Path:
+    """A data folder laid out as koopman_vs_nmpc's, holding the fixture model only."""
+    models = tmp_path / "models"
+    models.mkdir()
+    for suffix in (".npz", ".json"):
+        shutil.copy(KVN_FIXTURE / f"{KVN_MODEL}{suffix}", models / f"{KVN_MODEL}{suffix}")
+    return tmp_path
+
+
+def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(tmp_path):
+    import koopman_vs_nmpc
+
+    results = json.loads(KVN_RESULTS.read_text())
+    assert results["dynamics"] == "full"
+    assert all("from_earlier_log" not in row for rows in results["table"].values()
+               for row in rows.values())
+    row = results["table"]["tendon_1seg"]["Koopman MPC"]
+    assert row["completed_runs"] == row["runs"]  # so final_mse lines up with seeds
+    by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
+    data = kvn_data(tmp_path)
+    for seed in (0, 1):
+        run = koopman_vs_nmpc._run((str(data), 1, "Koopman MPC", seed, results["steps"], "full"))
+        assert run["error"] is None
+        assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
+
+
+@pytest.mark.slow
+def test_recollected_full_physics_data_refit_to_the_koopman_vs_nmpc_fixture(tmp_path):
+    from rodocp.collect import CollectionSettings, collect
+    from rodocp.koopman import KoopmanModel
+
+    fixture = KoopmanModel.load(KVN_FIXTURE / f"{KVN_MODEL}.npz")
+    p = fixture.provenance
+    robot = protocol.study_robot(1, "full")
+    collect(robot, tmp_path / "1seg.zarr", CollectionSettings(
+        trajectories=p["trajectories"], steps=p["dataset_steps"], seed=p["dataset_seed"]),
+        workers=2, progress=False)
+    model = protocol.ensure_model(tmp_path, 1, True, dynamics="full")
+    assert model.provenance["dataset_robot_hash"] == p["dataset_robot_hash"]
     np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
