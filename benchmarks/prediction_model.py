@@ -81,6 +81,17 @@ def errors(model: list, reference: list, truth: list) -> dict:
                                              for i in ok)}
 
 
+def describe(fig: dict, horizon: float, samples: int) -> str:
+    """The performance table's text of one candidate."""
+    cost = f"rollout with sensitivities {fig['rollout_ms']:.1f} ms"
+    if fig["failed_samples"] == samples:
+        return f"the model failed on all {samples} samples; {cost}"
+    return (f"motion error at {horizon:g} s: {fig['motion_vs_reference_mm']:.2f} mm vs the "
+            f"RTI's model, {fig['motion_vs_plant_mm']:.2f} mm vs the plant; {cost}"
+            + (f"; failed on {fig['failed_samples']} of {samples} samples"
+               if fig["failed_samples"] else ""))
+
+
 def rollout_ms(robot, nodes: int, dt: float, horizon: float, starts: list[np.ndarray]) -> float:
     """Median wall time of a rollout with sensitivities to the default blocks, ms."""
     steps = int(round(horizon / dt))
@@ -141,12 +152,7 @@ def main() -> None:
             figures[f"{segments}seg_{c[0]}nodes_dt{c[1]:g}"] = fig
             what = (f"{segments} seg, prediction model {c[0]} nodes/segment, {c[1]:g} s step "
                     f"({args.dynamics})")
-            measured = (f"motion error at {args.horizon:g} s: "
-                        f"{fig['motion_vs_reference_mm']:.2f} mm vs the RTI's model, "
-                        f"{fig['motion_vs_plant_mm']:.2f} mm vs the plant; "
-                        f"rollout with sensitivities {fig['rollout_ms']:.1f} ms"
-                        + (f"; {fig['failed_samples']} samples failed"
-                           if fig["failed_samples"] else ""))
+            measured = describe(fig, args.horizon, args.samples)
             print(f"{what}: {measured}", flush=True)
             rows.append(row(what, measured))
     write(f"prediction_model_{args.dynamics}", rows, figures)
