@@ -100,13 +100,14 @@ def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
     assert "collect tendon_1seg: 100% (3/3 traj" in text
 
 
-@pytest.mark.parametrize("controller, scheme", [("nmpc", "real-time iteration"),
-                                                ("nmpc-ipopt", "IPOPT")])
-def test_control_with_the_nmpc(tmp_path, capsys, controller, scheme):
+@pytest.mark.parametrize("controller, name", [
+    ("rti", "NMPC (real-time iteration, 5 nodes/segment"),
+    ("nmpc", "NMPC (5 nodes/segment")])
+def test_control_with_the_nmpc(tmp_path, capsys, controller, name):
     rrd = tmp_path / "nmpc.rrd"
     assert main(["control", "tendon_1seg", "--controller", controller, "--nmpc-nodes", "5",
                  "--steps", "20", "--save", str(rrd)]) == 0
     out = capsys.readouterr().out
-    assert f"NMPC ({scheme}, " in out and "5 nodes/segment" in out
-    assert ("+ feedback" in out) == (controller == "nmpc")
+    assert name in out
+    assert ("+ feedback" in out) == (controller == "rti")
     assert rrd.stat().st_size > 1000  # and, as every .rrd of a test, rerun rrd verify passes

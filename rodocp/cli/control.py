@@ -27,15 +27,15 @@ def add_parser(sub) -> None:
         "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
         "--plot nmpc.png",
         "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R",
-        "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 5 --target-seed 3"])
+        "rodocp control tendon_2seg --controller rti --nmpc-nodes 5 --target-seed 3"])
     add_robot_arguments(p)
-    p.add_argument("--controller", default="koopman",
-                   choices=("koopman", "nmpc", "nmpc-ipopt", "rti", "quasistatic"),
-                   help="Koopman linear MPC (needs --koopman); nonlinear MPC on a coarse copy of "
-                        "the rod dynamics by the real-time iteration (one Gauss-Newton QP per "
-                        "re-plan; the --nmpc-* options apply; 'rti' is the same); the same NMPC "
-                        "solved by IPOPT ('nmpc-ipopt', --max-iter applies); or the quasi-static "
-                        "baseline (inverse statics by IPOPT each step)")
+    p.add_argument("--controller", choices=("koopman", "nmpc", "rti", "quasistatic"),
+                   default="koopman",
+                   help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
+                        "of the rod dynamics (IPOPT), the same NMPC by the real-time "
+                        "iteration (one Gauss-Newton QP per re-plan; the --nmpc-* options "
+                        "apply), or the quasi-static baseline (inverse statics by IPOPT each "
+                        "step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
@@ -51,16 +51,14 @@ def add_parser(sub) -> None:
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
                         "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, five 1s then 5s "
                         "for nmpc)")
-    p.add_argument("--nmpc-nodes", type=int, default=5,
+    p.add_argument("--nmpc-nodes", type=int, default=10,
                    help="nmpc: spatial steps per segment of the prediction model")
-    p.add_argument("--nmpc-refresh", type=int, default=3,
-                   help="nmpc: re-plans per refresh of the model's sensitivities (multi-level "
-                        "real-time iteration; 1: exact sensitivities at every re-plan; default "
-                        "3: as accurate on the demo's robot, and faster)")
+    p.add_argument("--nmpc-refresh", type=int, default=1,
+                   help="rti: re-plans per refresh of the model's sensitivities (multi-level "
+                        "real-time iteration; 1: exact sensitivities at every re-plan)")
     p.add_argument("--nmpc-dt", type=float, default=0.02,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
-    p.add_argument("--max-iter", type=int, default=10,
-                   help="nmpc-ipopt: IPOPT iterations per solve")
+    p.add_argument("--max-iter", type=int, default=10, help="nmpc: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")
@@ -116,7 +114,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
-    elif args.controller in ("nmpc", "nmpc-ipopt", "rti"):
+    elif args.controller in ("nmpc", "rti"):
         from rodocp.control import NonlinearMPC, RealTimeNMPC
 
         blocks = _blocks(args.blocks)
@@ -125,13 +123,13 @@ def cmd_control(args: argparse.Namespace) -> int:
                         q=args.q, r=30.0 if args.r is None else args.r, u_max=args.u_max,
                         du_max=1.0 if args.du_max is None else args.du_max)
         try:
-            if args.controller == "nmpc-ipopt":
+            if args.controller == "nmpc":
                 controller = NonlinearMPC(robot, max_iter=args.max_iter, **settings)
             else:
                 controller = RealTimeNMPC(robot, refresh=args.nmpc_refresh, **settings)
         except ValueError as err:
             raise UserError(str(err)) from None
-        scheme = ("IPOPT, " if args.controller == "nmpc-ipopt" else "real-time iteration, "
+        scheme = ("" if args.controller == "nmpc" else "real-time iteration, "
                   + (f"refresh every {args.nmpc_refresh}, " if args.nmpc_refresh > 1 else ""))
         name = f"NMPC ({scheme}{args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
     else:

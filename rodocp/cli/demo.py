@@ -36,17 +36,19 @@ def add_parser(sub) -> None:
     p.add_argument("--nmpc-nodes", type=int, default=5,
                    help="spatial steps per segment of the NMPC's prediction model (0: no NMPC "
                         "comparison)")
-    p.add_argument("--nmpc", choices=("rti", "ipopt"), default="rti",
-                   help="how the NMPC is solved: the real-time iteration (one Gauss-Newton QP "
-                        "per re-plan; default) or IPOPT (capped at 0.5 s per re-plan)")
+    p.add_argument("--nmpc", choices=("ipopt", "rti"), default="ipopt",
+                   help="how the NMPC is solved: IPOPT (capped at 0.5 s per re-plan; default) "
+                        "or the real-time iteration (one Gauss-Newton QP per re-plan, 4-6x "
+                        "faster)")
     add_progress_option(p)
     p.set_defaults(func=cmd_demo)
 
 
 DEMO_REFRESH = 3
-"""The demo's real-time iteration refreshes its sensitivities every 3 re-plans: on the demo's
-robot as accurate as the exact RTI and as IPOPT, at a fraction of their time per re-plan
-(``benchmarks/nmpc_setting.py``, issue #29)."""
+"""``--nmpc rti`` refreshes its sensitivities every 3 re-plans: on the demo's robot about as
+accurate as the exact RTI at a third of its time per re-plan (``benchmarks/nmpc_setting.py``).
+IPOPT stays the default: in that benchmark it was more accurate on the demo's target in one
+run and less in another (its 0.5 s cap per re-plan makes it depend on the machine's load)."""
 NMPC_SCHEMES = {"rti": f"real-time iteration: one Gauss–Newton QP per re-plan (OSQP), "
                        f"sensitivities refreshed every {DEMO_REFRESH} re-plans",
                 "ipopt": "IPOPT, Gauss–Newton, capped at 0.5 s per re-plan"}
