@@ -68,8 +68,8 @@ def main() -> None:
         rows.append(row(f"{args.model} ({args.dynamics}), NMPC {name}, targets {args.seeds}",
                         f"final RMS median {med:.2f} mm (target {seeds[0]}: {rms[0]:.2f} mm), "
                         f"{figures[name]['solve_ms_median']:.0f} ms per re-plan",
-                        "≤ the IPOPT NMPC's" + ("" if name == "ipopt" else
-                                                f" ({'met' if med <= ipopt else 'MISSED'})")))
+                        None if name == "ipopt" else
+                        f"≤ the IPOPT NMPC's ({'met' if med <= ipopt else 'MISSED'})"))
     write("nmpc_setting", rows, figures)
 
 
