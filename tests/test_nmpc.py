@@ -110,6 +110,35 @@ def test_a_failed_model_step_restarts_the_model_instead_of_stalling(monkeypatch)
     np.testing.assert_allclose(model.shape.tensions, applied)
 
 
+def test_a_model_without_equilibrium_after_a_failed_step_stays_where_it_was(monkeypatch):
+    # seen in the studies: the model's step failed at tensions where its statics did not
+    # converge either, and the StaticsError stopped the run (and the study with it)
+    from rodocp.rod.statics import StaticsError
+
+    robot = load_robot("tendon_1seg")
+    ctrl = NonlinearMPC(robot, nodes_per_segment=5, dt=0.05, horizon=4, blocks=(1, 3))
+    sim = Simulator(robot)
+    meas = Measurement.from_shape(sim.reset(), 10)
+    ctrl.reset(meas, random_target(robot, 0))
+    assert ctrl.control(meas).success
+    model = ctrl.prediction.sim
+    for _ in range(4):
+        ctrl.control(meas)
+    before = model.save_state()
+
+    def fail(*args, **kwargs):
+        raise SimulationError("forced")
+
+    def no_equilibrium(*args, **kwargs):
+        raise StaticsError("forced")
+
+    monkeypatch.setattr(model, "step", fail)
+    monkeypatch.setattr(model, "reset", no_equilibrium)
+    step = ctrl.control(meas)
+    assert (ctrl.model_resets, ctrl.model_stalls) == (1, 1) and step.status != "hold"
+    np.testing.assert_array_equal(model.save_state()["x"], before["x"])
+
+
 @pytest.mark.slow
 def test_nmpc_on_two_segments_reduces_the_error_100x():
     # the default settings (0.02 s steps, 0.5 s horizon, |Δu| <= 1 N per step), coarse model

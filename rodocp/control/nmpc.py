@@ -45,6 +45,7 @@ from rodocp.robot import Robot
 from rodocp.rod.model import AUX
 from rodocp.rod.newton import dense_lu, dense_solve
 from rodocp.rod.parameters import topology, topology_label
+from rodocp.rod.statics import StaticsError
 from rodocp.shape import subsample_matrix
 from rodocp.sim import SimulationError, Simulator, default_intervals
 
@@ -459,7 +460,7 @@ class NonlinearMPC:
         self.r = float(r)
         self._build_solver(block_of_step, tol=tol, max_iter=int(max_iter),
                            max_seconds=max_seconds)
-        self.cut_short = self.failed = self.model_resets = 0
+        self.cut_short = self.failed = self.model_resets = self.model_stalls = 0
         self.solve_seconds: list[float] = []
         self.reference: np.ndarray | None = None
 
@@ -501,7 +502,7 @@ class NonlinearMPC:
         self._V0 = np.tile(self.u_prev, len(self.blocks))
         self._lam: np.ndarray | None = None
         self._calls = 0
-        self.cut_short = self.failed = self.model_resets = 0
+        self.cut_short = self.failed = self.model_resets = self.model_stalls = 0
         self.solve_seconds = []
         self.last_plan: np.ndarray | None = None
         self.disturbance: np.ndarray | None = None
@@ -536,14 +537,19 @@ class NonlinearMPC:
     def _advance_model(self) -> None:
         """Step the model with the applied input (no sensitivities needed here, so with the
         tension continuation); if even that fails, restart it at the static equilibrium of the input
-        (counted in :attr:`model_resets`)."""
+        (counted in :attr:`model_resets`). If no equilibrium is found either, the model stays at
+        its last converged state, one step behind (counted in :attr:`model_stalls`): the output
+        disturbance absorbs the lag, and the run goes on."""
         model = self.prediction.sim
         model.globalize = True
         try:
             model.step(self.u_prev)
         except SimulationError:
             self.model_resets += 1
-            model.reset(self.u_prev)
+            try:
+                model.reset(self.u_prev)
+            except StaticsError:
+                self.model_stalls += 1
         finally:
             model.globalize = False
 
