@@ -58,6 +58,7 @@ from protocol import (  # noqa: E402
     RTI_SETTINGS,
     RTI_SHORT,
     RTI_SHORT_SETTINGS,
+    RTI_VARIANTS,
     ensure_model,
     model_path,
 )
@@ -81,12 +82,8 @@ def make_controller(data: Path, segments: int, name: str, robot):
     if name == "Koopman MPC":
         model = KoopmanModel.load(model_path(data, segments, True))
         return LinearMPC(model, q=koopman_q(segments, robot.dynamics), **MPC_SETTINGS)
-    if name == RTI:
-        return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_SETTINGS)
-    if name == RTI_SHORT:
-        return RealTimeNMPC(robot, **RTI_SHORT_SETTINGS)
-    if name == RTI_MULTI:
-        return RealTimeNMPC(robot, nodes_per_segment=5, **RTI_MULTI_SETTINGS)
+    if name in RTI_VARIANTS:
+        return RealTimeNMPC(robot, **RTI_VARIANTS[name])
     if name.startswith("NMPC"):
         nodes = int(name.split(",")[1].split()[0])
         return NonlinearMPC(robot, nodes_per_segment=nodes, **NMPC_SETTINGS)

@@ -57,7 +57,7 @@ RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver=
 qpOASES (the fastest setting of ``benchmarks/nmpc.py``'s sweep)."""
 RTI_MULTI_SETTINGS = dict(RTI_SETTINGS, refresh=3)
 """The multi-level real-time iteration (issue #29): the RTI's problem with the sensitivities
-refreshed every 3 re-plans (``rodocp demo``'s and ``rodocp control --controller nmpc``'s)."""
+refreshed every 3 re-plans (``rodocp demo --nmpc rti``'s)."""
 
 
 DATA_TRAJECTORIES = 160
@@ -320,6 +320,10 @@ NMPC = "NMPC (IPOPT), 5 nodes/segment"
 RTI = "NMPC, RTI, 5 nodes/segment"
 RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
+RTI_VARIANTS = {RTI: dict(RTI_SETTINGS, nodes_per_segment=5), RTI_SHORT: RTI_SHORT_SETTINGS,
+                RTI_MULTI: dict(RTI_MULTI_SETTINGS, nodes_per_segment=5)}
+"""``RealTimeNMPC``'s arguments (besides the robot) of every real-time iteration the studies
+name."""
 QUASI_STATIC = "quasi-static"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
@@ -449,12 +453,8 @@ def make_controller(name: str, data: Path, segments: int, dynamics: str, w, targ
         return LinearMPC(model, q="weighted", **MPC_SETTINGS, **extra)
     if name == NMPC:
         return NonlinearMPC(nominal, nodes_per_segment=5, **NMPC_SETTINGS)
-    if name == RTI:
-        return RealTimeNMPC(nominal, nodes_per_segment=5, **RTI_SETTINGS)
-    if name == RTI_SHORT:
-        return RealTimeNMPC(nominal, **RTI_SHORT_SETTINGS)
-    if name == RTI_MULTI:
-        return RealTimeNMPC(nominal, nodes_per_segment=5, **RTI_MULTI_SETTINGS)
+    if name in RTI_VARIANTS:
+        return RealTimeNMPC(nominal, **RTI_VARIANTS[name])
     if name == QUASI_STATIC:
         return QuasiStaticController(nominal)
     if name == OPEN_LOOP:

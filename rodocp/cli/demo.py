@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
                         "comparison)")
     p.add_argument("--nmpc", choices=("ipopt", "rti"), default="ipopt",
                    help="how the NMPC is solved: IPOPT (capped at 0.5 s per re-plan; default) "
-                        "or the real-time iteration (one Gauss-Newton QP per re-plan, 4-6x "
+                        "or the real-time iteration (one Gauss-Newton QP per re-plan, about 3x "
                         "faster)")
     add_progress_option(p)
     p.set_defaults(func=cmd_demo)
@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
 
 DEMO_REFRESH = 3
 """``--nmpc rti`` refreshes its sensitivities every 3 re-plans: on the demo's robot about as
-accurate as the exact RTI at a third of its time per re-plan (``benchmarks/nmpc_setting.py``).
+accurate as the exact RTI at a quarter of its time per re-plan (``benchmarks/nmpc_setting.py``).
 IPOPT stays the default: in that benchmark it was more accurate on the demo's target in one
 run and less in another (its 0.5 s cap per re-plan makes it depend on the machine's load)."""
 NMPC_SCHEMES = {"rti": f"real-time iteration: one Gauss–Newton QP per re-plan (OSQP), "
@@ -166,7 +166,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                          title=f"{robot.name}, NMPC ({args.nmpc}), target seed {args.seed}")
         s = res.summary()
         nmpc_run = {"seed": args.seed, "nodes_per_segment": args.nmpc_nodes,
-                    "scheme": args.nmpc, "cut_short_solves": getattr(nmpc, "cut_short", 0),
+                    "scheme": args.nmpc, "cut_short_solves": nmpc.cut_short,
                     **s, "mse": res.mse.tolist()}
         split = (f" (preparation {s['preparation_ms_median']:.0f} + feedback "
                  f"{s['feedback_ms_median']:.1f} ms)" if "preparation_ms_median" in s else
