@@ -56,6 +56,8 @@ def row(runs: list[dict]) -> dict:
     """Medians over runs of the final MSE, the lowest MSE along the run, and their ratio
     (runs a SimulationError stopped are counted apart: they have no final MSE)."""
     errors = sum(1 for r in runs if r.get("error"))
+    # per target, in the order of the entry's seeds (null: stopped by an error)
+    per_target = [None if r.get("error") else r["mse"][-1] for r in runs]
     runs = [r for r in runs if not r.get("error")] or runs
     final = np.array([r["mse"][-1] for r in runs])
     lowest = np.array([np.nanmin(r["mse"]) for r in runs])
@@ -65,6 +67,7 @@ def row(runs: list[dict]) -> dict:
             "median_min_mse": float(np.median(lowest)),
             "median_final_over_min": float(np.median(final / np.maximum(lowest, 1e-300))),
             "median_reduction": float(np.median([r["reduction"] for r in runs])),
+            "final_mse": per_target,
             "mse_mean": np.nanmean([r["mse"] for r in runs if len(r["mse"]) == len(runs[0]["mse"])],
                                    axis=0).tolist()}
 

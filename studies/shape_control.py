@@ -82,7 +82,8 @@ def summarize(runs: list[dict]) -> dict:
     table = {}
     for segments in sorted({r["segments"] for r in runs}):
         for controller in NAMES:
-            rs = [r for r in runs if r["segments"] == segments and r["controller"] == controller]
+            rs = sorted((r for r in runs if r["segments"] == segments
+                         and r["controller"] == controller), key=lambda r: r["seed"])
             if not rs:
                 continue
             length = max(len(r["mse"]) for r in rs)
@@ -108,6 +109,9 @@ def summarize(runs: list[dict]) -> dict:
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),
                 "simulation_errors": int(sum(1 for r in rs if r["error"])),
                 "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
+                # per target (null: stopped by an error), so a re-run can check them
+                "seeds": [r["seed"] for r in rs],
+                "final_mse": [None if r["error"] else r["mse"][-1] for r in rs],
                 "mse_mean": np.nanmean(mse, axis=0).tolist(),
                 "mse_std": np.nanstd(mse, axis=0).tolist(),
             }

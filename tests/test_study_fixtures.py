@@ -5,9 +5,12 @@ the paper's dynamics, realistic scenario: one model per true robot, ``tests/data
 control_quality``) are shipped as fixtures. The default suite re-runs two of that cell's
 targets with them and checks the committed per-target final errors, so that edited or stale
 JSON fails a test; a slow test re-collects a true robot's data set, refits, and checks that
-the model equals the fixture. The same for koopman_vs_nmpc's cheapest cell (1 segment, full
-physics, the Koopman MPC's model fitted on the 480 training trajectories,
-``tests/data/koopman_vs_nmpc``).
+the model equals the fixture. The same for the Koopman MPC studies' cheapest cell (1 segment;
+the projected and the unprojected Δu model fitted on the 480 training trajectories, for each
+dynamics: ``tests/data/full_physics_1seg``, ``tests/data/paper_1seg``): koopman_vs_nmpc and
+shape_control re-run two targets per controller; offset_free's and sample_trajectories'
+figures are checked against shape_control's runs (the same log, or the same controller,
+robot and seeds).
 """
 
 import json
@@ -72,50 +75,114 @@ def test_recollected_data_refit_to_the_fixture_model(tmp_path):
     np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
 
 
-# -- koopman_vs_nmpc: the full physics, 1 segment, the Koopman MPC's model (480 trajectories) --
-KVN_RESULTS = ROOT / "studies" / "results" / "koopman_vs_nmpc.json"
-KVN_FIXTURE = Path(__file__).parent / "data" / "koopman_vs_nmpc"
-KVN_MODEL = "koopman_1seg_delta_on_ls"
+# -- the Koopman MPC studies: 1 segment, the Δu models fitted on the 480 training trajectories --
+FIXTURE_MODELS = {"full": Path(__file__).parent / "data" / "full_physics_1seg",
+                  "paper": Path(__file__).parent / "data" / "paper_1seg"}
+MODELS_1SEG = ("koopman_1seg_delta_on_ls", "koopman_1seg_delta_off_ls")  # projected, not
 
 
-def kvn_data(tmp_path: Path) -> Path:
-    """A data folder laid out as koopman_vs_nmpc's, holding the fixture model only."""
+def study_results(name: str, dynamics: str = "full") -> dict:
+    folder = ROOT / "studies" / "results" / ("paper_dynamics" if dynamics == "paper" else "")
+    results = json.loads((folder / f"{name}.json").read_text())
+    assert results["dynamics"] == dynamics
+    return results
+
+
+def fixture_models(tmp_path: Path, dynamics: str) -> Path:
+    """A data folder laid out as the studies', holding the fixture models only."""
     models = tmp_path / "models"
     models.mkdir()
-    for suffix in (".npz", ".json"):
-        shutil.copy(KVN_FIXTURE / f"{KVN_MODEL}{suffix}", models / f"{KVN_MODEL}{suffix}")
+    for name in MODELS_1SEG:
+        for suffix in (".npz", ".json"):  # a model is its matrices and its provenance
+            shutil.copy(FIXTURE_MODELS[dynamics] / f"{name}{suffix}", models / f"{name}{suffix}")
     return tmp_path
 
 
 def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(tmp_path):
     import koopman_vs_nmpc
 
-    results = json.loads(KVN_RESULTS.read_text())
-    assert results["dynamics"] == "full"
+    results = study_results("koopman_vs_nmpc")
     assert all("from_earlier_log" not in row for rows in results["table"].values()
                for row in rows.values())
     row = results["table"]["tendon_1seg"]["Koopman MPC"]
     assert row["completed_runs"] == row["runs"]  # so final_mse lines up with seeds
     by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
-    data = kvn_data(tmp_path)
+    data = fixture_models(tmp_path, "full")
     for seed in (0, 1):
         run = koopman_vs_nmpc._run((str(data), 1, "Koopman MPC", seed, results["steps"], "full"))
         assert run["error"] is None
         assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
 
 
+SHAPE_CONTROLLERS = [*protocol.PAPER_CONTROLLERS, protocol.FEEDFORWARD,
+                     "projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain"]
+PAPER_ONLY = ["projected, weighted Q, offset-free", "projected, Q = 20 I, tuned R",
+              "projected, weighted Q, tuned R", "projected, weighted Q, tuned R, offset-free"]
+
+
+@pytest.mark.parametrize(("dynamics", "controller"),
+                         [("paper", c) for c in SHAPE_CONTROLLERS + PAPER_ONLY])
+def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, controller,
+                                                                    tmp_path):
+    from rodocp.koopman import KoopmanModel
+
+    results = study_results("shape_control", dynamics)
+    for name in MODELS_1SEG:  # the descriptions are the models' own
+        model = KoopmanModel.load(FIXTURE_MODELS[dynamics] / f"{name}.npz")
+        assert results["models"][name] == model.describe()
+    row = results["table"]["tendon_1seg"][controller]
+    by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
+    data = fixture_models(tmp_path, dynamics)
+    for seed in (0, 1):
+        run = protocol.run_koopman_target((str(data), 1, controller, seed, results["steps"],
+                                           None, dynamics))
+        assert run["error"] is None
+        assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
+
+
+@pytest.mark.parametrize("dynamics", ["paper"])
+def test_committed_offset_free_figures_are_the_shape_control_runs(dynamics):
+    """offset_free summarizes runs of shape_control's log: its per-target figures are those
+    the re-run test above checks."""
+    shape = study_results("shape_control", dynamics)["table"]["tendon_1seg"]
+    entry = study_results("offset_free", dynamics)["table"]["tendon_1seg"]
+    for controller, row in entry["rows"].items():
+        by_seed = dict(zip(shape[controller]["seeds"], shape[controller]["final_mse"],
+                           strict=True))
+        assert row["final_mse"] == [by_seed[s] for s in entry["seeds"]]
+        assert row["median_final_mse"] == pytest.approx(np.median(
+            [f for f in row["final_mse"] if f is not None]), rel=1e-12)
+
+
+def _test_committed_sample_trajectories_are_the_shape_control_runs():
+    """sample_trajectories drives shape_control's robots with its "projected, Q = 20 I"
+    controller to the same seeded targets: the figures must agree to the solver's tolerance."""
+    import sample_trajectories
+
+    samples = study_results("sample_trajectories")
+    shape = study_results("shape_control")["table"]
+    assert samples["controller"] == sample_trajectories.CONTROLLER
+    for run in samples["runs"]:
+        row = shape[run["robot"]][sample_trajectories.CONTROLLER]
+        by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
+        assert run["final_mse"] == pytest.approx(by_seed[run["seed"]], rel=1e-4)
+
+
 @pytest.mark.slow
-def test_recollected_full_physics_data_refit_to_the_koopman_vs_nmpc_fixture(tmp_path):
+@pytest.mark.parametrize("dynamics", ["full", "paper"])
+def test_recollected_data_refit_to_the_1seg_fixture_models(dynamics, tmp_path):
     from rodocp.collect import CollectionSettings, collect
     from rodocp.koopman import KoopmanModel
 
-    fixture = KoopmanModel.load(KVN_FIXTURE / f"{KVN_MODEL}.npz")
-    p = fixture.provenance
-    robot = protocol.study_robot(1, "full")
+    fixtures = [KoopmanModel.load(FIXTURE_MODELS[dynamics] / f"{name}.npz")
+                for name in MODELS_1SEG]
+    p = fixtures[0].provenance
+    robot = protocol.study_robot(1, dynamics)
     collect(robot, tmp_path / "1seg.zarr", CollectionSettings(
         trajectories=p["trajectories"], steps=p["dataset_steps"], seed=p["dataset_seed"]),
         workers=2, progress=False)
-    model = protocol.ensure_model(tmp_path, 1, True, dynamics="full")
-    assert model.provenance["dataset_robot_hash"] == p["dataset_robot_hash"]
-    np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
+    for projection, fixture in zip((True, False), fixtures, strict=True):
+        model = protocol.ensure_model(tmp_path, 1, projection, dynamics=dynamics)
+        assert model.provenance["dataset_robot_hash"] == fixture.provenance["dataset_robot_hash"]
+        np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
