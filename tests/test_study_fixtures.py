@@ -98,18 +98,20 @@ def fixture_models(tmp_path: Path, dynamics: str) -> Path:
     return tmp_path
 
 
-def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(tmp_path):
+@pytest.mark.parametrize("dynamics", ["full", "paper"])
+def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(dynamics, tmp_path):
     import koopman_vs_nmpc
 
-    results = study_results("koopman_vs_nmpc")
+    results = study_results("koopman_vs_nmpc", dynamics)
     assert all("from_earlier_log" not in row for rows in results["table"].values()
                for row in rows.values())
     row = results["table"]["tendon_1seg"]["Koopman MPC"]
     assert row["completed_runs"] == row["runs"]  # so final_mse lines up with seeds
     by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
-    data = fixture_models(tmp_path, "full")
+    data = fixture_models(tmp_path, dynamics)
     for seed in (0, 1):
-        run = koopman_vs_nmpc._run((str(data), 1, "Koopman MPC", seed, results["steps"], "full"))
+        run = koopman_vs_nmpc._run((str(data), 1, "Koopman MPC", seed, results["steps"],
+                                    dynamics))
         assert run["error"] is None
         assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
 
