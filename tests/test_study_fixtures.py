@@ -170,6 +170,26 @@ def _test_committed_sample_trajectories_are_the_shape_control_runs():
         assert run["final_mse"] == pytest.approx(by_seed[run["seed"]], rel=1e-4)
 
 
+@pytest.mark.parametrize("controller", ["projected, Q = 20 I", "projected, weighted Q"])
+def test_committed_mpc_tuning_figures_are_what_the_code_computes(controller, tmp_path):
+    """The paper-dynamics 1-segment tuning result: the best grid point's median reduction,
+    re-run on all its tuning targets (the median needs every one)."""
+    import mpc_tuning
+
+    results = study_results("mpc_tuning", "paper")
+    best = results["best"]["tendon_1seg"][controller]
+    data = fixture_models(tmp_path, "paper")
+    reductions = []
+    for seed in results["seeds"]:
+        run = mpc_tuning._run((str(data), 1, controller, best["r"], best["horizon"], seed,
+                               results["steps"], "paper"))
+        reductions.append(run["reduction"])
+    assert len(reductions) == best["runs"]
+    # the reduction divides by a final MSE of ~4e-7 m² (r = 0.03): solver-tolerance changes
+    # of that MSE reach 2e-4 relative (0.1 µm in RMS)
+    assert np.median(reductions) == pytest.approx(best["median_reduction"], rel=1e-3)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("dynamics", ["full", "paper"])
 def test_recollected_data_refit_to_the_1seg_fixture_models(dynamics, tmp_path):
