@@ -123,7 +123,8 @@ PAPER_ONLY = ["projected, weighted Q, offset-free", "projected, Q = 20 I, tuned 
 
 
 @pytest.mark.parametrize(("dynamics", "controller"),
-                         [("paper", c) for c in SHAPE_CONTROLLERS + PAPER_ONLY])
+                         [("full", c) for c in SHAPE_CONTROLLERS]
+                         + [("paper", c) for c in SHAPE_CONTROLLERS + PAPER_ONLY])
 def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, controller,
                                                                     tmp_path):
     from rodocp.koopman import KoopmanModel
@@ -142,7 +143,7 @@ def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, co
         assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
 
 
-@pytest.mark.parametrize("dynamics", ["paper"])
+@pytest.mark.parametrize("dynamics", ["full", "paper"])
 def test_committed_offset_free_figures_are_the_shape_control_runs(dynamics):
     """offset_free summarizes runs of shape_control's log: its per-target figures are those
     the re-run test above checks."""
@@ -156,7 +157,7 @@ def test_committed_offset_free_figures_are_the_shape_control_runs(dynamics):
             [f for f in row["final_mse"] if f is not None]), rel=1e-12)
 
 
-def _test_committed_sample_trajectories_are_the_shape_control_runs():
+def test_committed_sample_trajectories_are_the_shape_control_runs():
     """sample_trajectories drives shape_control's robots with its "projected, Q = 20 I"
     controller to the same seeded targets: the figures must agree to the solver's tolerance."""
     import sample_trajectories
