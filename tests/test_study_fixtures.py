@@ -23,15 +23,22 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).parent / "data" / "control_quality"
-RESULTS = ROOT / "studies" / "results" / "paper_dynamics" / "control_quality_realistic.json"
 sys.path.insert(0, str(ROOT / "studies"))
 
 import protocol  # noqa: E402
+from common import RESULTS_BY_DYNAMICS  # noqa: E402
+
+
+def study_results(name: str, dynamics: str = "full") -> dict:
+    """A study's committed results JSON, where the study writes it for ``dynamics``."""
+    results = json.loads((RESULTS_BY_DYNAMICS[dynamics] / f"{name}.json").read_text())
+    assert results["dynamics"] == dynamics
+    return results
 
 
 def committed() -> dict:
-    results = json.loads(RESULTS.read_text())
-    assert results["scenario"]["name"] == "realistic" and results["dynamics"] == "paper"
+    results = study_results("control_quality_realistic", "paper")
+    assert results["scenario"]["name"] == "realistic"
     return results
 
 
@@ -79,13 +86,6 @@ def test_recollected_data_refit_to_the_fixture_model(tmp_path):
 FIXTURE_MODELS = {"full": Path(__file__).parent / "data" / "full_physics_1seg",
                   "paper": Path(__file__).parent / "data" / "paper_1seg"}
 MODELS_1SEG = ("koopman_1seg_delta_on_ls", "koopman_1seg_delta_off_ls")  # projected, not
-
-
-def study_results(name: str, dynamics: str = "full") -> dict:
-    folder = ROOT / "studies" / "results" / ("paper_dynamics" if dynamics == "paper" else "")
-    results = json.loads((folder / f"{name}.json").read_text())
-    assert results["dynamics"] == dynamics
-    return results
 
 
 def fixture_models(tmp_path: Path, dynamics: str) -> Path:
