@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from rodocp.provenance import code_version
+
 FOLDER = Path(__file__).resolve().parent / "results"
 
 
@@ -34,7 +36,7 @@ def write(name: str, rows: list[dict], figures: dict) -> Path:
     out = {"command": " ".join(["python", f"benchmarks/{Path(sys.argv[0]).name}",
                                 *sys.argv[1:]]),
            "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-           "load_average_1min": round(os.getloadavg()[0], 2),
+           "load_average_1min": round(os.getloadavg()[0], 2), "commit": code_version(),
            "date": time.strftime("%Y-%m-%d"), "rows": rows, "figures": figures}
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")

@@ -85,8 +85,9 @@ def hostile_inputs(kind: str, robot, rng: np.random.Generator, steps: int,
         ``"random"``: U(0, u_max) afresh every step; ``"bang-bang"``: every step, each tendon
         at u_max with probability ½, else 0; ``"step-hold"``: from rest to random tensions,
         then held; ``"shape-to-shape"``: from the static shape of random tensions to another
-        one's; ``"segment-max"``: u_max on every tendon of one random segment for the first
-        half, then released.
+        one's; ``"segment-max"``: u_max on one or two random tendons of one random
+        segment for the first half, then released (all of a segment's three tendons at
+        u_max would cancel their moments: a straight rod, nothing to solve).
     robot
         The robot (its tendon count and segments).
     rng
@@ -113,6 +114,9 @@ def hostile_inputs(kind: str, robot, rng: np.random.Generator, steps: int,
         return rng.uniform(0.0, u_max, m), np.tile(rng.uniform(0.0, u_max, m), (steps, 1))
     if kind == "segment-max":
         u = np.zeros((steps, m))
-        u[: steps // 2, robot.tension_slices()[rng.integers(robot.num_segments)]] = u_max
+        tendons = np.arange(m)[robot.tension_slices()[rng.integers(robot.num_segments)]]
+        loaded = rng.choice(tendons, size=min(len(tendons), int(rng.integers(1, 3))),
+                            replace=False)
+        u[: steps // 2, loaded] = u_max
         return rest, u
     raise ValueError(f"unknown input kind {kind!r}; allowed: {', '.join(HOSTILE_KINDS)}")

@@ -21,7 +21,7 @@ from rodocp._buffered import BufferedFunction, newton_functions
 from rodocp.compile import compiled_functions
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX, DYNAMIC_STATE, STATIC_STATE
-from rodocp.rod.newton import NewtonResult, NewtonSolver, max_norm
+from rodocp.rod.newton import NewtonSolver, max_norm
 from rodocp.rod.parameters import parameter_vector, topology, topology_label
 from rodocp.rod.relaxation import relaxation_start
 from rodocp.rod.shooting import ShootingProblem
@@ -75,9 +75,9 @@ class StepStats:
     start: str = "extrapolation"
     """Newton's start: ``"extrapolation"``, ``"relaxation"``, ``"compression"`` or
     ``"guess"`` (see :meth:`Simulator.advance`)."""
-    continuation_stages: int = 0
-    """Exact-Newton solves of the fallbacks (1: the retry from the same start, more: that and
-    the tension continuation's stages; 0: the first Newton converged)."""
+    retried: bool = False
+    """Whether the first Newton failed and exact Newton from the same start ran (the first
+    fallback)."""
     substeps: int = 0
     """Backward-Euler sub-steps of the last resort (0: the step is the BDF-α step)."""
 
@@ -116,9 +116,9 @@ class Simulator:
     reuse_jacobian
         Reuse the Jacobian across Newton iterations and steps (fallback: full Newton).
     globalize
-        When Newton from the start fails, reach the step by continuation in the tensions
-        before raising (off: fail fast, e.g. inside an optimizer that can shorten its step
-        instead).
+        When Newton from the start fails, retry with exact Newton and then reach t + dt by
+        backward-Euler sub-steps before raising (off: fail fast, e.g. inside an optimizer
+        that can shorten its step instead).
     newton_steps
         Newton's Jacobian comes from arclength sensitivities integrated with about this many
         RK4 steps per segment instead of one per node (None: the exact Jacobian). The solution
@@ -126,9 +126,11 @@ class Simulator:
         A step that fails with it is retried with exact Jacobians before any fallback.
 
     Every step solves the same discrete BDF-α problem; what makes it robust is where Newton
-    starts (see :meth:`advance`) and, should Newton from there fail, a continuation in the
-    tensions: the same step (same history and c0) solved for tensions moved part of the way,
-    each stage from the one before. Neither changes the answer.
+    starts (see :meth:`advance`), which does not change the answer. Should Newton from there
+    fail, exact Newton retries from the same start, and the last resort reaches t + dt by
+    backward-Euler sub-steps at the applied tensions (first-order for that step, counted in
+    :attr:`StepStats.substeps`). An accepted step always solves its residual at the tensions
+    it was given (:meth:`step_residual`).
 
     Examples
     --------
@@ -304,8 +306,8 @@ class Simulator:
           and massless tendons carry at once while inertia holds the pose and the moments;
         * ``guess``, when given (e.g. a rollout of similar inputs), replaces both.
 
-        If Newton fails from there, the tension continuation takes over (unless ``globalize``
-        is off). The step solved is the same in every case.
+        If Newton fails from there, the fallbacks take over (unless ``globalize`` is off):
+        exact Newton from the same start, then backward-Euler sub-steps.
         """
         st = self._require()
         tau = self.robot.check_tensions(tensions)
@@ -320,34 +322,24 @@ class Simulator:
         result = self.newton.solve(x0, residual, residual_jacobian, F0=F0,
                                    scale=scales[0] if scales else None,
                                    merit_scale=scales[1] if scales else None)
-        stages = substeps = 0
+        retried, substeps = False, 0
         used = (hist, c0)  # the (history, c0) the accepted solution solved
         if not result.converged and self.globalize:
             self.newton.forget_jacobian()
             effort = [result.iterations, result.jacobian_evaluations]
-
-            def count(r: NewtonResult) -> NewtonResult:
-                effort[0] += r.iterations
-                effort[1] += r.jacobian_evaluations
-                return r
-
             # exact Jacobians and a longer budget from the same start (5-segment bang-bang:
-            # 26 damped iterations where the chord steps' 25 did not converge), then the
-            # continuation in the tensions, then sub-steps
+            # 26 damped iterations where the chord steps' 25 did not converge), then sub-steps
             scale, merit = scales or self._row_scales(x0)
             exact = self._newton_functions(tau, hist, c0, exact=True)
-            result = count(self._stage_newton.solve(x0, *exact, F0=F0, scale=scale,
-                                                    merit_scale=merit))
-            stages = 1
+            result = self._stage_newton.solve(x0, *exact, F0=F0, scale=scale, merit_scale=merit)
+            retried = True
+            effort[0] += result.iterations
+            effort[1] += result.jacobian_evaluations
             if not result.converged:
-                result, solves = self._tension_continuation(st, tau, hist, c0, scale, merit)
-                stages += solves
-                count(result)
-            if not result.converged:
-                sub, sub_used, substeps = self._substep_fallback(st, tau, scale, merit)
-                if sub is not None:
-                    result = count(sub)
-                    used = sub_used if sub.converged else used
+                result, sub_used, substeps = self._substep_fallback(st, tau, scale, merit)
+                effort[0] += result.iterations
+                effort[1] += result.jacobian_evaluations
+                used = sub_used if result.converged else used
             result.iterations, result.jacobian_evaluations = effort
         if not result.converged:
             self.newton.forget_jacobian()
@@ -360,11 +352,27 @@ class Simulator:
             "t": st["t"] + self.dt, "k": st["k"] + 1, "x": result.x, "tau": tau,
             "past": [(result.x, tau)] + st["past"][:2], "aux": aux,
             "hist": self.bdf.next_history(aux, st["aux"], hist), "nodes": nodes,
-            "shape": None,
+            "shape": None, "solved": used,
         }
         self.last_stats = StepStats(result.iterations, result.jacobian_evaluations,
-                                    result.residual, time.perf_counter() - t0, name, stages,
+                                    result.residual, time.perf_counter() - t0, name, retried,
                                     substeps)
+
+    def step_residual(self, tensions: Any = None) -> float:
+        """The last step's residual at ``tensions`` (default: the tensions it was given), in
+        Newton's convergence norm max |F_i| / max(1, |x_i|), with the history and c0 that
+        step solved (the BDF-α step's, or the last backward-Euler sub-step's).
+
+        An accepted step is ≤ the tolerance (≤ 1000× it where Newton's step fell below
+        rounding); a larger value at the applied tensions would be a wrong step. The
+        hostile-input battery (``benchmarks/robustness.py``) checks every step with it.
+        """
+        st = self._require()
+        if "solved" not in st:
+            raise RuntimeError("no step taken since the last reset")
+        tau = st["tau"] if tensions is None else self.robot.check_tensions(tensions)
+        F = self._residual(st["x"], tau, *st["solved"])[0].ravel()
+        return max_norm(F / self._row_scales(st["x"])[0])
 
     def _starts(self, st: dict[str, Any], tau: np.ndarray, hist, c0: float,
                 guess: np.ndarray | None, residual) -> list[tuple]:
@@ -410,56 +418,6 @@ class Simulator:
         velocities = merit[:-6].reshape(-1, self.problem.nx)[:, STATIC_STATE:]
         velocities *= 1e3
         return rows, merit
-
-    def _tension_continuation(self, st: dict[str, Any], tau: np.ndarray, hist, c0: float,
-                              scale: np.ndarray, merit: np.ndarray
-                              ) -> tuple[NewtonResult, int]:
-        """The step (this history and c0) solved for tensions τ(λ) = τ_old + λ (τ − τ_old),
-        λ → 1 in adaptive stages, each from the stage before (its start moved to the stage's
-        tensions as in :meth:`_starts`; a secant through the last two stages once there are
-        two). Returns the last result and the number of solves."""
-        tau_old = st["tau"]
-        lam, dlam, solves, iters, jacs = 0.0, 0.5, 0, 0, 0
-        path = [(0.0, st["x"], tau_old)]
-        result = NewtonResult(st["x"], False, np.inf, 0, 0)
-        if self._relaxation is None:
-            # the full physics: start the path on the trajectory's own branch, the step that
-            # holds the old tensions, from the extrapolation (from the last solution instead,
-            # the first stage converged to a state from which no later step, not even
-            # backward Euler at dt/64, converged: 1-segment bang-bang)
-            functions = self._newton_functions(tau_old, hist, c0, exact=True)
-            result = self._stage_newton.solve(self._predict(st, tau_old), *functions,
-                                              scale=scale, merit_scale=merit)
-            solves, iters, jacs = 1, result.iterations, result.jacobian_evaluations
-            if not result.converged:
-                return result, solves
-            path = [(0.0, result.x, tau_old)]
-        while dlam >= 1.0 / 16 and solves < 8:  # bounded: sub-steps follow
-            nxt = min(1.0, lam + dlam)
-            tau_n = tau_old + nxt * (tau - tau_old)
-            residual, residual_jacobian = self._newton_functions(tau_n, hist, c0, exact=True)
-            if self._relaxation is not None:
-                x0 = self._relaxation(tau_n, hist, c0)[0].ravel()
-            elif len(path) > 1:
-                (l0, xa, _), (l1, xb, _) = path[-2], path[-1]
-                x0 = xb + (xb - xa) * (nxt - l1) / (l1 - l0)
-            else:
-                x0 = self.problem.compression_for_tensions(path[-1][1], path[-1][2], tau_n)
-            result = self._stage_newton.solve(x0, residual, residual_jacobian, scale=scale,
-                                              merit_scale=merit)
-            solves += 1
-            iters += result.iterations
-            jacs += result.jacobian_evaluations
-            if not result.converged:
-                dlam *= 0.5
-                continue
-            lam = nxt
-            path = path[-1:] + [(lam, result.x, tau_n)]
-            if lam == 1.0:
-                break
-            dlam = min(2.0 * dlam, 1.0 - lam)
-        result.iterations, result.jacobian_evaluations = iters, jacs
-        return result, solves
 
     def _substep_fallback(self, st: dict[str, Any], tau: np.ndarray, scale: np.ndarray,
                           merit: np.ndarray):

@@ -49,27 +49,27 @@ def test_hostile_input_kinds():
         reset, u = hostile_inputs(kind, robot, rng, 10, u_max=8.0)
         assert reset.shape == (6,) and u.shape == (10, 6)
         assert np.all((u >= 0.0) & (u <= 8.0))
-    _, u = hostile_inputs("segment-max", robot, rng, 10)
-    assert np.all(u[5:] == 0.0) and sorted(np.unique(u[0])) == [0.0, 8.0]
+    loaded = set()
+    for _ in range(20):
+        _, u = hostile_inputs("segment-max", robot, rng, 10)
+        assert np.all(u[5:] == 0.0) and sorted(np.unique(u[0])) == [0.0, 8.0]
+        on = np.flatnonzero(u[0])
+        # one or two tendons of one segment: their moments do not cancel
+        segments = {k for k, sl in enumerate(robot.tension_slices())
+                    for i in on if sl.start <= i < sl.stop}
+        assert len(on) in (1, 2) and len(segments) == 1
+        loaded.add(len(on))
+    assert loaded == {1, 2}
     with pytest.raises(ValueError, match="unknown input kind 'chirp'; allowed: random"):
         hostile_inputs("chirp", robot, rng, 10)
 
 
-def _kind_cases():
-    for dynamics in ("full", "paper"):
-        for n in (1, 2, 3, 4, 5):
-            for kind in HOSTILE_KINDS:
-                marks = []
-                if dynamics == "full" and kind == "bang-bang" and n >= 2:
-                    # issue #26, open: 2/20 and 17/20 battery runs fail on 2 and 3 segments
-                    marks = [pytest.mark.xfail(reason="full-physics bang-bang: no start in "
-                                                      "Newton's basin after the rod is whipped")]
-                yield pytest.param(n, dynamics, kind, marks=marks)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(("n", "dynamics", "kind"), list(_kind_cases()))
+@pytest.mark.parametrize("dynamics", ["full", "paper"])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("kind", HOSTILE_KINDS)
 def test_every_hostile_kind_on_every_robot(n, dynamics, kind):
+    # every step is taken, and solves its residual at the tensions applied (not only finite)
     robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=dynamics)
     sim = Simulator(robot)
     k = HOSTILE_KINDS.index(kind)
@@ -78,7 +78,23 @@ def test_every_hostile_kind_on_every_robot(n, dynamics, kind):
         sim.reset(reset)
         for u in tensions:
             sim.advance(u)
+            assert sim.step_residual(u) <= 1e3 * sim.newton.tol
         assert np.all(np.isfinite(sim.positions))
+
+
+def test_a_hostile_run_solves_every_step_at_its_applied_tensions():
+    # the default suite's counterpart of the battery above: 2-segment full-physics bang-bang,
+    # where the fallbacks run (sub-steps included)
+    robot = rodocp.load_robot("tendon_2seg")
+    sim = Simulator(robot)
+    reset, tensions = hostile_inputs("bang-bang", robot, np.random.default_rng([7, 1, 0]), 25)
+    sim.reset(reset)
+    fallbacks = 0
+    for u in tensions:
+        sim.advance(u)
+        fallbacks += sim.last_stats.retried
+        assert sim.step_residual(u) <= 1e3 * sim.newton.tol
+    assert fallbacks > 0
 
 
 REFERENCE = Path(__file__).parent / "data" / "ramp_hold_reference.json"

@@ -159,26 +159,69 @@ def test_simulator_input_errors():
         sim.step([-1.0])
 
 
-def test_tension_continuation_rescues_a_step_and_solves_the_same_bdf_step():
+def test_the_retry_rescues_a_step_and_solves_the_same_bdf_step():
     from rodocp.control.nmpc import coarse_robot
 
     robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
     reference = Simulator(robot, newton_steps=None)  # exact Newton: iterations are telling
     reference.reset()
     expected = reference.step([2.0, 0.0, 0.0])
-    assert reference.last_stats.iterations > 3 and reference.last_stats.continuation_stages == 0
-    # 3 Newton iterations are not enough for this jump from rest: the continuation takes over
+    assert reference.last_stats.iterations > 3 and not reference.last_stats.retried
+    # 3 Newton iterations are not enough for this jump from rest: the retry takes over
     sim = Simulator(robot, max_iter=3, newton_steps=None)
     sim.reset()
     shape = sim.step([2.0, 0.0, 0.0])
-    assert sim.last_stats.continuation_stages > 0
+    assert sim.last_stats.retried and sim.last_stats.substeps == 0
     np.testing.assert_allclose(shape.positions, expected.positions, atol=1e-9)
+    assert sim.step_residual() <= sim.newton.tol
     # without globalization the same step fails, and the state is kept
     strict = Simulator(robot, max_iter=3, newton_steps=None, globalize=False)
     strict.reset()
     with pytest.raises(SimulationError, match="did not converge"):
         strict.step([2.0, 0.0, 0.0])
     assert strict.step_count == 0
+
+
+def test_a_step_whose_bdf_alpha_solves_all_fail_is_taken_by_sub_steps_at_the_applied_tensions():
+    # issue #35: the tension continuation returned a stage converged at λ < 1, which the step
+    # then stored under the full tensions. Here every solve of the BDF-α step at the applied
+    # tensions fails (and only those): the step must end at the applied tensions, by sub-steps
+    from rodocp.control.nmpc import coarse_robot
+    from rodocp.rod.newton import NewtonResult
+
+    robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
+    sim = Simulator(robot, max_iter=3, newton_steps=None)
+    applied = np.array([2.0, 0.0, 0.0])
+    functions, solve = sim._newton_functions, sim._stage_newton.solve
+
+    def tagged(tau, hist, c0, exact=False):
+        residual, jacobian = functions(tau, hist, c0, exact)
+        residual.full_step = bool(np.allclose(tau, applied) and c0 == sim.bdf.c0)
+        return residual, jacobian
+
+    def failing_at_the_full_step(x0, residual, jacobian, **kw):
+        result = solve(x0, residual, jacobian, **kw)
+        if getattr(residual, "full_step", False):
+            return NewtonResult(result.x, False, 1.0, result.iterations,
+                                result.jacobian_evaluations)
+        return result
+
+    sim._newton_functions, sim._stage_newton.solve = tagged, failing_at_the_full_step
+    sim.reset()
+    sim.step(applied)
+    assert sim.last_stats.substeps > 0
+    assert sim.step_residual(applied) <= sim.newton.tol
+    assert sim.step_residual() == sim.step_residual(applied)
+
+
+def test_step_residual_tells_a_step_from_one_at_other_tensions():
+    sim = Simulator(paper_segment(nodes=20))
+    sim.reset()
+    with pytest.raises(RuntimeError, match="no step taken"):
+        sim.step_residual()
+    sim.step([1.0])
+    assert sim.step_residual() <= sim.newton.tol
+    assert sim.step_residual([1.1]) > 1e3 * sim.newton.tol
 
 
 def test_newton_jacobian_approximates_the_exact_one_and_leaves_the_solution_unchanged():

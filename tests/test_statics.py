@@ -172,3 +172,18 @@ def test_statics_rejects_bad_tensions():
     robot = rodocp.load_robot("tendon_1seg")
     with pytest.raises(ValueError, match="tendons can only pull"):
         rodocp.solve_statics(robot, [-1, 0, 0])
+
+
+def test_a_continuation_that_stops_short_of_the_tensions_is_not_converged(monkeypatch):
+    # issue #35: the loop's iteration budget could end it right after a stage at λ < 1
+    # converged, and that stage was returned as the solution for the full tensions
+    from rodocp.rod.newton import NewtonResult
+
+    solver = statics_solver(one_segment(nodes=20))
+    tau = np.array([3.0])
+
+    def converges_short_of_tau(x0, t):  # every stage but the last; costly, as on a hard path
+        return NewtonResult(x0, not np.allclose(t, tau), 0.0, 1000, 1)
+
+    monkeypatch.setattr(solver, "_newton", converges_short_of_tau)
+    assert not solver._continuation(tau).converged

@@ -87,7 +87,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             if logger:
                 logger.log_shape(shape, k + 1, newton_iterations=st.iterations,
                                  jacobian_evaluations=st.jacobian_evaluations,
-                                 continuation_stages=st.continuation_stages,
+                                 retried=st.retried,
                                  substeps=st.substeps, step_time_ms=1e3 * st.seconds)
     finally:
         if logger:

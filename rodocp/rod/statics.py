@@ -107,6 +107,8 @@ class StaticsSolver:
             else:
                 dlam *= 0.5
         res.iterations = total_iters
+        # a path that stopped short converged at λ < 1: a solution for other tensions
+        res.converged = lam == 1.0
         return res
 
     def solve(self, tensions: Any, initial_guess: Shape | None = None) -> Shape:
