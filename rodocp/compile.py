@@ -1,20 +1,25 @@
 """CasADi code generation, compilation with the system C compiler, and a content-hash cache.
 
 Compiled functions are keyed by a SHA-256 of (what the caller says defines them, the rodocp
-source of the physics, the CasADi version, the compiler and its flags), like acados' reuse of
+source that builds them: the builder's module and every module it imports, the CasADi version,
+the compiler and its flags), like acados' reuse of
 generated code: a second start-up loads the shared library in milliseconds. Without a C compiler
 (or with ``RODOCP_NO_COMPILE=1``) the CasADi virtual machine evaluates the same functions.
 """
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
 import json
 import logging
 import os
+import platform
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -25,9 +30,9 @@ import casadi as ca
 
 log = logging.getLogger(__name__)
 
-CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
-_SOURCES = ("robot.py", "rod/parameters.py", "rod/model.py", "rod/shooting.py",
-            "rod/relaxation.py", "compile.py")
+BASE_CFLAGS = ("-O2", "-fPIC", "-shared")
+CFLAGS = (*BASE_CFLAGS, "-march=native")
+_PACKAGE = Path(__file__).resolve().parent
 
 
 def cache_dir() -> Path:
@@ -45,22 +50,90 @@ def compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc"))
 
 
-def _source_fingerprint() -> str:
-    root = Path(__file__).parent
+@functools.cache
+def target_cpu() -> str:
+    """What ``-march=native`` compiles for on this machine: a hash of every target option the
+    compiler enables for it (a cache shared by machines, as by Dask workers with one home
+    directory, then never loads code built for another CPU, which can die of an illegal
+    instruction)."""
+    cc = compiler()
+    if cc is not None:
+        try:
+            out = subprocess.run([cc, "-march=native", "-Q", "--help=target"],
+                                 capture_output=True, text=True, timeout=30)
+            if out.returncode == 0 and out.stdout:
+                return hashlib.sha256(out.stdout.encode()).hexdigest()[:16]
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return f"{platform.machine()} {platform.processor()}"
+
+
+def _module_file(module: str) -> Path | None:
+    """The file of a rodocp module name (None: not a module of the package, e.g. a name
+    imported from a package's ``__init__``)."""
+    parts = module.split(".")
+    if parts[0] != "rodocp":
+        return None
+    path = _PACKAGE.joinpath(*parts[1:])
+    for candidate in (path.with_suffix(".py"), path / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@functools.cache
+def source_modules(module: str) -> tuple[str, ...]:
+    """``module`` and every rodocp module it imports, directly or not (at any depth of the
+    code: function-level imports too), sorted: the source that builds its compiled code.
+
+    Derived from the import statements, so that no module a builder reaches is left out of
+    the cache key (a hand-written list had missed the NMPC's and the shapes' modules)."""
+    seen: set[str] = set()
+    todo = [module, "rodocp.compile"]
+    while todo:
+        name = todo.pop()
+        path = _module_file(name)
+        if name in seen or path is None:
+            continue
+        seen.add(name)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                todo += [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: from the module's package, level − 1 up
+                    anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                # ``from rodocp.rod import model``: a submodule, or a name of the package
+                todo += [base] + [f"{base}.{alias.name}" for alias in node.names]
+    return tuple(sorted(seen))
+
+
+def _source_fingerprint(modules: tuple[str, ...]) -> str:
     h = hashlib.sha256()
-    for rel in _SOURCES:
-        h.update((root / rel).read_bytes())
+    for name in sorted(set().union(*(source_modules(m) for m in modules))):
+        h.update(name.encode())
+        h.update(_module_file(name).read_bytes())
     return h.hexdigest()
 
 
-def content_hash(key: Mapping[str, Any]) -> str:
-    """Hash identifying a set of compiled functions."""
+def _builder_module(build: Callable) -> str:
+    """The module whose code ``build`` runs (a function's, a bound method's, a partial's)."""
+    function = getattr(build, "func", build)
+    return getattr(function, "__module__", None) or "rodocp.compile"
+
+
+def content_hash(key: Mapping[str, Any], modules: tuple[str, ...] = ("rodocp.compile",)) -> str:
+    """Hash identifying a set of compiled functions, built by the code of ``modules`` (and of
+    every rodocp module they import: :func:`source_modules`)."""
     blob = json.dumps({
         "key": key,
-        "source": _source_fingerprint(),
+        "source": _source_fingerprint(modules),
         "casadi": ca.__version__,
         "cc": compiler(),
         "cflags": CFLAGS,
+        "cpu": target_cpu() if "-march=native" in CFLAGS else None,
     }, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
 
@@ -100,7 +173,9 @@ def compiled_functions(
     """
     t0 = time.perf_counter()
     label = re.sub(r"\W", "_", label)  # a C identifier: names the generated file and symbols
-    digest = content_hash(key)
+    # the code that asked for the functions and the code that builds them
+    caller = sys._getframe(1).f_globals.get("__name__", "rodocp.compile")
+    digest = content_hash(key, (caller, _builder_module(build)))
     cc = compiler()
     folder = cache_dir() / f"{label}_{digest}"
     lib = folder / f"{label}.so"

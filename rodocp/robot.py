@@ -138,6 +138,19 @@ class Material:
         return np.diag([i, i, 2.0 * i])
 
 
+def expression_fingerprint(expression: ca.SX, *symbols: ca.SX) -> str:
+    """A SHA-256 prefix of ``expression``'s algorithm in ``symbols`` with every constant at full
+    precision (``str(SX)`` prints about 6 significant digits: ``0.0012345678901234*cos(s)`` and
+    ``0.0012345678901299*cos(s)`` print the same)."""
+    f = ca.Function("expression", list(symbols), [expression])
+    ops = []
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        constant = float(f.instruction_constant(k)).hex() if op == ca.OP_CONST else ""
+        ops.append(f"{op} {f.instruction_output(k)} {f.instruction_input(k)} {constant}")
+    return hashlib.sha256("\n".join(ops).encode()).hexdigest()[:20]
+
+
 @dataclass(frozen=True)
 class Tendon:
     """One tendon: where it runs in the body frame and which part of the robot it spans."""
@@ -185,10 +198,14 @@ class Tendon:
         return self.offset * ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
 
     def describe(self) -> dict[str, Any]:
-        """JSON-able description; a custom routing is recorded by its expression."""
+        """JSON-able description; a custom routing is recorded by its expression, as CasADi
+        prints it (about 6 digits) and with the exact fingerprint of its algorithm
+        (:func:`expression_fingerprint`), so that two routings differing in any digit differ."""
         d: dict[str, Any] = {"offset": self.offset, "angle": self.angle, "span": self.span}
         if callable(self.routing):
-            d["routing"] = "expression: " + str(self.position(ca.SX.sym("s")))
+            s = ca.SX.sym("s")
+            r = self.position(s)
+            d["routing"] = f"expression: {r} (exact: {expression_fingerprint(r, s)})"
         else:
             d["routing"] = self.routing
             if self.routing == "helical":

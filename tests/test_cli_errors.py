@@ -62,7 +62,32 @@ CASES = [
     (["control", "tendon_1seg", "--controller", "rti", "--nmpc-refresh", "0"], "refresh"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--integral", "0"], "integral"),
     (["demo", "--trajectories", "1"], "--trajectories"),
+    # every seed option (issue #35: a negative one ended in NumPy's traceback)
+    (["collect", "tendon_1seg", "--seed", "-1", "--out", "{tmp}/a.zarr"], "--seed: expected"),
+    (["collect", "tendon_1seg", "--scenario-seed", "-1", "--out", "{tmp}/a.zarr"],
+     "--scenario-seed: expected"),
+    (["control", "tendon_1seg", "--scenario", "realistic", "--scenario-seed", "-3",
+      "--controller", "rti", "--target-seed", "1"], "--scenario-seed: expected an integer >= 0"),
+    (["control", "tendon_1seg", "--controller", "rti", "--target-seed", "-1"],
+     "--target-seed: expected an integer >= 0"),
+    (["demo", "--seed", "-2"], "--seed: expected an integer >= 0"),
 ]
+
+
+def test_every_seed_option_is_among_the_cases():
+    from rodocp.cli import build_parser
+
+    def seeds(parser, prefix=()):
+        for action in parser._actions:
+            if action.choices and isinstance(action.choices, dict):  # sub-commands
+                for name, sub in action.choices.items():
+                    yield from seeds(sub, (*prefix, name))
+            for option in action.option_strings:
+                if option == "--seed" or option.endswith("-seed"):
+                    yield (*prefix, option)
+
+    tested = {(argv[0], a) for argv, _ in CASES for a in argv if a.endswith("seed")}
+    assert set(seeds(build_parser())) == tested
 
 
 @pytest.mark.parametrize("argv, message", CASES, ids=[" ".join(c[0][:3]) for c in CASES])

@@ -79,3 +79,24 @@ def test_graph_resolves_package_and_relative_imports():
 def test_no_import_cycle_in_rodocp():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_every_module_that_compiles_code_has_its_whole_import_closure_in_the_cache_key():
+    # issue #35: a hand-written list of sources left out control/nmpc.py and shape.py, so an
+    # edit there reused stale compiled code
+    from rodocp.compile import source_modules
+
+    graph = import_graph()
+    callers = {module_name(p) for p in PACKAGE.rglob("*.py")
+               if "compiled_functions(" in p.read_text() and p.name != "compile.py"}
+    assert {"rodocp.sim", "rodocp.control.nmpc", "rodocp.rod.statics"} <= callers
+    for module in callers | {"rodocp.rod.shooting"}:  # the callers, and the statics' builder
+        closure, todo = set(), [module]
+        while todo:
+            m = todo.pop()
+            if m not in closure:
+                closure.add(m)
+                todo += graph[m]
+        closure -= {m for m in closure if (PACKAGE.parent / m.replace(".", "/")).is_dir()}
+        assert set(source_modules(module)) == closure | {"rodocp.compile"}, module
+    assert {"rodocp.control.nmpc", "rodocp.shape"} <= set(source_modules("rodocp.control.nmpc"))

@@ -3,6 +3,7 @@
 import math
 
 import casadi as ca
+import numpy as np
 import pytest
 
 import rodocp
@@ -60,6 +61,25 @@ def test_custom_casadi_routing_and_hash():
     other = rodocp.Robot(segments=(rodocp.Segment(length=0.5, nodes=10, tendons=(
         rodocp.Tendon(offset=0.01, routing=lambda s: ca.vertcat(0.01, 0, 0)),)),))
     assert robot.spec_hash() != other.spec_hash()
+
+
+def test_routings_that_differ_in_the_12th_digit_are_different_robots():
+    # issue #35: str(SX) prints ~6 digits, so both robots had one hash and one compiled code,
+    # and the second ran the first one's physics
+    def robot(c):
+        tendon = rodocp.Tendon(offset=0.04, routing=lambda s: ca.vertcat(c * ca.cos(s), 0, 0))
+        return rodocp.Robot(segments=(rodocp.Segment(length=0.3, nodes=6, tendons=(tendon,)),),
+                            name="routed")
+
+    a, b = robot(0.0400000000001), robot(0.0400000000002)
+    assert str(ca.SX(0.0400000000001)) == str(ca.SX(0.0400000000002))
+    assert a.spec_hash() != b.spec_hash()
+    first, second = rodocp.StaticsSolver(a), rodocp.StaticsSolver(b)
+    assert first.compile_info["hash"] != second.compile_info["hash"]
+    # the same unknowns and tensions: the tendon moment differs by 1e-13 m × 5 N
+    x = first.problem.curvature_guess(np.array([5.0]))
+    residuals = [np.ravel(s._residual(x, [5.0])[0]) for s in (first, second)]
+    assert not np.array_equal(*residuals)
 
 
 def _write(tmp_path, text):

@@ -20,6 +20,15 @@ class UserError(Exception):
     """An error in what the user asked for (printed as one line, exit status 2)."""
 
 
+def check_seeds(args: argparse.Namespace) -> None:
+    """Every seed option (``--seed``, ``--…-seed``) is an integer ≥ 0, as NumPy's seeds are:
+    checked before any work, so that a bad seed is one line and exit status 2."""
+    for name, value in vars(args).items():
+        if (name == "seed" or name.endswith("_seed")) and value is not None and value < 0:
+            raise UserError(f"--{name.replace('_', '-')}: expected an integer >= 0 (a seed), "
+                            f"got {value}")
+
+
 def add_command(sub, name: str, help: str, examples: Sequence[str]) -> argparse.ArgumentParser:
     """A sub-command parser whose ``--help`` ends with usage examples."""
     epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples)

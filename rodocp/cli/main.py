@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from rodocp.cli import collect, control, demo, fit, simulate, statics
-from rodocp.cli.common import UserError
+from rodocp.cli.common import UserError, check_seeds
 from rodocp.robot import RobotDefinitionError
 
 COMMANDS = (statics, simulate, collect, fit, control, demo)
@@ -33,6 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        check_seeds(args)
         return int(args.func(args) or 0)
     except (UserError, RobotDefinitionError, FileNotFoundError) as err:
         print(f"rodocp {args.command}: error: {err}", file=sys.stderr)
