@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from rodocp.provenance import code_version
+from rodocp.provenance import code_version, portable
 
 FOLDER = Path(__file__).resolve().parent / "results"
 
@@ -38,6 +38,7 @@ def write(name: str, rows: list[dict], figures: dict) -> Path:
            "machine": f"{platform.machine()}, {os.cpu_count()} cores",
            "load_average_1min": round(os.getloadavg()[0], 2), "commit": code_version(),
            "date": time.strftime("%Y-%m-%d"), "rows": rows, "figures": figures}
+    out = portable(out)  # no path of this machine (a --data folder is written DATA)
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")
     return path

@@ -25,6 +25,7 @@ from rodocp.control.scenario import NoisySensor
 from rodocp.data import RampHoldSchedule
 from rodocp.dataset import FORMAT_VERSION, DatasetError, open_store
 from rodocp.progress import Progress, progress_bar
+from rodocp.random_streams import DISJOINT, Stream, check_layout, generator
 from rodocp.robot import Robot
 
 __all__ = ["CollectionSettings", "CollectionSummary", "collect", "simulate_trajectory"]
@@ -60,6 +61,9 @@ class CollectionSettings:
     """σ of the sensor noise on the recorded points and segment base frames, mm
     (:class:`rodocp.control.scenario.NoisySensor`, seeded per trajectory); the tip, the
     tensions and the full shape stay exact."""
+    random_streams: str = DISJOINT
+    """The noise's random-stream layout (:mod:`rodocp.random_streams`; ``"overlapping"`` only
+    reproduces data sets made before issue #35). The schedules are the same in both."""
 
     def __post_init__(self) -> None:
         for f in ("trajectories", "steps", "points_per_segment"):
@@ -70,13 +74,15 @@ class CollectionSettings:
             raise ValueError(f"dt must be > 0 s, got {self.dt!r}")
         if not (np.isfinite(self.noise_mm) and self.noise_mm >= 0):
             raise ValueError(f"noise_mm must be a finite number >= 0, got {self.noise_mm!r}")
+        check_layout(self.random_streams)
 
     def record(self) -> dict[str, Any]:
-        """The settings as stored with a data set (``noise_mm`` only when there is noise, so
-        that noise-free data sets keep the record, and the resumability, they always had)."""
+        """The settings as stored with a data set (``noise_mm`` and the noise's
+        ``random_streams`` only when there is noise, so that noise-free data sets, which draw
+        none, keep the record, and the resumability, they always had)."""
         out = asdict(self)
         if not out["noise_mm"]:
-            del out["noise_mm"]
+            del out["noise_mm"], out["random_streams"]
         return out
 
     def schedule(self, num_tendons: int, index: int) -> RampHoldSchedule:
@@ -127,7 +133,8 @@ def simulate_trajectory(robot: Robot, settings: CollectionSettings,
     S = settings.steps
     rec = _empty_record(robot, settings)
     sensor = NoisySensor(settings.points_per_segment, 1e-3 * settings.noise_mm,
-                         np.random.default_rng([settings.seed, index, 29]))
+                         generator(Stream.TRAINING_NOISE, settings.seed, index,
+                                   layout=settings.random_streams))
     try:
         shape = sim.reset()
         _record(rec, 0, shape, sensor, 0)

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rodocp.random_streams import Stream, generator
+
 __all__ = ["HOSTILE_KINDS", "RampHoldSchedule", "hostile_inputs"]
 
 HOSTILE_KINDS = ("random", "bang-bang", "step-hold", "shape-to-shape", "segment-max")
@@ -50,7 +52,7 @@ class RampHoldSchedule:
             raise ValueError(f"hold_steps must be an integer >= 0, got {self.hold_steps!r}")
         if not (np.isfinite(self.u_max) and self.u_max > 0):
             raise ValueError(f"u_max must be a finite number > 0 N, got {self.u_max!r}")
-        rng = np.random.default_rng([int(self.seed), int(self.index)])
+        rng = generator(Stream.SCHEDULES, self.seed, self.index)
         targets = rng.uniform(0.0, self.u_max, (self.num_targets, self.num_tendons))
         object.__setattr__(self, "targets", targets)
 

@@ -9,15 +9,23 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import subprocess
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-__all__ = ["DATA", "code_version", "portable_path"]
+__all__ = ["DATA", "ABSOLUTE_PATH", "code_version", "portable", "portable_path"]
 
 DATA = "DATA"
 """The placeholder for the data folder in recorded paths and commands (as in the README)."""
 
 _PACKAGE = Path(__file__).resolve().parent
+
+ABSOLUTE_PATH = re.compile(r"(?<![\w.~/+=-])/(?:[\w.+-]+/)+[\w.+-]*")
+"""An absolute path of two or more components inside a text (``/data/1seg.zarr``; not
+``m/s``, ``1/3`` or ``E / 2``)."""
+_DATA_OPTION = re.compile(r"--data[= ](\S+)")
 
 
 @functools.cache
@@ -39,29 +47,61 @@ def code_version() -> str:
     return commit + ("+dirty" if dirty else "")
 
 
-def portable_path(path: str | os.PathLike, data: str | os.PathLike | None = None) -> str:
+Folders = str | os.PathLike | Sequence[str | os.PathLike] | None
+
+
+def _folders(data: Folders) -> list[str]:
+    if data is None:
+        return []
+    if isinstance(data, str | os.PathLike):
+        data = [data]
+    return [os.path.abspath(Path(d).expanduser()) for d in data]
+
+
+def portable_path(path: str | os.PathLike, data: Folders = None) -> str:
     """``path`` as it may be recorded: under ``data`` as ``DATA/…``, under the repository as a
-    relative path, else its file name alone (a temporary or machine-specific folder).
+    relative path, else ``…/`` and its name (a temporary or machine-specific folder).
 
     Parameters
     ----------
     path
         The path to record.
     data
-        The data folder, written :data:`DATA`; None: no data folder.
+        The data folder (or folders), written :data:`DATA`; None: no data folder.
 
     Examples
     --------
     >>> portable_path("/scratch/me/rodocp-data/1seg.zarr", "/scratch/me/rodocp-data")
     'DATA/1seg.zarr'
     """
-    p = Path(path).expanduser().resolve()
-    if data is not None:
+    p = Path(os.path.abspath(Path(path).expanduser()))
+    for folder in sorted(_folders(data), key=len, reverse=True):  # the innermost first
         try:
-            return str(Path(DATA) / p.relative_to(Path(data).expanduser().resolve()))
+            return str(Path(DATA) / p.relative_to(folder))
         except ValueError:
             pass
     try:
         return str(p.relative_to(_PACKAGE.parent))
     except ValueError:
-        return p.name
+        return f"…/{p.name}"  # a folder of the machine that ran it: only the name means anything
+
+
+def portable(value: Any, data: Folders = None) -> Any:
+    """``value`` (a results record: dicts, lists, strings) with every absolute path in its
+    texts made portable (:func:`portable_path`). A text that holds ``--data X`` (a recorded
+    command) takes X as its data folder; ``data`` is the data folder of the others.
+
+    Examples
+    --------
+    >>> portable({"command": "shape_control.py --data /scratch/d --results /tmp/x/res"})
+    {'command': 'shape_control.py --data DATA --results …/res'}
+    """
+    if isinstance(value, dict):
+        return {k: portable(v, data) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [portable(v, data) for v in value]
+    if not isinstance(value, str):
+        return value
+    own = _DATA_OPTION.search(value)
+    folders = _folders(data) + ([own.group(1)] if own and os.path.isabs(own.group(1)) else [])
+    return ABSOLUTE_PATH.sub(lambda m: portable_path(m.group(0), folders), value)

@@ -8,9 +8,56 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from rodocp.provenance import code_version, portable
+from rodocp.random_streams import DISJOINT, OVERLAPPING, check_layout
+
 RESULTS = Path(__file__).parent / "results"
 RESULTS_BY_DYNAMICS = {"full": RESULTS, "paper": RESULTS / "paper_dynamics"}
 """Where each rod dynamics' results go: the same file names and schema in both."""
+
+
+STREAMS_VARIABLE = "RODOCP_RANDOM_STREAMS"
+"""Environment variable naming the random-stream layout of a study run (default
+``"disjoint"``; ``"overlapping"`` only reproduces the results made before issue #35, as the
+fixture tests do for the committed cells that record no layout)."""
+
+
+def _option_value(argv: list[str], option: str) -> str | None:
+    """The value of ``option`` in a command line (``--data X`` or ``--data=X``), or None."""
+    for i, a in enumerate(argv):
+        if a == option and i + 1 < len(argv):
+            return argv[i + 1]
+        if a.startswith(option + "="):
+            return a.split("=", 1)[1]
+    return None
+
+
+def random_streams() -> str:
+    """The random-stream layout of this study run (:data:`STREAMS_VARIABLE`)."""
+    return check_layout(os.environ.get(STREAMS_VARIABLE, DISJOINT))
+
+
+def run_layout(run: dict) -> str:
+    """The random-stream layout a logged run or a results file was made with (none recorded:
+    before issue #35, the overlapping one)."""
+    return run.get("random_streams", OVERLAPPING)
+
+
+def counter_totals(runs: list[dict]) -> dict:
+    """The controllers' rescues summed over ``runs`` (every run, failed ones too):
+    ``cut_short_solves``, ``model_resets``, ``model_stalls``
+    (:data:`rodocp.control.closed_loop.COUNTERS`); None where a run did not record the
+    counter (runs logged before every run recorded all three), never a silent 0; and the
+    commits that made the runs."""
+    from rodocp.control.closed_loop import COUNTERS
+
+    totals = {}
+    for name in COUNTERS:
+        key = "cut_short_solves" if name == "cut_short" else name
+        totals[key] = (int(sum(r[name] for r in runs)) if all(name in r for r in runs)
+                       else None)
+    totals["commits"] = sorted({r.get("commit", "before #35 (not recorded)") for r in runs})
+    return totals
 
 
 def command(argv: list[str] | None) -> str:
@@ -55,7 +102,11 @@ def write_results(folder: str | Path, name: str, results: dict,
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = folder / f"{name}.json"
-    results = dict(results, run_times=_run_times(out))
+    results = dict(results, random_streams=random_streams(), written_by=code_version(),
+                   run_times=_run_times(out))
+    # no path of this machine: the data folder is DATA, the repository's files relative
+    commands = results.get("commands") or [results.get("command") or command(None)]
+    results = portable(results, data=_option_value(commands[-1].split(), "--data"))
     out.write_text(json.dumps(results, indent=indent))
     plot(results, out.with_suffix(".png"))
     print(f"wrote {out} and {out.with_suffix('.png')}")
@@ -77,13 +128,17 @@ def _run_times(out: Path) -> list[dict]:
 
 
 def read_run_log(path: Path) -> dict[tuple, dict]:
-    """The runs in a study's JSON-lines log, by (segments, controller, seed); {} if none yet."""
+    """The runs in a study's JSON-lines log, by (segments, controller, seed); {} if none yet.
+    Runs of another random-stream layout (:func:`random_streams`) are not this run's: their
+    targets and noise differ, so they are left out (and run again)."""
     done = {}
     if path.is_file():
+        layout = random_streams()
         for line in path.read_text().splitlines():
             if line.strip():
                 r = json.loads(line)
-                done[r["segments"], r["controller"], r["seed"]] = r
+                if run_layout(r) == layout:
+                    done[r["segments"], r["controller"], r["seed"]] = r
     return done
 
 
@@ -165,7 +220,9 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: Path, done
     _RUN_TIME["workers"] = workers
     try:
         with _results(run, items, workers, scheduler) as results, log.open("a") as fh:
+            provenance = {"commit": code_version(), "random_streams": random_streams()}
             for i, r in enumerate(results):
+                r.update(provenance)
                 fh.write(json.dumps(r) + "\n")
                 fh.flush()
                 _RUN_TIME["runs"] += 1

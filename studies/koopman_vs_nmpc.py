@@ -41,6 +41,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
+    counter_totals,
+    random_streams,
     read_run_log,
     recorded_commands,
     results_folder,
@@ -111,14 +113,13 @@ def _run(item: tuple[str, int, str, int, int, str]) -> dict:
     if (segments, name, dynamics) not in _CACHE:
         _CACHE[segments, name, dynamics] = make_controller(Path(data), segments, name, robot)
     ctrl = _CACHE[segments, name, dynamics]
-    res = run_closed_loop(robot, ctrl, random_target(robot, seed), steps,
-                          simulator=_CACHE["sim", segments, dynamics])
+    res = run_closed_loop(robot, ctrl, random_target(robot, seed,
+                                                     random_streams=random_streams()),
+                          steps, simulator=_CACHE["sim", segments, dynamics])
     return {"segments": segments, "controller": name, "seed": seed, **res.summary(),
             "mse": res.mse.tolist(), "solves_seconds": res.solves.tolist(),
             "time_to_10x": time_to(res.mse, 10, res.dt),
             "time_to_100x": time_to(res.mse, 100, res.dt),
-            "cut_short": int(getattr(ctrl, "cut_short", 0)),
-            "model_resets": int(getattr(ctrl, "model_resets", 0)),
             "sim_seconds": float(np.sum(res.sim_seconds)),
             "preparation_seconds": res.preparation_seconds.tolist(),
             "feedback_seconds": res.feedback_seconds.tolist()}
@@ -153,8 +154,7 @@ def summarize_runs(rs: list[dict]) -> dict:
         "solve_ms_median": float(np.median(solves)),
         "solve_ms_p99": float(np.percentile(solves, 99)),
         "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-        "cut_short_solves": int(sum(r["cut_short"] for r in rs)),
-        "model_resets": int(sum(r.get("model_resets", 0) for r in rs)),
+        **counter_totals(all_runs),
         "simulation_errors": errors,
         "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
         "final_mse": final.tolist(),

@@ -47,7 +47,7 @@ def _run(item: tuple) -> dict:
     """One closed loop at one grid point (worker process)."""
     data, segments, controller, r, horizon, seed, steps, dynamics = item
     res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
-                      settings={"r": r, "horizon": horizon, "blocks": "auto"})
+                      settings={"r": r, "horizon": horizon, "blocks": "auto"}, tuning=True)
     return {"segments": segments, "controller": label(controller, r, horizon),
             "base": controller, "r": r, "horizon": horizon, "seed": seed, **res.summary()}
 

@@ -29,7 +29,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from common import RESULTS_BY_DYNAMICS, add_logged_options, study_parser, study_robot
+from common import (
+    RESULTS_BY_DYNAMICS,
+    add_logged_options,
+    counter_totals,
+    random_streams,
+    study_parser,
+    study_robot,
+)
+
+from rodocp.random_streams import Stream
 
 TRUE_ROBOTS = 3
 """True robots per nominal robot (seeds 0, 1, 2 of the scenario)."""
@@ -249,11 +258,12 @@ def make_mpc(data: Path, segments: int, controller: str, dynamics: str):
 
 
 def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: int,
-                dynamics: str, model_file: Path | None = None, settings: dict | None = None):
+                dynamics: str, model_file: Path | None = None, settings: dict | None = None,
+                tuning: bool = False):
     """One closed loop of ``controller`` to target ``seed`` (worker process; simulators and
     MPCs are cached per process). ``model_file``: another model than the study's own;
     ``settings``: LinearMPC settings replacing the controller's (a "tuned R" controller's are
-    then not read from the tuning file)."""
+    then not read from the tuning file); ``tuning``: a tuning target (its own stream)."""
     import rodocp
     from rodocp.control import LinearMPC, TargetTensions, random_target, run_closed_loop
     from rodocp.koopman import KoopmanModel
@@ -262,7 +272,8 @@ def closed_loop(data: Path, segments: int, controller: str, seed: int, steps: in
     if ("sim", segments, dynamics) not in _CACHE:
         _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
     sim = _CACHE["sim", segments, dynamics]
-    target = random_target(robot, seed)
+    target = random_target(robot, seed, random_streams=random_streams(),
+                           stream=Stream.TUNING_TARGETS if tuning else Stream.TARGETS)
     if controller == FEEDFORWARD:
         return run_closed_loop(robot, TargetTensions(robot.num_tendons), target, steps,
                                simulator=sim)
@@ -356,7 +367,7 @@ def world(scenario_name: str, target_seed: int, *, mismatch: float | None = None
     scenario's (the mismatch sweep)."""
     from rodocp.control.scenario import scenario
 
-    w = scenario(scenario_name, int(target_seed) % TRUE_ROBOTS)
+    w = scenario(scenario_name, int(target_seed) % TRUE_ROBOTS, random_streams())
     if mismatch is not None:
         w = replace(w, mismatch=float(mismatch))
     if payload_g is not None:
@@ -396,7 +407,8 @@ def ensure_true_data(data: Path, segments: int, dynamics: str, w, trajectories: 
     _, plant = true_robot(segments, dynamics, w)
     path = data_path(data, segments, dynamics, w, trajectories)
     settings = CollectionSettings(trajectories=trajectories, steps=DATA_STEPS,
-                                  seed=w.seed, noise_mm=w.noise_mm)
+                                  seed=w.seed, noise_mm=w.noise_mm,
+                                  random_streams=w.random_streams)
     if path.exists():
         ds = TrajectoryDataset(path, plant)
         if ds.complete.size + len(ds.failures) >= trajectories:
@@ -492,7 +504,7 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
     if sim_key not in _CACHE:
         _CACHE[sim_key] = rodocp.Simulator(plant, dt=DT)
     try:
-        target = random_target(plant, seed)
+        target = random_target(plant, seed, random_streams=w.random_streams)
     except StaticsError as exc:  # no target to run to: a failed run, with the reason
         return {"segments": segments, "controller": name, "seed": seed,
                 "true_robot": w.seed, "world": world_key(w),
@@ -519,7 +531,6 @@ def _record(name: str, segments: int, seed: int, w, ctrl, res, seconds: float) -
             **res.summary(),
             "rms_mm": np.round(rms_mm, 4).tolist(),
             "solves_seconds": res.solves.tolist(),
-            "model_resets": int(getattr(ctrl, "model_resets", 0)),
             "sim_seconds": float(np.sum(res.sim_seconds))}
 
 
@@ -551,8 +562,9 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
                 "final_rms_mm_median": None, "final_rms_mm_p90": None,
                 "settle_steps_median": None, "settled_fraction": 0.0,
                 "median_reduction_capped": None, "solve_ms_median": None,
-                "solve_ms_p99": None, "failed_solves": 0, "final_rms_mm": [],
-                "rms_mm_median": [], "errors": sorted({r["error"] for r in failed})}
+                "solve_ms_p99": None, "failed_solves": 0, **counter_totals(rs),
+                "final_rms_mm": [], "rms_mm_median": [],
+                "errors": sorted({r["error"] for r in failed})}
     final = np.array([r["final_rms_mm"] for r in ok])
     settle = np.array([np.inf if r["settle_steps"] is None else r["settle_steps"] for r in ok])
     settle_median = float(np.median(settle))
@@ -570,6 +582,7 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
         "solve_ms_median": float(np.median(solves)),
         "solve_ms_p99": float(np.percentile(solves, 99)),
         "failed_solves": int(sum(r["failed_solves"] for r in rs)),
+        **counter_totals(rs),
         "final_rms_mm": final.tolist(),
         "rms_mm_median": np.median(rms, axis=0).round(4).tolist() if rms.size else [],
     }

@@ -24,6 +24,7 @@ from rodocp.control import random_target, run_closed_loop
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     command,
+    random_streams,
     results_folder,
     rollout_parser,
     rrd_folder,
@@ -51,8 +52,8 @@ def main(argv=None) -> int:
         sim = rodocp.Simulator(robot, dt=0.01)
         for seed in seeds:
             rrd = rrd_dir / f"sample_{robot.name}_seed{seed}.rrd"
-            res = run_closed_loop(robot, mpc, random_target(robot, seed), args.steps,
-                                  simulator=sim, rrd=rrd)
+            target = random_target(robot, seed, random_streams=random_streams())
+            res = run_closed_loop(robot, mpc, target, args.steps, simulator=sim, rrd=rrd)
             s = res.summary()
             print(f"{robot.name} seed {seed}: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e}"
                   f" ({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); rrd {rrd}", flush=True)

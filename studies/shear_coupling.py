@@ -25,7 +25,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import command, results_folder, study_parser, study_robot, write_results  # noqa: E402
+from common import (  # noqa: E402
+    command,
+    random_streams,
+    results_folder,
+    study_parser,
+    study_robot,
+    write_results,
+)
 
 STEPS = (5, 30)
 
@@ -64,7 +71,7 @@ def main(argv=None) -> int:
     results = {"command": command(argv), "robot": robot.name, "dynamics": args.dynamics,
                "steps_to_targets": {}, "ramp_hold": {}}
     for seed in range(3):
-        tau = random_target(robot, seed).tensions
+        tau = random_target(robot, seed, random_streams=random_streams()).tensions
         run = compare(robot, np.tile(tau, (max(STEPS), 1)))
         results["steps_to_targets"][str(seed)] = dict(
             run, **{f"after_{k}_steps_m": run["max_node_distance_m"][k - 1] for k in STEPS})

@@ -192,12 +192,14 @@ REFERENCE = Path(__file__).parent / "data" / "rti_reference.json"
 
 
 def test_multi_level_rti_with_refresh_period_1_is_the_exact_rti():
-    # the reference was made by the RTI before the multi-level option (tools/rti_reference.py)
+    # the reference was made by the RTI before the multi-level option (tools/rti_reference.py),
+    # on target 0 as that code drew it (the random streams before issue #35)
     ref = json.loads(REFERENCE.read_text())
     robot = load_robot("tendon_1seg")
+    target = random_target(robot, 0, random_streams="overlapping")
     for rti in (RealTimeNMPC(robot, nodes_per_segment=5, refresh=1),
                 RealTimeNMPC(robot, nodes_per_segment=5, refresh=4, refresh_threshold=1e-12)):
-        res = run_closed_loop(robot, rti, random_target(robot, 0), len(ref["tensions"]))
+        res = run_closed_loop(robot, rti, target, len(ref["tensions"]))
         np.testing.assert_allclose(res.tensions, ref["tensions"], rtol=0, atol=1e-9)
         assert all(rti.refreshed)  # the tiny threshold refreshes at every moving re-plan
 

@@ -11,6 +11,10 @@ dynamics: ``tests/data/full_physics_1seg``, ``tests/data/paper_1seg``): koopman_
 shape_control re-run two targets per controller; offset_free's and sample_trajectories'
 figures are checked against shape_control's runs (the same log, or the same controller,
 robot and seeds).
+
+Each re-run draws its targets, noise and true robots with the random-stream layout that the
+committed file records (none: made before issue #35, the overlapping layout), so that a cell
+made before the streams were separated is still checked against the code that can make it.
 """
 
 import json
@@ -26,13 +30,27 @@ FIXTURES = Path(__file__).parent / "data" / "control_quality"
 sys.path.insert(0, str(ROOT / "studies"))
 
 import protocol  # noqa: E402
-from common import RESULTS_BY_DYNAMICS  # noqa: E402
+from common import RESULTS_BY_DYNAMICS, STREAMS_VARIABLE, run_layout  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _streams_of_the_committed_results(monkeypatch):
+    """Every re-run below draws with the layout of the file it checks (study_results)."""
+    _LAYOUT["monkeypatch"] = monkeypatch
+    yield
+    _LAYOUT.clear()
+
+
+_LAYOUT: dict = {}
 
 
 def study_results(name: str, dynamics: str = "full") -> dict:
-    """A study's committed results JSON, where the study writes it for ``dynamics``."""
+    """A study's committed results JSON, where the study writes it for ``dynamics``; the
+    study code run from here on draws with the file's random-stream layout."""
     results = json.loads((RESULTS_BY_DYNAMICS[dynamics] / f"{name}.json").read_text())
     assert results["dynamics"] == dynamics
+    if "monkeypatch" in _LAYOUT:
+        _LAYOUT["monkeypatch"].setenv(STREAMS_VARIABLE, run_layout(results))
     return results
 
 
@@ -74,6 +92,7 @@ def test_recollected_data_refit_to_the_fixture_model(tmp_path):
 
     fixture = KoopmanModel.load(FIXTURES / "true0_1seg.npz")
     trajectories = fixture.provenance["trajectories"]
+    committed()  # the fixture's true robot and noise are those of the committed cell
     w = protocol.world("realistic", 0)
     protocol.ensure_true_data(tmp_path, 1, "paper", w, trajectories, workers=2)
     model = protocol.ensure_true_model(tmp_path, 1, "paper", w, trajectories)

@@ -119,8 +119,9 @@ result = run_closed_loop(robot, mpc, target, 150, rrd=work / "run.rrd")
 print({k: round(v, 6) if isinstance(v, float) else v for k, v in result.summary().items()})
 plot_closed_loop(result, work / "run.png", title="1-segment robot, Koopman MPC")
 from IPython.display import Image; Image(str(work / "run.png"))''',
-    md("Open the rollout in the Rerun viewer with `rerun run.rrd` (the path is printed below)."),
-    'print(work / "run.rrd")',
+    md("Open the rollout in the Rerun viewer with `rerun run.rrd` in the folder `work` (a "
+       "temporary folder: copy the file where you keep results)."),
+    'print("rollout:", (work / "run.rrd").name, f"({(work / \'run.rrd\').stat().st_size // 1000} kB)")',
 ]
 
 COMPARE = [

@@ -68,6 +68,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     import rodocp
     from rodocp.collect import CollectionSettings, collect
     from rodocp.control import LinearMPC, random_target, run_closed_loop
+    from rodocp.control.diagnosis import diagnose
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
     from rodocp.koopman.evaluation import prediction_errors
@@ -132,7 +133,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t0 = _stage(f"4/6 linear MPC (projected model, Q = 20 I) to {args.targets} random targets, "
                 f"{args.steps} steps each")
     mpc = LinearMPC(models["projected"], q="identity")
-    runs = []
+    runs, failures = [], {}
     for i in range(args.targets):
         target = random_target(robot, args.seed + i)
         rrd = out / f"target_{i}.rrd"
@@ -141,7 +142,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         plot_closed_loop(res, out / f"target_{i}.png",
                          title=f"{robot.name}, target seed {args.seed + i}")
         s = res.summary()
-        runs.append({"seed": args.seed + i, "target_tensions": target.tensions.tolist(), **s})
+        diagnosis = diagnose(mpc, res)
+        if diagnosis:
+            failures[f"linear MPC, target {i}"] = diagnosis
+        runs.append({"seed": args.seed + i, "target_tensions": target.tensions.tolist(), **s,
+                     "diagnosis": diagnosis})
         print(f"   target {i}: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
               f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}); solve median "
               f"{s['solve_ms_median']:.2f} ms; {s['real_time_factor']:.2f}× real time")
@@ -165,13 +170,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
         plot_closed_loop(res, out / "nmpc_target_0.png",
                          title=f"{robot.name}, NMPC ({args.nmpc}), target seed {args.seed}")
         s = res.summary()
+        diagnosis = diagnose(nmpc, res)
+        if diagnosis:
+            failures["nonlinear MPC"] = diagnosis
         nmpc_run = {"seed": args.seed, "nodes_per_segment": args.nmpc_nodes,
                     "scheme": args.nmpc, "cut_short_solves": nmpc.cut_short,
-                    **s, "mse": res.mse.tolist()}
+                    **s, "diagnosis": diagnosis, "mse": res.mse.tolist()}
         split = (f" (preparation {s['preparation_ms_median']:.0f} + feedback "
                  f"{s['feedback_ms_median']:.1f} ms)" if "preparation_ms_median" in s else
                  f" ({len(res.solves)} solves, {nmpc_run['cut_short_solves']} cut short by "
                  "the caps)")
+        if s["model_stalls"] or s["model_resets"]:
+            split += (f"; prediction model reset {s['model_resets']} and stalled "
+                      f"{s['model_stalls']} times")
         print(f"   NMPC: MSE {s['initial_mse']:.2e} -> {s['final_mse']:.2e} m² "
               f"({s['reduction']:.3g}×, lowest {s['min_mse']:.2e}), final RMS "
               f"{s['final_rms_mm']:.2f} mm; solve median {s['solve_ms_median']:.0f} ms{split}; "
@@ -201,12 +212,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                    for k, v in accuracy.items()},
                "closed_loop": [{k: v for k, v in r.items() if k != "mse"} for r in runs],
                "nmpc": None if nmpc_run is None else {k: v for k, v in nmpc_run.items()
-                                                      if k != "mse"}}
+                                                      if k != "mse"},
+               "failed_stages": failures}
     (out / "results.json").write_text(json.dumps(results, indent=1))
     (out / "report.md").write_text(_report(results, runs))
     print(f"\nreport: {out / 'report.md'} (figures, table, results.json)")
     print(f"rollouts: open with `rerun {out / 'target_0.rrd'}` (one .rrd per target)")
     print(f"total {timings['total']:.0f} s")
+    if failures:
+        for stage, diagnosis in failures.items():
+            print(f"FAILED: {stage}: {diagnosis}")
+        return 1
+    print("diagnosis: every closed loop controlled the robot")
     return 0
 
 

@@ -17,7 +17,7 @@ from rodocp.progress import Progress, progress_bar
 from rodocp.robot import Robot
 from rodocp.sim import SimulationError, Simulator
 
-__all__ = ["Controller", "ClosedLoopResult", "run_closed_loop"]
+__all__ = ["COUNTERS", "Controller", "ClosedLoopResult", "controller_counters", "run_closed_loop"]
 
 
 class Controller(Protocol):
@@ -31,6 +31,18 @@ class Controller(Protocol):
 
     def control(self, measurement: Measurement) -> ControlStep:
         """Tensions for the next step from the latest measurement."""
+
+
+COUNTERS = ("cut_short", "model_resets", "model_stalls")
+"""What a controller counts of its own rescues, recorded with every run (0 for a controller
+that has none): solves stopped by their iteration or time cap (``cut_short``), re-plans whose
+prediction model was restarted at the static equilibrium of the input (``model_resets``) or
+held at its last converged state (``model_stalls``)."""
+
+
+def controller_counters(controller) -> dict[str, int]:
+    """The :data:`COUNTERS` of ``controller`` since its last ``reset``."""
+    return {name: int(getattr(controller, name, 0)) for name in COUNTERS}
 
 
 FINAL_WINDOW = 20
@@ -67,6 +79,13 @@ class ClosedLoopResult:
     """Real-time iteration controllers: preparation-phase wall time per re-plan, s."""
     feedback_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Real-time iteration controllers: feedback-phase wall time per re-plan, s."""
+    counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTERS, 0))
+    """The controller's :data:`COUNTERS` over the run."""
+
+    @property
+    def replans(self) -> int:
+        """Steps at which the controller solved (not those at which it held its input)."""
+        return sum(s != "hold" for s in self.statuses)
 
     @property
     def initial_mse(self) -> float:
@@ -126,6 +145,7 @@ class ClosedLoopResult:
                 "solve_ms_median": 1e3 * float(np.median(solves)),
                 "solve_ms_p99": 1e3 * float(np.percentile(solves, 99)),
                 "real_time_factor": self.real_time_factor, "error": self.error,
+                "replans": self.replans, **self.counters,
                 **_phase_summary("preparation", self.preparation_seconds),
                 **_phase_summary("feedback", self.feedback_seconds)}
 
@@ -240,4 +260,4 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     return ClosedLoopResult(np.array(mse), np.array(tensions).reshape(-1, m), np.array(solve_s),
                             np.array(sim_s), failed, np.array(points), target, dt, error,
                             statuses, succeeded, np.array(phases["preparation"]),
-                            np.array(phases["feedback"]))
+                            np.array(phases["feedback"]), controller_counters(controller))

@@ -22,14 +22,21 @@ def diagnose(controller, result: ClosedLoopResult) -> str | None:
     """The cause of a failed closed loop, or None when the controller worked.
 
     A run failed when the simulation stopped, when at least :data:`FAILED_FRACTION` of the
-    controller's solves failed (the held steps of a multi-rate controller do not count), or
-    when the shape ended farther from the target than it started.
+    controller's solves failed (the held steps of a multi-rate controller do not count), when
+    its prediction model stalled (held at its last converged state) at more than that
+    fraction of the re-plans, or when the shape ended farther from the target than it started.
     """
     if result.error:
         return f"the simulation stopped: {result.error}"
-    solved = [s for s in result.statuses if s != "hold"]
-    if solved and result.failed_solves >= FAILED_FRACTION * len(solved):
-        what = f"{result.failed_solves} of {len(solved)} solves failed"
+    replans = result.replans
+    stalls = result.counters.get("model_stalls", 0)
+    if replans and stalls > FAILED_FRACTION * replans:
+        return (f"the prediction model stalled at {stalls} of {replans} re-plans (no step "
+                f"and no static equilibrium of the applied input converged): the controller "
+                f"planned on a state it could not follow; try more nodes or a shorter "
+                f"prediction step")
+    if replans and result.failed_solves >= FAILED_FRACTION * replans:
+        what = f"{result.failed_solves} of {replans} solves failed"
     elif result.reduction < 1.0:
         what = (f"the shape ended farther from the target than it started (MSE "
                 f"{result.initial_mse:.3g} → {result.final_mse:.3g} m²)")

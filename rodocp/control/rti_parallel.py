@@ -47,7 +47,8 @@ def _serve(conn, robot, kwargs: dict) -> None:
         prepared = rti.prepare(rti.prediction.sim.save_state(), rti.u_prev, rti._V0)
         qp = None if prepared is None else (prepared.H, prepared.g0, prepared.G)
         conn.send((qp, rti.prediction.points(), time.perf_counter() - t0,
-                   rti.model_resets, rti.refreshed[-1] if rti.refreshed else True))
+                   (rti.model_resets, rti.model_stalls),
+                   rti.refreshed[-1] if rti.refreshed else True))
 
 
 class ParallelRTI(RealTimeNMPC):
@@ -114,7 +115,8 @@ class ParallelRTI(RealTimeNMPC):
             return ControlStep(self.u_prev.copy(), time.perf_counter() - t0, True, "hold")
         if not self._conn.poll():
             self.late += 1
-        qp, points, preparation, self.model_resets, refreshed = self._conn.recv()
+        qp, points, preparation, (self.model_resets, self.model_stalls), refreshed = \
+            self._conn.recv()
         self._pending = False
         waited = time.perf_counter() - t0
         self._update_disturbance(measurement, points)

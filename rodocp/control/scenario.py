@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rodocp.control.targets import Measurement
+from rodocp.random_streams import DISJOINT, Stream, check_layout, generator
 from rodocp.robot import Robot
 from rodocp.shape import Shape
 
@@ -54,6 +55,9 @@ class Scenario:
         Unmodelled tip payload, g.
     seed
         Seeds the true robot's parameter errors (``true_robot``) and the sensor noise.
+    random_streams
+        The layout of the random streams (:mod:`rodocp.random_streams`): ``"disjoint"``;
+        ``"overlapping"`` only reproduces results made before issue #35.
     """
 
     name: str = "ideal"
@@ -61,8 +65,10 @@ class Scenario:
     mismatch: float = 0.0
     payload_g: float = 0.0
     seed: int = 0
+    random_streams: str = DISJOINT
 
     def __post_init__(self) -> None:
+        check_layout(self.random_streams)
         for key in ("noise_mm", "mismatch", "payload_g"):
             value = getattr(self, key)
             if not (np.isfinite(value) and value >= 0):
@@ -81,7 +87,7 @@ class Scenario:
         """The plant: ``nominal`` with this scenario's seeded parameter errors and payload."""
         if self.mismatch == 0 and self.payload_g == 0:
             return nominal
-        rng = np.random.default_rng([int(self.seed), 28])
+        rng = generator(Stream.TRUE_ROBOTS, self.seed, layout=self.random_streams)
         s = self.mismatch
         segments = []
         for seg in nominal.segments:
@@ -104,9 +110,10 @@ class Scenario:
     def sensor(self, points_per_segment: int, run: int | None = None) -> NoisySensor:
         """The measurement of this scenario, seeded by the scenario's seed and, when given,
         ``run`` (e.g. a target's seed: every run of a study then gets its own noise draw)."""
-        key = [int(self.seed), 29] if run is None else [int(self.seed), 29, int(run)]
+        keys = () if run is None else (run,)
         return NoisySensor(points_per_segment, 1e-3 * self.noise_mm,
-                           np.random.default_rng(key))
+                           generator(Stream.RUN_NOISE, self.seed, *keys,
+                                     layout=self.random_streams))
 
 
 class NoisySensor:
@@ -140,14 +147,14 @@ SCENARIOS = {
 """The named scenarios (``--scenario``)."""
 
 
-def scenario(name: str, seed: int = 0) -> Scenario:
-    """A named scenario (:data:`SCENARIOS`) with ``seed``.
+def scenario(name: str, seed: int = 0, random_streams: str = DISJOINT) -> Scenario:
+    """A named scenario (:data:`SCENARIOS`) with ``seed`` (and the random streams' layout).
 
     Raises
     ------
     ValueError
-        For an unknown name.
+        For an unknown name or layout.
     """
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}")
-    return SCENARIOS[name].with_seed(seed)
+    return replace(SCENARIOS[name].with_seed(seed), random_streams=check_layout(random_streams))

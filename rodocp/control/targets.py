@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rodocp.random_streams import DISJOINT, Stream, generator
 from rodocp.robot import Robot
 from rodocp.shape import Shape
 
@@ -54,12 +55,16 @@ def target_from_shape(shape: Shape, points_per_segment: int, seed: int | None = 
 
 
 def random_target(robot: Robot, seed: int, *, points_per_segment: int = 10,
-                  u_max: float = 8.0) -> Target:
-    """The static shape at tensions drawn U(0, ``u_max``) N from ``numpy.random.default_rng``
-    seeded by ``[seed, 7]`` (7 keeps targets independent of the data set draws)."""
+                  u_max: float = 8.0, stream: Stream = Stream.TARGETS,
+                  random_streams: str = DISJOINT) -> Target:
+    """The static shape at tensions drawn U(0, ``u_max``) N from target ``seed`` of
+    ``stream`` (:data:`~rodocp.random_streams.Stream.TARGETS`, or ``TUNING_TARGETS`` for the
+    targets that controller settings are chosen on): its own stream, so that no target is a
+    point of the training data (:mod:`rodocp.random_streams`; ``random_streams`` =
+    ``"overlapping"`` only reproduces results made before issue #35)."""
     from rodocp.rod.statics import solve_statics
 
-    rng = np.random.default_rng([int(seed), 7])
+    rng = generator(stream, seed, layout=random_streams)
     tensions = rng.uniform(0.0, u_max, robot.num_tendons)
     return target_from_shape(solve_statics(robot, tensions), points_per_segment, seed)
 
