@@ -51,7 +51,8 @@ MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max"
 OFFSET_FREE_GAIN = 0.03
 """Gain β of the offset-free Koopman MPC's integral action (``LinearMPC(integral=β)``). Tried:
 0.01, 0.03, 0.1 on 1 segment (5 targets of true robot 0: 4.7, 0.42, 2.4 mm median final RMS)
-and 0.03, 0.06 on 2 segments (4 targets: 1.3, 0.96 mm); those targets are among the study's."""
+and 0.03, 0.06 on 2 segments (4 targets: 1.3, 0.96 mm); those targets are among the study's,
+so its figures are tuned in-sample (the docs say so where they show them)."""
 OBSERVER_GAIN = 0.02
 """Gain of the input-disturbance observer (``LinearMPC(offset_free=β)``, the ideal scenario's
 offset-free controller of studies/offset_free.py)."""
@@ -351,7 +352,8 @@ CONTROLLERS = {
     RTI_MULTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, "
                                      "RTI_MULTI_SETTINGS): sensitivities every 3 re-plans"),
     QUASI_STATIC: ControllerSpec(False, "QuasiStaticController(nominal robot): inverse "
-                                        "statics by IPOPT every step"),
+                                        "statics by IPOPT every step, feed-forward (it "
+                                        "never reads the measurement)"),
     OPEN_LOOP: ControllerSpec(False, "holds the nominal robot's inverse statics of the "
                                      "target from the first step"),
     ORACLE: ControllerSpec(False, "holds the true robot's own target tensions (an oracle: "

@@ -72,7 +72,8 @@ def add_parser(sub) -> None:
     offset.add_argument("--integral", type=float, metavar="GAIN", nargs="?", const=0.03,
                         help="offset-free Koopman MPC by integral action on the measured shape "
                              "error, gain in (0, 1] (default when given without a value: 0.03, "
-                             "the control-quality study's, robust to sensor noise)")
+                             "the control-quality study's, robust to sensor noise; chosen on "
+                             "that study's own targets)")
     p.add_argument("--save", help="log the rollout to a Rerun .rrd file")
     p.add_argument("--plot", help="figure of the MSE over time and final shape (.png)")
     add_scenario_options(p)

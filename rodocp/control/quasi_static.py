@@ -8,7 +8,10 @@ where p_i(u) are the measured backbone points of the *static* shape at tensions 
 model, :class:`~rodocp.rod.statics.StaticsSolver`), p* the target. The statics solve enters
 CasADi's IPOPT as a :class:`casadi.Callback` whose Jacobian is formed from warm-started statics
 solves (forward differences in u), and IPOPT uses a limited-memory Hessian. It ignores the
-robot's dynamics: what the comparison with MPC shows is what a dynamic model is worth.
+robot's dynamics: what the comparison with MPC shows is what a dynamic model is worth. It
+also never reads the measurement (``control`` ignores it): it is feed-forward inverse statics
+of the robot it was built from, which is why the tables call it "inverse statics,
+feed-forward".
 
 Note that equal tension added to all tendons of a segment does not change a straight-tendon
 robot's shape (only its compression), so the tensions are determined only up to that common
