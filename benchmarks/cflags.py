@@ -5,9 +5,9 @@ Run:  python benchmarks/cflags.py [--segments 1,3] [--dynamics full] [--steps 25
 
 Both builds of each robot's step are loaded into one process and timed alternately on the same
 ramp-and-hold trajectory (seed 0), so the machine's load hits both alike; the figure is the
-median step time over steps and repeats, and their ratio. Issue #35 asks to choose between
-keying the compile cache by the CPU (native code) and building for a portable baseline, on
-these figures. Writes ``benchmarks/results/cflags.json``.
+median over the repeats of each build's median step time, and their ratio. Issue #35 asks to
+choose between keying the compile cache by the CPU (native code) and building for a portable
+baseline, on these figures. Writes ``benchmarks/results/cflags.json``.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import argparse
 
 import numpy as np
 from _results import row, write
+from robustness import ramp_hold_median
 
 import rodocp
 import rodocp.compile as compile_module
-from rodocp.data import RampHoldSchedule
 from rodocp.sim import Simulator
 
 BUILDS = {"native": ("-march=native",), "portable": ()}
@@ -35,17 +35,6 @@ def simulator(robot: rodocp.Robot, march: tuple[str, ...]) -> Simulator:
         compile_module.CFLAGS = saved
 
 
-def step_times(sim: Simulator, steps: int) -> list[float]:
-    """Seconds per step of the data sets' first ramp-and-hold trajectory."""
-    schedule = RampHoldSchedule(sim.robot.num_tendons, seed=0)
-    sim.reset()
-    times = []
-    for k in range(steps):
-        sim.advance(schedule.tension(k))
-        times.append(sim.last_stats.seconds)
-    return times
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -59,11 +48,11 @@ def main() -> None:
         for n in (int(v) for v in args.segments.split(",")):
             robot = rodocp.load_robot(f"tendon_{n}seg", dynamics=dynamics)
             sims = {name: simulator(robot, march) for name, march in BUILDS.items()}
-            times = {name: [] for name in BUILDS}
-            for _ in range(args.repeats):
+            medians = {name: [] for name in BUILDS}
+            for _ in range(args.repeats):  # alternately: the machine's load hits both alike
                 for name, sim in sims.items():
-                    times[name] += step_times(sim, args.steps)
-            ms = {name: 1e3 * float(np.median(t)) for name, t in times.items()}
+                    medians[name].append(ramp_hold_median(sim, args.steps, seed=0))
+            ms = {name: 1e3 * float(np.median(t)) for name, t in medians.items()}
             ratio = ms["portable"] / ms["native"]
             figures[f"{n}seg_{dynamics}"] = {"step_ms_median": ms, "portable_over_native": ratio}
             print(f"{n} seg, {dynamics}: native {ms['native']:.3f} ms, portable "

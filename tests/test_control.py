@@ -266,11 +266,12 @@ def test_integral_action_removes_the_steady_state_error_of_a_mismatched_model():
     from rodocp.control import random_target
     from rodocp.control.scenario import scenario
 
-    world = scenario("realistic", 0)
+    # the fixture's true robot 0, drawn (as its target) with the streams before issue #35
+    world = scenario("realistic", 0, "overlapping")
     plant = world.true_robot(rodocp.load_robot("tendon_1seg", dynamics="paper"))
     model = KoopmanModel.load(Path(__file__).parent / "data" / "control_quality" /
                               "true0_1seg.npz")
-    target = random_target(plant, 6)
+    target = random_target(plant, 6, random_streams="overlapping")
     sim = rodocp.Simulator(plant, dt=0.01)
     plain, integral = (run_closed_loop(plant, LinearMPC(model, integral=beta), target, 300,
                                        simulator=sim)

@@ -187,3 +187,16 @@ def test_a_continuation_that_stops_short_of_the_tensions_is_not_converged(monkey
 
     monkeypatch.setattr(solver, "_newton", converges_short_of_tau)
     assert not solver._continuation(tau).converged
+
+
+def test_a_solve_does_not_depend_on_the_jacobian_an_earlier_solve_left():
+    # 1-segment robot with a 50 g tip payload (compressive, above the Euler load): after the
+    # solve at zero tension (as a simulator's reset does) Newton with the kept Jacobian did
+    # not converge for these tensions, and neither did the continuation; a fresh one does
+    robot = rodocp.load_robot("tendon_1seg", dynamics="paper").with_changes(
+        tip_force=(0.0, 0.0, -0.05 * 9.81), name="payload50g")
+    tau = np.array([2.9154674669587246, 4.090694362875492, 3.660608081418811])
+    fresh = StaticsSolver(robot).solve(tau)
+    solver = StaticsSolver(robot)
+    solver.solve(np.zeros(3))
+    np.testing.assert_allclose(solver.solve(tau).positions, fresh.positions, atol=1e-9)

@@ -205,7 +205,9 @@ def test_sample_trajectories_study(data_dir, tmp_path, monkeypatch):
     assert [r["seed"] for r in out["runs"]] == [0, 1]
     for r in out["runs"]:
         assert r["reduction"] >= 100 and sorted(map(int, r["snapshots"])) == [0, 25, 50, 75, 100]
-        assert Path(r["rrd"]).stat().st_size > 1000
+        # recorded without this machine's folder: the name, in --rrd-dir
+        assert r["rrd"] == f"…/{Path(r['rrd']).name}"
+        assert (tmp_path / "rrd" / Path(r["rrd"]).name).stat().st_size > 1000
     assert (tmp_path / "sample_trajectories.png").stat().st_size > 1000
 
 

@@ -163,8 +163,11 @@ def nmpc(dyn: str) -> str:
         runs = "/".join(str(rows[c]["runs"]) for rows in r["table"].values() if c in rows)
         ms = " / ".join(fmt(rows[c]["solve_ms_median"]) for rows in r["table"].values()
                         if c in rows)
-        counts = "".join(rescues(rows[c]) for rows in r["table"].values() if c in rows)
-        cells.append(f"{c}: {per_robot(vals)}, {runs} targets, {ms} ms per solve{counts}")
+        robots = [rows[c] for rows in r["table"].values() if c in rows]
+        counts = "".join(f", {word} {' / '.join(str(row.get(key) or 0) for row in robots)}"
+                         for key, word in RESCUES if any(row.get(key) for row in robots))
+        cells.append(f"{label(c)}: {per_robot(vals)}, {runs} targets, {ms} ms per solve"
+                     f"{counts}")
     return "; ".join(cells)
 
 
@@ -231,6 +234,11 @@ RESCUES = (("model_stalls", "stalled"), ("cut_short_solves", "capped"),
 """A cell's counts of the controllers' rescues (summed over its runs), as the tables say them."""
 UNRECORDED = ("Cells without stall or cap counts were made before the runs recorded them "
               "(issue #35): their stalled re-plans and capped solves are unknown.")
+
+
+def label(controller: str) -> str:
+    """A controller's name in the tables (the results files' name otherwise)."""
+    return "inverse statics, feed-forward" if controller == "quasi-static" else controller
 
 
 def rescues(row: dict) -> str:

@@ -79,6 +79,12 @@ class StaticsSolver:
         x_start = self.problem.curvature_guess(tau) if x0 is None else np.asarray(x0, float)
         result = self._newton(x_start, tau)
         if not result.converged:
+            # a fresh Jacobian from the same start: the one kept from an earlier solve (e.g. a
+            # simulator's reset at zero tension) can lead Newton astray where a fresh one
+            # converges (a 50 g tip payload: 10 iterations fresh, 92 without convergence after)
+            self.newton.forget_jacobian()
+            result = self._newton(x_start, tau)
+        if not result.converged:
             result = self._continuation(tau)
         self.last_result = result
         if not result.converged:
