@@ -44,10 +44,17 @@ def _streams_of_the_committed_results(monkeypatch):
 _LAYOUT: dict = {}
 
 
-def study_results(name: str, dynamics: str = "full") -> dict:
-    """A study's committed results JSON, where the study writes it for ``dynamics``; the
-    study code run from here on draws with the file's random-stream layout."""
-    results = json.loads((RESULTS_BY_DYNAMICS[dynamics] / f"{name}.json").read_text())
+DISJOINT = "disjoint_streams"
+"""The subfolder of a dynamics' results that holds the cells re-run with the disjoint random
+streams (issue #35), beside the files made before with the overlapping ones."""
+
+
+def study_results(name: str, dynamics: str = "full", folder: str = "") -> dict:
+    """A study's committed results JSON, where the study writes it for ``dynamics`` (or in its
+    ``folder`` there); the study code run from here on draws with the file's random-stream
+    layout."""
+    path = RESULTS_BY_DYNAMICS[dynamics] / folder / f"{name}.json"
+    results = json.loads(path.read_text())
     assert results["dynamics"] == dynamics
     if "monkeypatch" in _LAYOUT:
         _LAYOUT["monkeypatch"].setenv(STREAMS_VARIABLE, run_layout(results))
@@ -141,14 +148,15 @@ PAPER_ONLY = ["projected, weighted Q, offset-free", "projected, Q = 20 I, tuned 
               "projected, weighted Q, tuned R", "projected, weighted Q, tuned R, offset-free"]
 
 
+@pytest.mark.parametrize("folder", ["", DISJOINT])
 @pytest.mark.parametrize(("dynamics", "controller"),
                          [("full", c) for c in SHAPE_CONTROLLERS]
                          + [("paper", c) for c in SHAPE_CONTROLLERS + PAPER_ONLY])
 def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, controller,
-                                                                    tmp_path):
+                                                                    folder, tmp_path):
     from rodocp.koopman import KoopmanModel
 
-    results = study_results("shape_control", dynamics)
+    results = study_results("shape_control", dynamics, folder)
     for name in MODELS_1SEG:  # the descriptions are the models' own
         model = KoopmanModel.load(FIXTURE_MODELS[dynamics] / f"{name}.npz")
         assert results["models"][name] == model.describe()

@@ -206,7 +206,11 @@ def cmd_control(args: argparse.Namespace) -> int:
           + (f" (preparation {s['preparation_ms_median']:.2f} + feedback "
              f"{s['feedback_ms_median']:.2f} ms)" if "preparation_ms_median" in s else "")
           + "; "
-          f"{s['failed_solves']} failed solves; {s['real_time_factor']:.2f}× real time")
+          f"{s['failed_solves']} failed solves"
+          + "".join(f", {s[key]} {what}" for key, what in (
+              ("cut_short", "cut short by a cap"), ("model_resets", "model resets"),
+              ("model_stalls", "stalled model steps")) if s[key])
+          + f"; {s['real_time_factor']:.2f}× real time")
     settled = s["settle_steps"]
     print(f"final RMS distance to the target {s['final_rms_mm']:.2f} mm (mean of the last "
           f"{FINAL_WINDOW} steps); " + (f"within {SETTLE_MM:g} mm from step {settled}"
