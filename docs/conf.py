@@ -25,7 +25,7 @@ nitpicky = True
 nitpick_ignore_regex = [
     (r"py:.*", r"(np|numpy|ca|casadi|zarr|dask|distributed|rr|rerun|control|scipy|plt|"
                r"matplotlib|argparse|pathlib|collections|typing|concurrent|multiprocessing|"
-               r"tqdm)(\..*)?"),
+               r"tqdm|enum|os)(\..*)?"),
     (r"py:.*", r"(Path|Any|Callable|Iterable|Iterator|Mapping|Sequence|Literal|TypeVar|T|"
                r"ndarray|ArrayLike|optional|callable|array|array_like|SX|MX|DM|Function|"
                r"StateSpace|Figure|rodocp\.progress\.T)"),

@@ -62,7 +62,7 @@ _OVERLAPPING = {
 
 
 def check_layout(layout: str) -> str:
-    """``layout`` if it is one of :data:`LAYOUTS`, else a ValueError naming the allowed ones."""
+    """``layout`` if it is one of ``LAYOUTS``, else a ValueError naming the allowed ones."""
     if layout not in LAYOUTS:
         raise ValueError(f"unknown random-stream layout {layout!r}; allowed: "
                          f"{', '.join(LAYOUTS)}")

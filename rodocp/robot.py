@@ -200,7 +200,7 @@ class Tendon:
     def describe(self) -> dict[str, Any]:
         """JSON-able description; a custom routing is recorded by its expression, as CasADi
         prints it (about 6 digits) and with the exact fingerprint of its algorithm
-        (:func:`expression_fingerprint`), so that two routings differing in any digit differ."""
+        (``expression_fingerprint``), so that two routings differing in any digit differ."""
         d: dict[str, Any] = {"offset": self.offset, "angle": self.angle, "span": self.span}
         if callable(self.routing):
             s = ca.SX.sym("s")

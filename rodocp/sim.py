@@ -360,7 +360,7 @@ class Simulator:
 
     def step_residual(self, tensions: Any = None) -> float:
         """The last step's residual at ``tensions`` (default: the tensions it was given), in
-        Newton's convergence norm max |F_i| / max(1, |x_i|), with the history and c0 that
+        Newton's convergence norm ``max_i |F_i| / max(1, |x_i|)``, with the history and c0 that
         step solved (the BDF-α step's, or the last backward-Euler sub-step's).
 
         An accepted step is ≤ the tolerance (≤ 1000× it where Newton's step fell below
