@@ -110,9 +110,10 @@ def _run(item: tuple[str, int, str, int, int, str]) -> dict:
     robot = study_robot(segments, dynamics)
     if ("sim", segments, dynamics) not in _CACHE:
         _CACHE["sim", segments, dynamics] = rodocp.Simulator(robot, dt=0.01)
-    if (segments, name, dynamics) not in _CACHE:
-        _CACHE[segments, name, dynamics] = make_controller(Path(data), segments, name, robot)
-    ctrl = _CACHE[segments, name, dynamics]
+    key = (segments, name, dynamics, str(data))  # a Koopman MPC is its data folder's model's
+    if key not in _CACHE:
+        _CACHE[key] = make_controller(Path(data), segments, name, robot)
+    ctrl = _CACHE[key]
     res = run_closed_loop(robot, ctrl, random_target(robot, seed,
                                                      random_streams=random_streams()),
                           steps, simulator=_CACHE["sim", segments, dynamics])

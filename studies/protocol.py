@@ -514,7 +514,10 @@ def run_target(data: Path, segments: int, dynamics: str, name: str, seed: int, s
                 "error": f"target: {exc}", "final_rms_mm": None, "settle_steps": None,
                 "initial_mse": None, "final_mse": None, "failed_solves": 0,
                 "solve_ms_median": 0.0, "rms_mm": [], "solves_seconds": []}
-    key = (name, segments, dynamics, world_key(w) if CONTROLLERS[name].data_driven else "")
+    # a data-driven controller is its model's: of this true robot (its parameters, not its
+    # name, which the random-stream layouts share) and of this data folder
+    key = (name, segments, dynamics,
+           (plant.spec_hash(), str(data)) if CONTROLLERS[name].data_driven else "")
     if not reusable(name) or key not in _CACHE:
         ctrl = make_controller(name, data, segments, dynamics, w, target, trajectories)
         if reusable(name):

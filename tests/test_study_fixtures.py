@@ -61,28 +61,34 @@ def study_results(name: str, dynamics: str = "full", folder: str = "") -> dict:
     return results
 
 
-def committed() -> dict:
-    results = study_results("control_quality_realistic", "paper")
+#: the true robots' models of each committed control-quality cell, by its results folder
+TRUE_MODELS = {"": FIXTURES, "disjoint_streams": FIXTURES.with_name("control_quality_disjoint")}
+
+
+def committed(folder: str = "") -> dict:
+    results = study_results("control_quality_realistic", "paper", folder)
     assert results["scenario"]["name"] == "realistic"
     return results
 
 
-def fixture_data(tmp_path: Path, trajectories: int) -> Path:
+def fixture_data(tmp_path: Path, trajectories: int, models: Path = FIXTURES) -> Path:
     """A data folder laid out as the study's, holding the fixture models only."""
     for k in range(protocol.TRUE_ROBOTS):
         w = protocol.world("realistic", k)
         path = protocol.true_model_file(tmp_path, 1, "paper", w, trajectories)
         path.parent.mkdir(parents=True, exist_ok=True)
         for suffix in (".npz", ".json"):  # a model is its matrices and its provenance
-            shutil.copy(FIXTURES / f"true{k}_1seg{suffix}", path.with_suffix(suffix))
+            shutil.copy(models / f"true{k}_1seg{suffix}", path.with_suffix(suffix))
     return tmp_path
 
 
+@pytest.mark.parametrize("folder", list(TRUE_MODELS))
 @pytest.mark.parametrize("controller", [protocol.KOOPMAN, protocol.OFFSET_FREE])
-def test_committed_control_quality_figures_are_what_the_code_computes(controller, tmp_path):
-    results = committed()
+def test_committed_control_quality_figures_are_what_the_code_computes(controller, folder,
+                                                                      tmp_path):
+    results = committed(folder)
     trajectories = results["protocol"]["data"]["trajectories"]
-    data = fixture_data(tmp_path, trajectories)
+    data = fixture_data(tmp_path, trajectories, TRUE_MODELS[folder])
     row = results["table"]["tendon_1seg"][controller]
     by_seed = dict(zip(row["seeds"], row["final_rms_mm"], strict=True))
     for seed in (0, 1):  # true robots 0 and 1
