@@ -37,6 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
+    counter_totals,
     read_run_log,
     recorded_commands,
     results_folder,
@@ -107,6 +108,7 @@ def summarize(runs: list[dict]) -> dict:
                 "solve_ms_median": float(np.median(solve)),
                 "solve_ms_p99": float(np.percentile(solve, 99)),
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),
+                **counter_totals(rs),
                 "simulation_errors": int(sum(1 for r in rs if r["error"])),
                 "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
                 # per target (null: stopped by an error), so a re-run can check them
