@@ -30,14 +30,15 @@ _DATA_OPTION = re.compile(r"--data[= ](\S+)")
 
 @functools.cache
 def code_version() -> str:
-    """The git commit of the rodocp source that runs (``+dirty`` when it has uncommitted
-    changes to tracked files), or ``rodocp <version>`` for an installed copy outside git."""
+    """The git commit of the rodocp source that runs (``+dirty`` when its Python files have
+    uncommitted changes), or ``rodocp <version>`` for an installed copy outside git."""
     try:
         commit = subprocess.run(["git", "-C", str(_PACKAGE), "rev-parse", "HEAD"],
                                 capture_output=True, text=True, timeout=10, check=True
                                 ).stdout.strip()
+        # code only: a results file that a study rewrites is not a change of its code
         dirty = subprocess.run(["git", "-C", str(_PACKAGE), "status", "--porcelain",
-                                "--untracked-files=no"],
+                                "--untracked-files=no", "--", "*.py"],
                                capture_output=True, text=True, timeout=10, check=True
                                ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
