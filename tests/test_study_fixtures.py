@@ -130,11 +130,13 @@ def fixture_models(tmp_path: Path, dynamics: str) -> Path:
     return tmp_path
 
 
-@pytest.mark.parametrize("dynamics", ["full", "paper"])
-def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(dynamics, tmp_path):
+@pytest.mark.parametrize(("dynamics", "folder"),
+                         [("full", ""), ("paper", ""), ("paper", "disjoint_streams")])
+def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(dynamics, folder,
+                                                                      tmp_path):
     import koopman_vs_nmpc
 
-    results = study_results("koopman_vs_nmpc", dynamics)
+    results = study_results("koopman_vs_nmpc", dynamics, folder)
     assert all("from_earlier_log" not in row for rows in results["table"].values()
                for row in rows.values())
     row = results["table"]["tendon_1seg"]["Koopman MPC"]
