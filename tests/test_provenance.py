@@ -76,9 +76,13 @@ def test_code_version_is_the_commit_of_the_source_that_runs():
     assert code_version().split("+")[0] == head.stdout.strip()
 
 
-def test_every_run_log_line_names_its_commit_and_random_streams(tmp_path):
+def test_every_run_log_line_names_its_commit_and_random_streams(tmp_path, monkeypatch):
     sys.path.insert(0, str(ROOT / "studies"))
+    import common
     from common import run_logged
+
+    # run_logged counts the process's runs for the next results file: not this test's
+    monkeypatch.setattr(common, "_RUN_TIME", dict(common._RUN_TIME))
 
     log = tmp_path / "runs.jsonl"
     done = {}
