@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DATA", "ABSOLUTE_PATH", "code_version", "portable", "portable_path"]
+__all__ = ["DATA", "ABSOLUTE_PATH", "code_version", "data_folders", "portable",
+           "portable_path"]
 
 DATA = "DATA"
 """The placeholder for the data folder in recorded paths and commands (as in the README)."""
@@ -25,7 +26,12 @@ _PACKAGE = Path(__file__).resolve().parent
 ABSOLUTE_PATH = re.compile(r"(?<![\w.~/+=-])/(?:[\w.+-]+/)+[\w.+-]*")
 """An absolute path of two or more components inside a text (``/data/1seg.zarr``; not
 ``m/s``, ``1/3`` or ``E / 2``)."""
-_DATA_OPTION = re.compile(r"--data[= ](\S+)")
+_DATA_OPTION = re.compile(r"--data[= ](/\S+)")
+
+
+def data_folders(text: str) -> list[str]:
+    """The absolute data folders that the commands in ``text`` name (``--data X``)."""
+    return [m.group(1) for m in _DATA_OPTION.finditer(text)]
 
 
 @functools.cache
@@ -103,6 +109,5 @@ def portable(value: Any, data: Folders = None) -> Any:
         return [portable(v, data) for v in value]
     if not isinstance(value, str):
         return value
-    own = _DATA_OPTION.search(value)
-    folders = _folders(data) + ([own.group(1)] if own and os.path.isabs(own.group(1)) else [])
+    folders = _folders(data) + data_folders(value)[:1]
     return ABSOLUTE_PATH.sub(lambda m: portable_path(m.group(0), folders), value)

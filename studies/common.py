@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from rodocp.provenance import code_version, portable
+from rodocp.provenance import code_version, data_folders, portable
 from rodocp.random_streams import DISJOINT, OVERLAPPING, check_layout
 
 RESULTS = Path(__file__).parent / "results"
@@ -20,16 +20,6 @@ STREAMS_VARIABLE = "RODOCP_RANDOM_STREAMS"
 """Environment variable naming the random-stream layout of a study run (default
 ``"disjoint"``; ``"overlapping"`` only reproduces the results made before issue #35, as the
 fixture tests do for the committed cells that record no layout)."""
-
-
-def _option_value(argv: list[str], option: str) -> str | None:
-    """The value of ``option`` in a command line (``--data X`` or ``--data=X``), or None."""
-    for i, a in enumerate(argv):
-        if a == option and i + 1 < len(argv):
-            return argv[i + 1]
-        if a.startswith(option + "="):
-            return a.split("=", 1)[1]
-    return None
 
 
 def random_streams() -> str:
@@ -106,7 +96,7 @@ def write_results(folder: str | Path, name: str, results: dict,
                    run_times=_run_times(out))
     # no path of this machine: the data folder is DATA, the repository's files relative
     commands = results.get("commands") or [results.get("command") or command(None)]
-    results = portable(results, data=_option_value(commands[-1].split(), "--data"))
+    results = portable(results, data=data_folders(commands[-1]))
     out.write_text(json.dumps(results, indent=indent))
     plot(results, out.with_suffix(".png"))
     print(f"wrote {out} and {out.with_suffix('.png')}")

@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
 
-from rodocp.provenance import ABSOLUTE_PATH, portable
+from rodocp.provenance import ABSOLUTE_PATH, data_folders, portable
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA_OPTION = re.compile(r"--data[= ](/\S+)")
 
 
 def committed_files() -> list[Path]:
@@ -32,9 +30,9 @@ def committed_files() -> list[Path]:
     return [ROOT / f for f in out]
 
 
-def data_folders(paths: list[Path]) -> list[str]:
+def committed_data_folders(paths: list[Path]) -> list[str]:
     """Every data folder that the committed files' recorded commands name (``--data X``)."""
-    return sorted({m.group(1) for p in paths for m in DATA_OPTION.finditer(p.read_text())})
+    return sorted({folder for p in paths for folder in data_folders(p.read_text())})
 
 
 def _portable_notebook(nb: dict, data: list[str]) -> dict:
@@ -73,7 +71,7 @@ def main() -> None:
     args = parser.parse_args()
     changed = []
     files = committed_files()
-    data = data_folders(files)
+    data = committed_data_folders(files)
     for path in files:
         new = rewritten(path, data)
         if new is not None and new != path.read_text():
