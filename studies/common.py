@@ -8,8 +8,10 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from rodocp.compare import runs
+from rodocp.compare.runs import run_layout  # noqa: F401  (the studies' and tests' import)
 from rodocp.provenance import code_version, data_folders, portable
-from rodocp.random_streams import DISJOINT, OVERLAPPING, check_layout
+from rodocp.random_streams import DISJOINT, check_layout
 
 RESULTS = Path(__file__).parent / "results"
 RESULTS_BY_DYNAMICS = {"full": RESULTS, "paper": RESULTS / "paper_dynamics"}
@@ -25,29 +27,6 @@ fixture tests do for the committed cells that record no layout)."""
 def random_streams() -> str:
     """The random-stream layout of this study run (:data:`STREAMS_VARIABLE`)."""
     return check_layout(os.environ.get(STREAMS_VARIABLE, DISJOINT))
-
-
-def run_layout(run: dict) -> str:
-    """The random-stream layout a logged run or a results file was made with (none recorded:
-    before issue #35, the overlapping one)."""
-    return run.get("random_streams", OVERLAPPING)
-
-
-def counter_totals(runs: list[dict]) -> dict:
-    """The controllers' rescues summed over ``runs`` (every run, failed ones too):
-    ``cut_short_solves``, ``model_resets``, ``model_stalls``
-    (:data:`rodocp.control.closed_loop.COUNTERS`); None where a run did not record the
-    counter (runs logged before every run recorded all three), never a silent 0; and the
-    commits that made the runs."""
-    from rodocp.control.closed_loop import COUNTERS
-
-    totals = {}
-    for name in COUNTERS:
-        key = "cut_short_solves" if name == "cut_short" else name
-        totals[key] = (int(sum(r[name] for r in runs)) if all(name in r for r in runs)
-                       else None)
-    totals["commits"] = sorted({r.get("commit", "before #35 (not recorded)") for r in runs})
-    return totals
 
 
 def command(argv: list[str] | None) -> str:
@@ -117,19 +96,16 @@ def _run_times(out: Path) -> list[dict]:
     return previous + [entry]
 
 
+def study_key(run: dict) -> tuple:
+    """(segments, controller, seed): a study's key of a logged run."""
+    return run["segments"], run["controller"], run["seed"]
+
+
 def read_run_log(path: Path) -> dict[tuple, dict]:
     """The runs in a study's JSON-lines log, by (segments, controller, seed); {} if none yet.
     Runs of another random-stream layout (:func:`random_streams`) are not this run's: their
     targets and noise differ, so they are left out (and run again)."""
-    done = {}
-    if path.is_file():
-        layout = random_streams()
-        for line in path.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                if run_layout(r) == layout:
-                    done[r["segments"], r["controller"], r["seed"]] = r
-    return done
+    return runs.read_run_log(path, random_streams(), key=study_key)
 
 
 def add_dynamics_options(parser) -> None:
@@ -199,28 +175,32 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: Path, done
                scheduler: str | None = None) -> None:
     """Run ``items`` in a spawn pool (or on a Dask cluster: ``scheduler`` = an address or
     ``"local"``), appending every finished run to the JSON-lines ``log`` at once (a crash
-    loses nothing; re-running resumes) and to ``done``; prints progress at most every
-    ``every`` runs and every 10 % when the output is not a terminal."""
+    loses nothing; re-running resumes) and to ``done``
+    (:func:`rodocp.compare.runs.run_logged`); the wall time and runs count in the results'
+    ``run_times``."""
+    import functools
     import time
 
     if not items:
         return
     t0 = time.perf_counter()
-    step = every if sys.stdout.isatty() else max(every, len(items) // 10)
     _RUN_TIME["workers"] = workers
+    remote = None
+    if scheduler is not None:  # Dask workers lack this folder on their import path
+        import cloudpickle
+
+        cloudpickle.register_pickle_by_value(sys.modules[__name__])
+        module, name = _study_function(run)
+        remote = functools.partial(call_study_function, module, name,
+                                   str(Path(__file__).parent.resolve()))
+    before = len(done)
     try:
-        with _results(run, items, workers, scheduler) as results, log.open("a") as fh:
-            provenance = {"commit": code_version(), "random_streams": random_streams()}
-            for i, r in enumerate(results):
-                r.update(provenance)
-                fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                _RUN_TIME["runs"] += 1
-                done[r["segments"], r["controller"], r["seed"]] = r
-                if (i + 1) % step == 0 or i + 1 == len(items):
-                    print(f"{i + 1}/{len(items)} runs, {time.perf_counter() - t0:.0f} s; "
-                          f"{describe(r)}", flush=True)
-    finally:
+        runs.run_logged(
+            run, items, log, done, workers=workers,
+            describe=describe, every=every, scheduler=scheduler, remote=remote, key=study_key,
+            provenance={"commit": code_version(), "random_streams": random_streams()})
+    finally:  # runs finished before an interrupt count too
+        _RUN_TIME["runs"] += len(done) - before
         _RUN_TIME["seconds"] += time.perf_counter() - t0
 
 
@@ -242,38 +222,6 @@ def call_study_function(module: str, name: str, folder: str, item: tuple) -> dic
     return getattr(importlib.import_module(module), name)(item)
 
 
-class _results:
-    """Context manager yielding the results of ``run`` over ``items`` as they finish."""
-
-    def __init__(self, run, items, workers: int, scheduler: str | None):
-        self.run, self.items, self.workers, self.scheduler = run, items, workers, scheduler
-        self._close: list = []
-
-    def __enter__(self):
-        if self.scheduler is None:
-            import multiprocessing as mp
-
-            pool = mp.get_context("spawn").Pool(self.workers)
-            self._close.append(pool.terminate)
-            return pool.imap_unordered(self.run, self.items)
-        import cloudpickle
-        from dask.distributed import Client, LocalCluster, as_completed
-
-        cloudpickle.register_pickle_by_value(sys.modules[__name__])
-        if self.scheduler == "local":
-            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            self._close.append(cluster.close)
-            client = Client(cluster)
-        else:
-            client = Client(self.scheduler)
-        self._close.insert(0, client.close)
-        module, name = _study_function(self.run)
-        folder = str(Path(__file__).parent.resolve())
-        futures = [client.submit(call_study_function, module, name, folder, item, pure=False)
-                   for item in self.items]
-        return (f.result() for f in as_completed(futures))
-
-    def __exit__(self, *exc) -> None:
-        for close in self._close:
-            close()
+def tuning_results(dynamics: str) -> Path:
+    """The mpc_tuning results of one rod dynamics (the "tuned R" controllers read them)."""
+    return RESULTS_BY_DYNAMICS[dynamics] / "mpc_tuning.json"

@@ -4,10 +4,10 @@ The comparison of issue #28, run as on hardware: in the ``realistic`` scenario t
 true robot (the nominal robot with seeded parameter errors, three of them per nominal robot)
 and every measured coordinate has 0.5 mm of sensor noise. The model-based controllers (NMPC,
 RTI, quasi-static, open loop) are built from the nominal robot; the Koopman models are fitted
-on data collected from the true robot with the same noise (studies/protocol.py has the whole
-protocol). ``ideal``, ``noisy`` and ``mismatch`` show each effect on its own; ``--mismatch``
-and ``--payload-g`` scale the parameter errors and add an unmodelled tip payload (the mismatch
-sweep, ``studies/mismatch_sweep.py``).
+on data collected from the true robot with the same noise (the package's
+:mod:`rodocp.compare` has the whole protocol). ``ideal``, ``noisy`` and ``mismatch`` show
+each effect on its own; ``--mismatch`` and ``--payload-g`` scale the parameter errors and add
+an unmodelled tip payload (the mismatch sweep, ``--sweep``).
 
 Per controller and robot it reports the median and p90 over targets of the final RMS shape
 error (mm, mean over the last 20 steps), the median steps until the error stays within 2 mm,
@@ -28,26 +28,39 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-import protocol  # noqa: E402
 from common import (  # noqa: E402
     add_logged_options,
+    random_streams,
     read_run_log,
     recorded_commands,
     results_folder,
     rollout_parser,
     run_logged,
+    study_robot,
     write_results,
 )
 
-DEFAULT_CONTROLLERS = (protocol.KOOPMAN, protocol.OFFSET_FREE, protocol.RTI_SHORT,
-                       protocol.QUASI_STATIC, protocol.OPEN_LOOP, protocol.ORACLE)
+from rodocp.compare import controllers as ctl  # noqa: E402
+from rodocp.compare.data import (  # noqa: E402
+    DATA_TRAJECTORIES,
+    ensure_true_data,
+    ensure_true_model,
+    true_model_descriptions,
+)
+from rodocp.compare.runs import run_target  # noqa: E402
+from rodocp.compare.summary import summarize  # noqa: E402
+from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key  # noqa: E402
+
+DEFAULT_CONTROLLERS = (ctl.KOOPMAN, ctl.OFFSET_FREE, ctl.RTI_SHORT, ctl.QUASI_STATIC,
+                       ctl.OPEN_LOOP, ctl.ORACLE)
 
 
 def _run(item: tuple) -> dict:
     """One closed loop (worker process)."""
     data, segments, dynamics, name, seed, steps, scenario, mismatch, payload_g, traj, exact = item
-    w = protocol.world(scenario, seed, mismatch=mismatch, payload_g=payload_g)
-    return protocol.run_target(Path(data), segments, dynamics, name, seed, steps, w, traj,
+    w = world(scenario, seed, random_streams=random_streams(), mismatch=mismatch,
+              payload_g=payload_g)
+    return run_target(Path(data), study_robot(segments, dynamics), name, seed, steps, w, traj,
                                exact_sensor=exact)
 
 
@@ -91,7 +104,7 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     table, floor = results["table"], results["floor_rms_mm"]
-    names = list(protocol.CONTROLLERS)
+    names = list(ctl.CONTROLLERS)
     colors = {n: f"C{i}" for i, n in enumerate(names)}
     fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.2 * (len(table) + 1), 4.0),
                              squeeze=False)
@@ -149,10 +162,10 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     name = cell_name(scenario, mismatch, payload_g, args.exact_sensor)
     data.mkdir(parents=True, exist_ok=True)
     log = data / f"{name}_{args.dynamics}_runs.jsonl"
-    worlds = [protocol.world(scenario, k, mismatch=mismatch, payload_g=payload_g)
-              for k in range(min(protocol.TRUE_ROBOTS, args.targets))]
+    worlds = [world(scenario, k, random_streams=random_streams(), mismatch=mismatch,
+                    payload_g=payload_g) for k in range(min(TRUE_ROBOTS, args.targets))]
     done = read_run_log(log)
-    data_driven = [c for c in controllers if protocol.CONTROLLERS[c].data_driven]
+    data_driven = [c for c in controllers if ctl.CONTROLLERS[c].data_driven]
     interrupted = False
     for n in segments if not args.plot_only else []:
         items = [(str(data), n, args.dynamics, c, s, args.steps, scenario, mismatch,
@@ -163,9 +176,9 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
             continue
         if data_driven:
             for w in worlds:
-                protocol.ensure_true_data(data, n, args.dynamics, w, args.trajectories,
-                                          workers=args.workers)
-                protocol.ensure_true_model(data, n, args.dynamics, w, args.trajectories)
+                plant = w.true_robot(study_robot(n, args.dynamics))
+                ensure_true_data(data, plant, w, args.trajectories, workers=args.workers)
+                ensure_true_model(data, plant, w, args.trajectories)
         print(f"{name}, {n} segments: {len(items)} runs to go", flush=True)
         try:
             run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,
@@ -178,16 +191,16 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     scenario_record = dict(worlds[0].describe(), seed=None,
                            true_robot_seeds=[w.seed for w in worlds])
     runs = list(done.values())
+    plants = {f"tendon_{n}seg, {world_key(w)}": (w.true_robot(study_robot(n, args.dynamics)), w)
+              for n in sorted({r["segments"] for r in runs}) for w in worlds}
     results = {"commands": recorded_commands(out, argv, args), "log": log.name,
                "scenario": scenario_record, "dynamics": args.dynamics, "steps": args.steps,
                "exact_sensor": args.exact_sensor,
-               "floor_rms_mm": protocol.floor_rms_mm(
+               "floor_rms_mm": floor_rms_mm(
                    0.0 if args.exact_sensor else worlds[0].noise_mm),
-               "protocol": protocol.settings_record(args.trajectories),
-               "models": protocol.true_model_descriptions(
-                   data, sorted({r["segments"] for r in runs}), args.dynamics, worlds,
-                   args.trajectories),
-               "table": protocol.summarize(runs, 0.0 if args.exact_sensor
+               "protocol": ctl.settings_record(args.trajectories),
+               "models": true_model_descriptions(data, plants, args.trajectories),
+               "table": summarize(runs, 0.0 if args.exact_sensor
                                            else worlds[0].noise_mm),
                # every run in the log, whichever process did it (run_times: those that
                # wrote this file)
@@ -231,7 +244,7 @@ def plot_sweep(results: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = list(protocol.CONTROLLERS)
+    names = list(ctl.CONTROLLERS)
     robots = list(results["table"])
     fig, axes = plt.subplots(len(robots), 2, figsize=(10, 3.8 * len(robots)), squeeze=False)
     for row_axes, robot in zip(axes, robots, strict=True):
@@ -273,19 +286,19 @@ def main(argv=None) -> int:
     parser.add_argument("--segments", default="1,2,3,4,5")
     parser.add_argument("--targets", type=int, default=50)
     parser.add_argument("--controllers", default=";".join(DEFAULT_CONTROLLERS),
-                        help=f"names separated by ';', of: {'; '.join(protocol.CONTROLLERS)}")
-    parser.add_argument("--trajectories", type=int, default=protocol.DATA_TRAJECTORIES,
+                        help=f"names separated by ';', of: {'; '.join(ctl.CONTROLLERS)}")
+    parser.add_argument("--trajectories", type=int, default=DATA_TRAJECTORIES,
                         help="trajectories collected from each true robot for its model")
     parser.add_argument("--targets-of", action="append", default=[], metavar="NAME=K",
                         help="run controller NAME on the first K targets only")
     add_logged_options(parser)
     args = parser.parse_args(argv)
     controllers = args.controllers.split(";")
-    unknown = [c for c in controllers if c not in protocol.CONTROLLERS]
+    unknown = [c for c in controllers if c not in ctl.CONTROLLERS]
     if unknown:
-        parser.error(f"unknown controllers {unknown}; known: {list(protocol.CONTROLLERS)}")
+        parser.error(f"unknown controllers {unknown}; known: {list(ctl.CONTROLLERS)}")
     try:
-        limits = parse_limits(args.targets_of, protocol.CONTROLLERS)
+        limits = parse_limits(args.targets_of, ctl.CONTROLLERS)
     except ValueError as exc:
         parser.error(str(exc))
     if not args.mismatch_sweep:
@@ -301,7 +314,7 @@ def main(argv=None) -> int:
     results = {"commands": recorded_commands(out, argv, args), "dynamics": args.dynamics,
                "scales": list(SWEEP_SCALES), "payloads_g": [0.0, *SWEEP_PAYLOADS_G],
                "cells": [cell_name("mismatch", s, p) for s, p in cells],
-               "protocol": protocol.settings_record(args.trajectories),
+               "protocol": ctl.settings_record(args.trajectories),
                "table": sweep_summary(cells)}
     write_results(results_folder(args), "mismatch_sweep", results, plot_sweep)
     return 0

@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
+    random_streams,
     read_run_log,
     recorded_commands,
     results_folder,
@@ -33,7 +34,9 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from protocol import MPC_SETTINGS, closed_loop  # noqa: E402
+
+from rodocp.compare.controllers import MPC_SETTINGS  # noqa: E402
+from rodocp.compare.paper import closed_loop  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
@@ -68,8 +71,9 @@ def ensure_model(data: Path, dataset: Path, segments: int, size: int, dynamics: 
 def _run(item: tuple[str, int, int, int, int, str]) -> dict:
     """One closed loop with the model fitted on ``size`` trajectories (worker process)."""
     data, segments, size, seed, steps, dynamics = item
-    res = closed_loop(Path(data), segments, CONTROLLER, seed, steps, dynamics,
-                      model_file=model_path(Path(data), segments, size))
+    res = closed_loop(data, study_robot(segments, dynamics), CONTROLLER, seed, steps,
+                      model_file=model_path(Path(data), segments, size),
+                      random_streams=random_streams())
     return {"segments": segments, "controller": label(size), "size": size, "seed": seed,
             **res.summary(), "mse": res.mse.tolist()}
 

@@ -5,7 +5,7 @@ start of held-out trajectories, mean and ±1 std over trajectories, for each hor
 models are rebuilt from their own predicted state (relative base rotations included) and, as a
 dashed comparison, with the measured segment base frames (an oracle the model does not have).
 
-The models are the studies' shared ones (``protocol.ensure_model``: fitted on all of
+The models are the studies' shared ones (:func:`rodocp.compare.paper.ensure_model`: fitted on all of
 ``<data>/<N>seg.zarr`` and cached in ``<data>/models``); the test data is
 ``<data>/<N>seg_test.zarr`` (``rodocp collect ... --trajectories 200 --steps 200 --seed 1``):
 
@@ -37,10 +37,12 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from protocol import VARIANTS, ensure_model, label  # noqa: E402
+
+from rodocp.compare.paper import VARIANTS, ensure_model  # noqa: E402
+from rodocp.compare.paper import variant_label as label  # noqa: E402
 
 DELAYS = 2
-"""Delays of the studies' shared models (protocol.ensure_model)."""
+"""Delays of the studies' shared models (rodocp.compare.paper.ensure_model)."""
 
 
 def table(folder: Path) -> dict:
@@ -94,7 +96,7 @@ def main(argv=None) -> int:
         variants.append(("delta", True, "LASSO"))
     for inp, proj, fit in variants:
         t0 = time.perf_counter()
-        model = ensure_model(data, n, proj, dynamics=args.dynamics, input=inp, fit=fit)
+        model = ensure_model(data, study_robot(n, args.dynamics), proj, input=inp, fit=fit)
         load_s = time.perf_counter() - t0
         name = label(inp, proj) + (", LASSO" if fit == "LASSO" else "")
         results["train_trajectories"] = model.provenance["trajectories"]

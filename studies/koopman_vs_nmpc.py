@@ -41,7 +41,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
-    counter_totals,
     random_streams,
     read_run_log,
     recorded_commands,
@@ -51,7 +50,8 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from protocol import (  # noqa: E402
+
+from rodocp.compare.controllers import (  # noqa: E402
     MPC_SETTINGS,
     NMPC_SETTINGS,
     RTI,
@@ -61,9 +61,9 @@ from protocol import (  # noqa: E402
     RTI_SHORT,
     RTI_SHORT_SETTINGS,
     RTI_VARIANTS,
-    ensure_model,
-    model_path,
 )
+from rodocp.compare.paper import ensure_model, model_path  # noqa: E402
+from rodocp.compare.summary import counter_totals  # noqa: E402
 
 CONTROLLERS = ("Koopman MPC", "NMPC, 10 nodes/segment", "NMPC, 5 nodes/segment", RTI,
                RTI_SHORT, RTI_MULTI, "quasi-static")
@@ -82,7 +82,7 @@ def make_controller(data: Path, segments: int, name: str, robot):
     from rodocp.koopman import KoopmanModel
 
     if name == "Koopman MPC":
-        model = KoopmanModel.load(model_path(data, segments, True))
+        model = KoopmanModel.load(model_path(data, robot, True))
         return LinearMPC(model, q=koopman_q(segments, robot.dynamics), **MPC_SETTINGS)
     if name in RTI_VARIANTS:
         return RealTimeNMPC(robot, **RTI_VARIANTS[name])
@@ -290,7 +290,7 @@ def main(argv=None) -> int:
     items = []
     if not args.plot_only and "Koopman MPC" in controllers:
         for n in segments:
-            ensure_model(data, n, True, dynamics=args.dynamics)
+            ensure_model(data, study_robot(n, args.dynamics), True)
     if not args.plot_only:
         # interleaved (seed-major) so a partial run covers every robot and controller
         items = [(str(data), n, c, s, args.steps, args.dynamics) for s in range(args.targets)
@@ -304,8 +304,9 @@ def main(argv=None) -> int:
     previous = json.loads(out.read_text()) if out.is_file() else {}
     commands = recorded_commands(out, argv, args)
     models = previous.get("koopman", {}).get("models", {})  # older files: one description
-    fitted = {f"tendon_{n}seg": ensure_model(data, n, True, dynamics=args.dynamics).describe()
-              for n in segments if model_path(data, n, True).is_file()}
+    robots = {n: study_robot(n, args.dynamics) for n in segments}
+    fitted = {robots[n].name: ensure_model(data, robots[n], True).describe()
+              for n in segments if model_path(data, robots[n], True).is_file()}
     if isinstance(models, dict) or fitted:
         models = dict(models if isinstance(models, dict) else {}, **fitted)
     results = {"commands": commands, "log": str(log), "dt": 0.01, "steps": args.steps,

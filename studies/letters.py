@@ -37,9 +37,12 @@ from common import (  # noqa: E402
     rollout_parser,
     rrd_folder,
     study_robot,
+    tuning_results,
     write_results,
 )
-from protocol import MPC_SETTINGS, NMPC_SETTINGS, make_mpc  # noqa: E402
+
+from rodocp.compare.controllers import MPC_SETTINGS, NMPC_SETTINGS  # noqa: E402
+from rodocp.compare.paper import make_mpc  # noqa: E402
 
 SEGMENTS = 4
 """The paper draws the letters with the 4-segment robot."""
@@ -60,7 +63,7 @@ def controllers(data: Path, robot, wanted: list[str] | None = None):
             continue
         if label.startswith("Koopman"):
             name = label[len("Koopman MPC ("):-1]
-            yield label, make_mpc(data, robot.num_segments, name, robot.dynamics)
+            yield label, make_mpc(data, robot, name, tuning_results(robot.dynamics))
         elif label.startswith("quasi"):
             yield label, QuasiStaticController(robot)
         else:

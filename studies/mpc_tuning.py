@@ -24,14 +24,17 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
     add_logged_options,
+    random_streams,
     read_run_log,
     recorded_commands,
     results_folder,
     run_logged,
     study_parser,
+    study_robot,
     write_results,
 )
-from protocol import closed_loop, ensure_model  # noqa: E402
+
+from rodocp.compare.paper import closed_loop, ensure_model  # noqa: E402
 
 CONTROLLERS = ("projected, Q = 20 I", "projected, weighted Q")
 TUNING_SEED = 1000
@@ -46,8 +49,9 @@ def label(controller: str, r: float, horizon: int) -> str:
 def _run(item: tuple) -> dict:
     """One closed loop at one grid point (worker process)."""
     data, segments, controller, r, horizon, seed, steps, dynamics = item
-    res = closed_loop(Path(data), segments, controller, seed, steps, dynamics,
-                      settings={"r": r, "horizon": horizon, "blocks": "auto"}, tuning=True)
+    res = closed_loop(data, study_robot(segments, dynamics), controller, seed, steps,
+                      settings={"r": r, "horizon": horizon, "blocks": "auto"},
+                      tuning_target=True, random_streams=random_streams())
     return {"segments": segments, "controller": label(controller, r, horizon),
             "base": controller, "r": r, "horizon": horizon, "seed": seed, **res.summary()}
 
@@ -126,7 +130,7 @@ def main(argv=None) -> int:
     done = read_run_log(log)
     if not args.plot_only:
         for n in segments:
-            ensure_model(data, n, True, dynamics=args.dynamics)
+            ensure_model(data, study_robot(n, args.dynamics), True)
         items = [(str(data), n, c, r, h, s, args.steps, args.dynamics)
                  for s in seeds for n in segments
                  for c in CONTROLLERS for h in horizons for r in rs

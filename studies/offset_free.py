@@ -32,9 +32,12 @@ from common import (  # noqa: E402
     recorded_commands,
     results_folder,
     run_logged,
+    study_robot,
     write_results,
 )
-from protocol import PAPER_CONTROLLERS, ensure_model, protocol_parser, run_koopman_target  # noqa: E402
+from shape_control import protocol_parser, run_koopman_target  # noqa: E402
+
+from rodocp.compare.paper import PAPER_CONTROLLERS, ensure_model  # noqa: E402
 
 FIXES = ("projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain")
 EXTRA_FIXES = ("projected, weighted Q, offset-free",)
@@ -144,7 +147,7 @@ def main(argv=None) -> int:
     if not args.plot_only:
         for n in segments:
             for projection in (False, True):
-                ensure_model(data, n, projection, dynamics=args.dynamics)
+                ensure_model(data, study_robot(n, args.dynamics), projection)
         items = [(str(data), n, c, s, args.steps, None, args.dynamics)
                  for s in range(args.targets) for n in segments
                  for c in (*paper, *fixes) if (n, c, s) not in done]

@@ -29,9 +29,12 @@ from common import (  # noqa: E402
     rollout_parser,
     rrd_folder,
     study_robot,
+    tuning_results,
     write_results,
 )
-from protocol import MPC_SETTINGS, make_mpc  # noqa: E402
+
+from rodocp.compare.controllers import MPC_SETTINGS  # noqa: E402
+from rodocp.compare.paper import make_mpc  # noqa: E402
 
 CONTROLLER = "projected, Q = 20 I"
 
@@ -48,7 +51,7 @@ def main(argv=None) -> int:
     runs = []
     for n in segments:
         robot = study_robot(n, args.dynamics)
-        mpc = make_mpc(data, n, CONTROLLER, args.dynamics)
+        mpc = make_mpc(data, robot, CONTROLLER, tuning_results(args.dynamics))
         sim = rodocp.Simulator(robot, dt=0.01)
         for seed in seeds:
             rrd = rrd_dir / f"sample_{robot.name}_seed{seed}.rrd"

@@ -30,6 +30,7 @@ cached in ``<data>/models``.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -37,30 +38,59 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import (  # noqa: E402
-    counter_totals,
+    add_logged_options,
+    random_streams,
     read_run_log,
     recorded_commands,
     results_folder,
     run_logged,
+    study_parser,
+    study_robot,
+    tuning_results,
     write_results,
 )
-from protocol import (  # noqa: E402
+
+from rodocp.compare.controllers import MPC_SETTINGS  # noqa: E402
+from rodocp.compare.paper import (  # noqa: E402
     FEEDFORWARD,
     KOOPMAN_CONTROLLERS,
-    MPC_SETTINGS,
     NAMES,
     PAPER_CONTROLLERS,
+    closed_loop,
     controller_fit,
     ensure_model,
     model_path,
     mpc_settings,
-    protocol_parser,
-    run_koopman_target,
-    tuning_results,
 )
+from rodocp.compare.summary import counter_totals  # noqa: E402
 
 
-def model_descriptions(data: Path, segments: list[int]) -> dict:
+def run_koopman_target(item: tuple) -> dict:
+    """One closed loop of the study, as a JSON-able record (worker process)."""
+    # settings: resolved by main()
+    data, segments, controller, seed, steps, settings, dynamics = item
+    res = closed_loop(data, study_robot(segments, dynamics), controller, seed, steps,
+                      tuning=tuning_results(dynamics), settings=settings,
+                      random_streams=random_streams())
+    out = {"segments": segments, "controller": controller, "seed": seed, **res.summary(),
+           "mse": res.mse.tolist(), "solve_seconds": res.solve_seconds.tolist(),
+           "sim_ms_median": 1e3 * float(np.median(res.sim_seconds))}
+    if settings:
+        out["settings"] = settings
+    return out
+
+
+def protocol_parser(doc: str) -> argparse.ArgumentParser:
+    """Options of the shape_control protocol (shared with offset_free, whose runs share the
+    log)."""
+    parser = study_parser(doc, "folder with <N>seg.zarr datasets")
+    parser.add_argument("--segments", default="1,2,3,4,5")
+    parser.add_argument("--targets", type=int, default=200)
+    add_logged_options(parser, also_from=True)
+    return parser
+
+
+def model_descriptions(data: Path, segments: list[int], dynamics: str) -> dict:
     """How each cached model of the study was made, from its own provenance."""
     from rodocp.koopman import KoopmanModel
 
@@ -68,7 +98,7 @@ def model_descriptions(data: Path, segments: list[int]) -> dict:
     for n in segments:
         for projection in (False, True):
             for fit in ("least squares", "LASSO"):
-                path = model_path(data, n, projection, fit=fit)
+                path = model_path(data, study_robot(n, dynamics), projection, fit=fit)
                 if path.is_file():
                     out[path.stem] = KoopmanModel.load(path).describe()
     return out
@@ -193,8 +223,9 @@ def main(argv=None) -> int:
         for n in segments:
             for projection in (False, True):
                 for fit in fits:
-                    ensure_model(data, n, projection, dynamics=args.dynamics, fit=fit)
-        settings = {(n, c): mpc_settings(n, c, tuning)[2] for n in segments
+                    ensure_model(data, study_robot(n, args.dynamics), projection, fit=fit)
+        settings = {(n, c): mpc_settings(study_robot(n, args.dynamics), c, tuning)[2]
+                    for n in segments
                     for c in controllers
                     if c in KOOPMAN_CONTROLLERS and "tuned_from" in KOOPMAN_CONTROLLERS[c][2]}
         items = [(str(data), n, c, s, args.steps, settings.get((n, c)), args.dynamics)
@@ -214,7 +245,8 @@ def main(argv=None) -> int:
             tuned.setdefault(f"tendon_{r['segments']}seg", {})[r["controller"]] = r["settings"]
     results = {"commands": commands, "log": str(log), "dynamics": args.dynamics,
                "mpc_settings": MPC_SETTINGS, "tuned_settings": tuned,
-               "models": model_descriptions(data, sorted({r["segments"] for r in runs})),
+               "models": model_descriptions(data, sorted({r["segments"] for r in runs}),
+                                             args.dynamics),
                "steps": args.steps, "table": summarize(runs)}
     write_results(folder, "shape_control", results, plot)
     for robot, rows in results["table"].items():

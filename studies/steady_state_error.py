@@ -30,7 +30,9 @@ from common import (  # noqa: E402
     study_robot,
     write_results,
 )
-from protocol import VARIANTS, ensure_model, label  # noqa: E402
+
+from rodocp.compare.paper import VARIANTS, ensure_model  # noqa: E402
+from rodocp.compare.paper import variant_label as label  # noqa: E402
 
 
 def drift(model: KoopmanModel, rest: Measurement, steps: int) -> np.ndarray:
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
                "robot": robot.name, "train": str(data / f"{n}seg.zarr"), "steps": args.steps,
                "variants": {}}
     for inp, proj in VARIANTS:
-        model = ensure_model(data, n, proj, dynamics=args.dynamics, input=inp)
+        model = ensure_model(data, robot, proj, input=inp)
         d = drift(model, rest, args.steps)
         results["variants"][label(inp, proj)] = {
             "model": model.describe(),

@@ -58,7 +58,7 @@ CASES = [
      "offset_free"),
     (["control", "tendon_1seg", "--controller", "nmpc", "--nmpc-dt", "0.015"], "multiple"),
     (["control", "tendon_1seg", "--controller", "nmpc", "--nmpc-nodes", "0"], "nodes"),
-    (["control", "tendon_1seg", "--controller", "nmpc", "--max-iter", "0"], "max_iter"),
+    (["control", "tendon_1seg", "--controller", "nmpc-ipopt", "--max-iter", "0"], "max_iter"),
     (["control", "tendon_1seg", "--controller", "rti", "--nmpc-refresh", "0"], "refresh"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--integral", "0"], "integral"),
     (["demo", "--trajectories", "1"], "--trajectories"),

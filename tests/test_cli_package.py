@@ -102,12 +102,13 @@ def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
 
 @pytest.mark.parametrize("controller, name", [
     ("rti", "NMPC (real-time iteration, 5 nodes/segment"),
-    ("nmpc", "NMPC (5 nodes/segment")])
+    ("nmpc", "NMPC (real-time iteration, refresh every 3, 5 nodes/segment"),
+    ("nmpc-ipopt", "NMPC (IPOPT, 5 nodes/segment")])
 def test_control_with_the_nmpc(tmp_path, capsys, controller, name):
     rrd = tmp_path / "nmpc.rrd"
     assert main(["control", "tendon_1seg", "--controller", controller, "--nmpc-nodes", "5",
                  "--steps", "20", "--save", str(rrd)]) == 0
     out = capsys.readouterr().out
     assert name in out
-    assert ("+ feedback" in out) == (controller == "rti")
+    assert ("+ feedback" in out) == (controller != "nmpc-ipopt")
     assert rrd.stat().st_size > 1000  # and, as every .rrd of a test, rerun rrd verify passes

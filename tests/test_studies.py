@@ -310,27 +310,6 @@ def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, m
     assert len(log.read_text().splitlines()) == 6
 
 
-def test_the_protocol_cycles_true_robots_and_caps_at_the_floor():
-    sys.path.insert(0, str(STUDIES))
-    import protocol
-
-    worlds = [protocol.world("realistic", s) for s in range(5)]
-    assert [w.seed for w in worlds] == [0, 1, 2, 0, 1]
-    assert protocol.world_key(worlds[1]) == "true1_m1_p0g_noise0.5mm"
-    # without parameter errors every target runs on the one nominal robot
-    assert {protocol.world_key(protocol.world("noisy", s)) for s in range(3)} == {
-        "nominal_noise0.5mm"}
-    assert protocol.world("mismatch", 4, mismatch=2.0, payload_g=20).payload_g == 20.0
-    run = {"error": None, "final_rms_mm": 0.1, "settle_steps": None, "solves_seconds": [0.01],
-           "initial_mse": 1e-2, "final_mse": 1e-12, "failed_solves": 0, "rms_mm": [1.0, 0.1],
-           "seed": 0}
-    row = protocol.summarize_runs([run, dict(run, seed=1, settle_steps=3, final_rms_mm=0.3),
-                                   dict(run, seed=2)], noise_mm=0.5)
-    assert row["settle_steps_median"] is None and row["settled_fraction"] == pytest.approx(1 / 3)
-    # the reduction is capped at the sensor's floor σ²: 1e-2 m² / (0.5 mm)²
-    assert row["median_reduction_capped"] == pytest.approx(1e-2 / 0.25e-6)
-
-
 def test_mismatch_sweep_finds_the_open_loop_error_growing_with_the_mismatch(tmp_path,
                                                                             monkeypatch):
     results = tmp_path / "results"

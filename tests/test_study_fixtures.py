@@ -29,8 +29,18 @@ ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).parent / "data" / "control_quality"
 sys.path.insert(0, str(ROOT / "studies"))
 
-import protocol  # noqa: E402
-from common import RESULTS_BY_DYNAMICS, STREAMS_VARIABLE, run_layout  # noqa: E402
+from common import (  # noqa: E402
+    RESULTS_BY_DYNAMICS,
+    STREAMS_VARIABLE,
+    random_streams,
+    run_layout,
+    study_robot,
+)
+
+from rodocp.compare import controllers, paper  # noqa: E402
+from rodocp.compare.data import ensure_true_data, ensure_true_model, true_model_file  # noqa: E402
+from rodocp.compare.runs import run_target  # noqa: E402
+from rodocp.compare.world import TRUE_ROBOTS, world  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -73,9 +83,9 @@ def committed(folder: str = "") -> dict:
 
 def fixture_data(tmp_path: Path, trajectories: int, models: Path = FIXTURES) -> Path:
     """A data folder laid out as the study's, holding the fixture models only."""
-    for k in range(protocol.TRUE_ROBOTS):
-        w = protocol.world("realistic", k)
-        path = protocol.true_model_file(tmp_path, 1, "paper", w, trajectories)
+    for k in range(TRUE_ROBOTS):
+        w = world("realistic", k, random_streams=random_streams())
+        path = true_model_file(tmp_path, w.true_robot(study_robot(1, "paper")), w, trajectories)
         path.parent.mkdir(parents=True, exist_ok=True)
         for suffix in (".npz", ".json"):  # a model is its matrices and its provenance
             shutil.copy(models / f"true{k}_1seg{suffix}", path.with_suffix(suffix))
@@ -83,7 +93,7 @@ def fixture_data(tmp_path: Path, trajectories: int, models: Path = FIXTURES) -> 
 
 
 @pytest.mark.parametrize("folder", list(TRUE_MODELS))
-@pytest.mark.parametrize("controller", [protocol.KOOPMAN, protocol.OFFSET_FREE])
+@pytest.mark.parametrize("controller", [controllers.KOOPMAN, controllers.OFFSET_FREE])
 def test_committed_control_quality_figures_are_what_the_code_computes(controller, folder,
                                                                       tmp_path):
     results = committed(folder)
@@ -92,9 +102,9 @@ def test_committed_control_quality_figures_are_what_the_code_computes(controller
     row = results["table"]["tendon_1seg"][controller]
     by_seed = dict(zip(row["seeds"], row["final_rms_mm"], strict=True))
     for seed in (0, 1):  # true robots 0 and 1
-        w = protocol.world("realistic", seed)
-        run = protocol.run_target(data, 1, "paper", controller, seed, results["steps"], w,
-                                  trajectories)
+        w = world("realistic", seed, random_streams=random_streams())
+        run = run_target(data, study_robot(1, "paper"), controller, seed, results["steps"], w,
+                         trajectories)
         assert run["error"] is None
         assert run["final_rms_mm"] == pytest.approx(by_seed[seed], rel=1e-4, abs=1e-4)
 
@@ -106,9 +116,10 @@ def test_recollected_data_refit_to_the_fixture_model(tmp_path):
     fixture = KoopmanModel.load(FIXTURES / "true0_1seg.npz")
     trajectories = fixture.provenance["trajectories"]
     committed()  # the fixture's true robot and noise are those of the committed cell
-    w = protocol.world("realistic", 0)
-    protocol.ensure_true_data(tmp_path, 1, "paper", w, trajectories, workers=2)
-    model = protocol.ensure_true_model(tmp_path, 1, "paper", w, trajectories)
+    w = world("realistic", 0, random_streams=random_streams())
+    plant = w.true_robot(study_robot(1, "paper"))
+    ensure_true_data(tmp_path, plant, w, trajectories, workers=2)
+    model = ensure_true_model(tmp_path, plant, w, trajectories)
     assert model.provenance["dataset_robot_hash"] == fixture.provenance["dataset_robot_hash"]
     np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)
@@ -150,7 +161,7 @@ def test_committed_koopman_vs_nmpc_figures_are_what_the_code_computes(dynamics, 
         assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
 
 
-SHAPE_CONTROLLERS = [*protocol.PAPER_CONTROLLERS, protocol.FEEDFORWARD,
+SHAPE_CONTROLLERS = [*paper.PAPER_CONTROLLERS, paper.FEEDFORWARD,
                      "projected, Q = 20 I, offset-free", "projected, Q = 20 I, pregain"]
 PAPER_ONLY = ["projected, weighted Q, offset-free", "projected, Q = 20 I, tuned R",
               "projected, weighted Q, tuned R", "projected, weighted Q, tuned R, offset-free"]
@@ -162,6 +173,8 @@ PAPER_ONLY = ["projected, weighted Q, offset-free", "projected, Q = 20 I, tuned 
                          + [("paper", c) for c in SHAPE_CONTROLLERS + PAPER_ONLY])
 def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, controller,
                                                                     folder, tmp_path):
+    import shape_control
+
     from rodocp.koopman import KoopmanModel
 
     results = study_results("shape_control", dynamics, folder)
@@ -172,8 +185,8 @@ def test_committed_shape_control_figures_are_what_the_code_computes(dynamics, co
     by_seed = dict(zip(row["seeds"], row["final_mse"], strict=True))
     data = fixture_models(tmp_path, dynamics)
     for seed in (0, 1):
-        run = protocol.run_koopman_target((str(data), 1, controller, seed, results["steps"],
-                                           None, dynamics))
+        run = shape_control.run_koopman_target((str(data), 1, controller, seed,
+                                                results["steps"], None, dynamics))
         assert run["error"] is None
         assert run["mse"][-1] == pytest.approx(by_seed[seed], rel=1e-4)
 
@@ -235,12 +248,12 @@ def test_recollected_data_refit_to_the_1seg_fixture_models(dynamics, tmp_path):
     fixtures = [KoopmanModel.load(FIXTURE_MODELS[dynamics] / f"{name}.npz")
                 for name in MODELS_1SEG]
     p = fixtures[0].provenance
-    robot = protocol.study_robot(1, dynamics)
+    robot = study_robot(1, dynamics)
     collect(robot, tmp_path / "1seg.zarr", CollectionSettings(
         trajectories=p["trajectories"], steps=p["dataset_steps"], seed=p["dataset_seed"]),
         workers=2, progress=False)
     for projection, fixture in zip((True, False), fixtures, strict=True):
-        model = protocol.ensure_model(tmp_path, 1, projection, dynamics=dynamics)
+        model = paper.ensure_model(tmp_path, robot, projection)
         assert model.provenance["dataset_robot_hash"] == fixture.provenance["dataset_robot_hash"]
         np.testing.assert_allclose(model.A, fixture.A, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(model.B, fixture.B, rtol=1e-9, atol=1e-12)

@@ -19,6 +19,13 @@ from rodocp.cli.common import (
     scenario_from_args,
 )
 
+CONTROLLERS = ("koopman", "nmpc", "rti", "nmpc-ipopt", "quasistatic")
+NODES = {"nmpc": 5, "rti": 5, "nmpc-ipopt": 10}
+"""The default spatial steps per segment of each NMPC's prediction model."""
+REFRESH = {"nmpc": 3, "rti": 1}
+"""The default re-plans per refresh of each real-time iteration's sensitivities (nmpc: the
+RTI of ``rodocp demo`` and ``rodocp compare``)."""
+
 
 def add_parser(sub) -> None:
     """Register the ``control`` sub-command."""
@@ -27,15 +34,15 @@ def add_parser(sub) -> None:
         "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
         "--plot nmpc.png",
         "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R",
-        "rodocp control tendon_2seg --controller rti --nmpc-nodes 5 --target-seed 3"])
+        "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 10 --target-seed 3"])
     add_robot_arguments(p)
-    p.add_argument("--controller", choices=("koopman", "nmpc", "rti", "quasistatic"),
-                   default="koopman",
-                   help="Koopman linear MPC (needs --koopman), nonlinear MPC on a coarse copy "
-                        "of the rod dynamics (IPOPT), the same NMPC by the real-time "
-                        "iteration (one Gauss-Newton QP per re-plan; the --nmpc-* options "
-                        "apply), or the quasi-static baseline (inverse statics by IPOPT each "
-                        "step)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="koopman",
+                   help="koopman: Koopman linear MPC (needs --koopman); nmpc: nonlinear MPC on "
+                        "a coarse copy of the rod dynamics by the real-time iteration (one "
+                        "Gauss-Newton QP per re-plan, sensitivities every 3 re-plans); rti: "
+                        "the same with exact sensitivities at every re-plan; nmpc-ipopt: the "
+                        "same problem solved by IPOPT; quasistatic: the quasi-static baseline "
+                        "(inverse statics by IPOPT each step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
@@ -51,14 +58,17 @@ def add_parser(sub) -> None:
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
                         "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, five 1s then 5s "
                         "for nmpc)")
-    p.add_argument("--nmpc-nodes", type=int, default=10,
-                   help="nmpc: spatial steps per segment of the prediction model")
-    p.add_argument("--nmpc-refresh", type=int, default=1,
-                   help="rti: re-plans per refresh of the model's sensitivities (multi-level "
-                        "real-time iteration; 1: exact sensitivities at every re-plan)")
+    p.add_argument("--nmpc-nodes", type=int, default=None,
+                   help="nmpc, rti, nmpc-ipopt: spatial steps per segment of the prediction "
+                        "model (default 5; 10 for nmpc-ipopt)")
+    p.add_argument("--nmpc-refresh", type=int, default=None,
+                   help="nmpc, rti: re-plans per refresh of the model's sensitivities "
+                        "(multi-level real-time iteration; default 3 for nmpc, 1 for rti: "
+                        "exact sensitivities at every re-plan)")
     p.add_argument("--nmpc-dt", type=float, default=0.02,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
-    p.add_argument("--max-iter", type=int, default=10, help="nmpc: IPOPT iterations per solve")
+    p.add_argument("--max-iter", type=int, default=10,
+                   help="nmpc-ipopt: IPOPT iterations per solve")
     p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")
@@ -115,24 +125,27 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
-    elif args.controller in ("nmpc", "rti"):
+    elif args.controller in NODES:
         from rodocp.control import NonlinearMPC, RealTimeNMPC
 
         blocks = _blocks(args.blocks)
-        settings = dict(nodes_per_segment=args.nmpc_nodes, dt=args.nmpc_dt,
+        nodes = NODES[args.controller] if args.nmpc_nodes is None else args.nmpc_nodes
+        refresh = (REFRESH.get(args.controller, 1) if args.nmpc_refresh is None
+                   else args.nmpc_refresh)
+        settings = dict(nodes_per_segment=nodes, dt=args.nmpc_dt,
                         horizon=25 if args.horizon is None else args.horizon, blocks=blocks,
                         q=args.q, r=30.0 if args.r is None else args.r, u_max=args.u_max,
                         du_max=1.0 if args.du_max is None else args.du_max)
         try:
-            if args.controller == "nmpc":
+            if args.controller == "nmpc-ipopt":
                 controller = NonlinearMPC(robot, max_iter=args.max_iter, **settings)
             else:
-                controller = RealTimeNMPC(robot, refresh=args.nmpc_refresh, **settings)
+                controller = RealTimeNMPC(robot, refresh=refresh, **settings)
         except ValueError as err:
             raise UserError(str(err)) from None
-        scheme = ("" if args.controller == "nmpc" else "real-time iteration, "
-                  + (f"refresh every {args.nmpc_refresh}, " if args.nmpc_refresh > 1 else ""))
-        name = f"NMPC ({scheme}{args.nmpc_nodes} nodes/segment, dt {args.nmpc_dt} s)"
+        scheme = ("IPOPT, " if args.controller == "nmpc-ipopt" else "real-time iteration, "
+                  + (f"refresh every {refresh}, " if refresh > 1 else ""))
+        name = f"NMPC ({scheme}{nodes} nodes/segment, dt {args.nmpc_dt} s)"
     else:
         if not args.koopman:
             raise UserError("--koopman is required with --controller koopman")

@@ -58,6 +58,14 @@ class _StaticPoints(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.ny, 1)
 
+    def start(self) -> None:
+        """Forget the warm start and the statics solver's kept Jacobian: what follows is a
+        function of its inputs alone, not of what the process solved before (the
+        finite-difference Jacobian turns Newton's tolerance-level differences into 1e-5
+        relative differences of IPOPT's solution)."""
+        self.guess = None
+        self.solver.newton.forget_jacobian()
+
     def points(self, u: np.ndarray) -> np.ndarray:
         shape = self.solver.solve(np.clip(u, 0.0, None), initial_guess=self.guess)
         self.guess = shape
@@ -177,6 +185,7 @@ class QuasiStaticController:
               tensions: np.ndarray | None = None) -> None:
         """Start a run towards ``target`` from ``tensions`` (default 0)."""
         self.target = np.asarray(target.points, dtype=float)
+        self._points.start()
         m = self.num_inputs
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
 
@@ -205,5 +214,6 @@ def inverse_statics(robot: Robot, target_points: np.ndarray, *, u_max: float = 8
                                  points_per_segment=points_per_segment, max_iter=max_iter)
     zero = np.zeros(robot.num_tendons)
     target = np.asarray(target_points, float)
+    ctrl._points.start()
     u, _, _ = ctrl.solve(target, zero, u0=zero)
     return u, ctrl.static_error(u, target)

@@ -1,0 +1,300 @@
+"""Koopman MPC against nonlinear MPC on any robot, as on hardware: :func:`compare`.
+
+The comparison collects each true robot's data (with the scenario's sensor noise), fits the
+Koopman models, runs every controller to every seeded target, and writes into its output
+folder:
+
+* ``runs.jsonl``, the run log: every finished run at once (Ctrl-C or a crash loses nothing;
+  ``resume=True`` continues it);
+* ``results.json``: the command, the settings, the models' descriptions and fit reports, the
+  table (:mod:`rodocp.compare.summary`), the failures and the git commit;
+* ``report.md`` with ``error_over_time.png`` (:mod:`rodocp.compare.report`);
+* ``rollouts/<controller>.rrd``: the first target's rollout of every controller.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from rodocp.compare.controllers import (
+    CONTROLLERS,
+    DEFAULT_CONTROLLERS,
+    resolve_controllers,
+    settings_record,
+    short_name,
+)
+from rodocp.compare.data import (
+    DATA_TRAJECTORIES,
+    data_path,
+    ensure_true_data,
+    ensure_true_model,
+    true_model_file,
+)
+from rodocp.compare.runs import read_run_log, run_logged, run_target
+from rodocp.compare.summary import summarize
+from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key
+from rodocp.provenance import code_version
+from rodocp.random_streams import DISJOINT, check_layout
+from rodocp.robot import Robot
+
+__all__ = ["ComparisonSettings", "Comparison", "compare", "ComparisonError"]
+
+LOG = "runs.jsonl"
+SETTINGS = "settings.json"
+RESULTS = "results.json"
+
+
+class ComparisonError(ValueError):
+    """A comparison that cannot start as asked (e.g. an output folder of other settings)."""
+
+
+@dataclass(frozen=True)
+class ComparisonSettings:
+    """What a comparison runs.
+
+    Parameters
+    ----------
+    scenario
+        A named scenario (:data:`rodocp.control.scenario.SCENARIOS`).
+    targets
+        Seeded targets (seeds 0 … targets − 1), cycling through the true robots.
+    steps
+        Closed-loop steps of 10 ms per target.
+    controllers
+        Long or short names (:data:`rodocp.compare.controllers.ALIASES`).
+    trajectories
+        Ramp-and-hold trajectories collected from each true robot for its Koopman model.
+    random_streams
+        The random-stream layout (:mod:`rodocp.random_streams`).
+    """
+
+    scenario: str = "realistic"
+    targets: int = 10
+    steps: int = 200
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
+    trajectories: int = DATA_TRAJECTORIES
+    random_streams: str = DISJOINT
+    names: tuple[str, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        from rodocp.control.scenario import SCENARIOS
+
+        if self.scenario not in SCENARIOS:
+            raise ComparisonError(f"unknown scenario {self.scenario!r}; allowed: "
+                                  f"{', '.join(SCENARIOS)}")
+        for key, low in (("targets", 1), ("steps", 1), ("trajectories", 4)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ComparisonError(f"{key} must be an integer >= {low}, got {value!r}")
+        check_layout(self.random_streams)
+        try:
+            names = resolve_controllers(list(self.controllers))
+        except ValueError as err:
+            raise ComparisonError(str(err)) from None
+        object.__setattr__(self, "names", tuple(names))
+
+    def record(self) -> dict:
+        """JSON-able settings (the controllers by long name)."""
+        out = asdict(self)
+        out["controllers"] = list(out.pop("names"))
+        return out
+
+
+@dataclass
+class Comparison:
+    """The outcome of :func:`compare`: the results (as written to ``results.json``) and where
+    the report is."""
+
+    results: dict
+    out: Path
+
+    @property
+    def failing(self) -> dict[str, str]:
+        """Controllers that failed on every target, with the first target's diagnosis."""
+        return self.results["failing_controllers"]
+
+    @property
+    def report(self) -> Path:
+        return self.out / "report.md"
+
+
+def _run_item(item: tuple) -> dict:
+    """One closed loop of a comparison (worker process)."""
+    data, robot, name, seed, steps, scenario, streams, trajectories, rrd = item
+    w = world(scenario, seed, random_streams=streams)
+    return run_target(data, robot, name, seed, steps, w, trajectories, rrd=rrd)
+
+
+def _describe(r: dict) -> str:
+    head = f"{short_name(r['controller'])}, target {r['seed']}"
+    if r["final_rms_mm"] is None:
+        return f"{head}: stopped ({r['error'][:120]})"
+    return (f"{head}: final RMS {r['final_rms_mm']:.2f} mm, solve median "
+            f"{r['solve_ms_median']:.1f} ms" + (" (failed)" if r.get("diagnosis") else ""))
+
+
+def _check_out(out: Path, robot: Robot, settings: ComparisonSettings, resume: bool,
+               restart_on_change: bool) -> None:
+    """A new output folder gets the settings; a resumed one must hold the same (or, with
+    ``restart_on_change``, its run log is cleared)."""
+    fixed = {"robot": robot.name, "robot_hash": robot.spec_hash(),
+             **{k: v for k, v in settings.record().items()
+                if k in ("scenario", "steps", "trajectories", "random_streams")}}
+    path = out / SETTINGS
+    if (out / LOG).is_file() and not resume:
+        raise ComparisonError(f"{out} holds a comparison's run log: continue it with --resume, "
+                              f"or choose another --out")
+    if resume and path.is_file():
+        before = json.loads(path.read_text())
+        changed = {k: (before.get(k), v) for k, v in fixed.items() if before.get(k) != v}
+        what = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in changed.items())
+        if changed and restart_on_change:
+            print(f"{out} was run with other settings ({what}): starting its runs afresh "
+                  f"(the collected data are kept)", flush=True)
+            (out / LOG).unlink(missing_ok=True)
+        elif changed:
+            raise ComparisonError(f"--resume: {out} was run with other settings ({what}); "
+                                  f"choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(fixed, indent=1))
+
+
+def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None = None, *,
+            workers: int = 1, scheduler: str | None = None, resume: bool = False,
+            restart_on_change: bool = False, command: str | None = None,
+            progress=False) -> Comparison:
+    """Compare controllers on ``robot`` in a scenario, as on hardware, and write the report.
+
+    Parameters
+    ----------
+    robot
+        The nominal robot: what the model-based controllers know. Its true robots are drawn
+        from it by the scenario (:meth:`rodocp.control.scenario.Scenario.true_robot`).
+    out
+        Output folder: run log, data, models, results, report and rollouts.
+    settings
+        What to run (default :class:`ComparisonSettings`).
+    workers, scheduler
+        Local processes, or a Dask scheduler address (``"local"``: a local cluster of
+        ``workers`` processes), for the data collection and the closed loops.
+    resume
+        Continue the run log of an earlier, interrupted call with the same settings.
+    restart_on_change
+        With ``resume``: clear a run log made with other settings instead of refusing it.
+    command
+        The command line, recorded in the results.
+    progress
+        Progress bars of the data collection.
+
+    Returns
+    -------
+    Comparison
+        The results and the output folder. A KeyboardInterrupt propagates after the log has
+        kept every finished run.
+
+    Raises
+    ------
+    ComparisonError
+        For an output folder of another comparison, or invalid settings.
+    """
+    from rodocp.compare.report import write_report
+
+    settings = settings or ComparisonSettings()
+    out = Path(out)
+    _check_out(out, robot, settings, resume, restart_on_change)
+    data = out / "data"
+    worlds = [world(settings.scenario, k, random_streams=settings.random_streams)
+              for k in range(min(TRUE_ROBOTS, settings.targets))]
+    plants = [w.true_robot(robot) for w in worlds]
+    fits = {}
+    if any(CONTROLLERS[n].data_driven for n in settings.names):
+        for w, plant in zip(worlds, plants, strict=True):
+            ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
+                             scheduler=scheduler, progress=progress)
+            model = ensure_true_model(data, plant, w, settings.trajectories, report=True)
+            fits[f"true robot {w.seed} ({plant.name})"] = _fit_report(model, data, plant, w,
+                                                                      settings.trajectories)
+    log = out / LOG
+    done = read_run_log(log, settings.random_streams)
+    rollouts = out / "rollouts"
+    rollouts.mkdir(exist_ok=True)
+    items = [(str(data), robot, name, seed, settings.steps, settings.scenario,
+              settings.random_streams, settings.trajectories,
+              str(rollouts / f"{_file_name(name)}.rrd") if seed == 0 else None)
+             for seed in range(settings.targets) for name in settings.names
+             if (robot.name, name, seed) not in done]
+    if items:
+        print(f"{len(items)} closed loops of {settings.steps} steps to go "
+              f"({len(done)} in the log)", flush=True)
+    provenance = {"commit": code_version(), "random_streams": settings.random_streams}
+    try:
+        run_logged(_run_item, items, log, done, workers=workers, describe=_describe,
+                   provenance=provenance, scheduler=scheduler)
+    except KeyboardInterrupt:
+        print(f"interrupted: {len(done)} finished runs are kept in {log}; continue with "
+              f"--resume", flush=True)
+        raise
+    runs = [r for r in done.values() if r["controller"] in settings.names
+            and r["seed"] < settings.targets]
+    noise = worlds[0].noise_mm
+    table = summarize(runs, noise).get(robot.name, {})
+    results = {
+        "command": command, "robot": robot.name, "robot_hash": robot.spec_hash(),
+        "dynamics": robot.dynamics, "settings": settings.record(),
+        "scenario": dict(worlds[0].describe(), seed=None,
+                         true_robot_seeds=[w.seed for w in worlds]),
+        "true_robots": {f"true robot {w.seed}": {"name": p.name, "hash": p.spec_hash()}
+                        for w, p in zip(worlds, plants, strict=True)},
+        "floor_rms_mm": floor_rms_mm(noise), "protocol": settings_record(settings.trajectories),
+        "models": fits, "table": table,
+        "failures": _failures(runs, settings.names),
+        "failing_controllers": {},
+        "rollouts": {short_name(n): f"rollouts/{_file_name(n)}.rrd" for n in settings.names
+                     if (rollouts / f"{_file_name(n)}.rrd").is_file()},
+        "commit": code_version(), "commits": sorted({r.get("commit", "?") for r in runs}),
+    }
+    results["failing_controllers"] = {
+        n: f["diagnoses"][0] for n, f in results["failures"].items()
+        if f["failed"] == f["runs"] and f["runs"] > 0}
+    (out / RESULTS).write_text(json.dumps(results, indent=1))
+    write_report(results, runs, out)
+    return Comparison(results, out)
+
+
+def _file_name(name: str) -> str:
+    """A controller's rollout file name (its short name, file-safe)."""
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in short_name(name))
+
+
+def _failures(runs: list[dict], names) -> dict:
+    """Per controller: runs, failed runs (stopped, or diagnosed as not controlling the robot)
+    and their diagnoses, by target seed."""
+    out = {}
+    for name in names:
+        rs = sorted((r for r in runs if r["controller"] == name), key=lambda r: r["seed"])
+        bad = [r for r in rs if r.get("error") or r.get("diagnosis")]
+        out[name] = {"runs": len(rs), "failed": len(bad),
+                     "failed_seeds": [r["seed"] for r in bad],
+                     "diagnoses": [r.get("diagnosis") or r["error"] for r in bad]}
+    return out
+
+
+def _fit_report(model, data: Path, plant: Robot, w, trajectories: int) -> dict:
+    """A true robot's model: its description, spectral radius, data, the open-loop error
+    60 steps ahead on the last tenth of its trajectories (in sample: the model is fitted on
+    all), against holding the last shape, and the fit's warnings."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman.quality import fit_warnings, multistep_validation
+
+    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
+    last = ds.complete[-max(1, ds.complete.size // 10):]
+    check = multistep_validation(model, ds, last)
+    p = model.provenance
+    return {"world": world_key(w), "file": str(true_model_file(data, plant, w, trajectories)
+                                                .relative_to(data.parent)),
+            "description": model.describe(), "spectral_radius": model.spectral_radius(),
+            "snapshots": p.get("snapshots"), "regressors": p.get("regressors"),
+            "failed_trajectories": len(ds.failures),
+            "in_sample_open_loop": check, "warnings": fit_warnings(model)}

@@ -1,0 +1,115 @@
+"""The true robots' data and Koopman models of a comparison, cached per true robot.
+
+A data-driven controller's Koopman model is fitted on data collected from the *true* robot,
+with the scenario's sensor noise in them, as on hardware. Data and model are cached in
+``<data>/<world key>_<N>traj/`` under the true robot's name and spec hash, so that two robots
+(or two versions of one TOML) never share a cache entry.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+from rodocp.compare.world import POINTS_PER_SEGMENT, world_key
+from rodocp.control.scenario import Scenario
+from rodocp.koopman.model import KoopmanModel
+from rodocp.robot import Robot
+
+__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "data_path", "ensure_true_data",
+           "true_model_file", "ensure_true_model", "true_model_descriptions"]
+
+DATA_TRAJECTORIES = 160
+"""Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
+paper used 480)."""
+DATA_STEPS = 250
+"""Steps of 10 ms per trajectory."""
+
+
+def _stem(plant: Robot) -> str:
+    return f"{plant.name}_{plant.dynamics}_{plant.spec_hash()[:12]}"
+
+
+def data_path(data: str | Path, plant: Robot, w: Scenario, trajectories: int) -> Path:
+    """The data set of a world's true robot ``plant`` (collected by :func:`ensure_true_data`)."""
+    return Path(data) / f"{world_key(w)}_{trajectories}traj" / f"{_stem(plant)}.zarr"
+
+
+def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
+                     workers: int = 1, scheduler: str | None = None,
+                     progress=False) -> Path:
+    """Collect (or resume) the true robot's ramp-and-hold data with the world's sensor noise.
+
+    ``trajectories`` of :data:`DATA_STEPS` steps; the schedules' seed is the true robot's
+    number. Returns the data set's path.
+    """
+    from rodocp.collect import CollectionSettings, collect
+    from rodocp.dataset import TrajectoryDataset
+
+    path = data_path(data, plant, w, trajectories)
+    settings = CollectionSettings(trajectories=trajectories, steps=DATA_STEPS, seed=w.seed,
+                                  noise_mm=w.noise_mm, random_streams=w.random_streams)
+    if path.exists():
+        ds = TrajectoryDataset(path, plant)
+        if ds.complete.size + len(ds.failures) >= trajectories:
+            return path
+    print(f"collecting {trajectories} trajectories of {plant.name} ({plant.dynamics} "
+          f"dynamics, noise {w.noise_mm:g} mm) into {path}", flush=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    collect(plant, path, settings, workers=workers, scheduler=scheduler, resume=path.exists(),
+            progress=progress)
+    return path
+
+
+def true_model_file(data: str | Path, plant: Robot, w: Scenario, trajectories: int) -> Path:
+    """The cached Koopman model of a world's true robot (:func:`ensure_true_model`)."""
+    return data_path(data, plant, w, trajectories).with_suffix(".koopman.npz")
+
+
+def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
+                      report: bool = False) -> KoopmanModel:
+    """The Koopman model of a world's true robot: projected, Δu input, 2 delays, least
+    squares, fitted on all its data and cached beside them.
+
+    With ``report``, a newly fitted model's quality warnings
+    (:class:`rodocp.koopman.quality.KoopmanFitWarning`) are printed, and a cached model's
+    recorded ones.
+    """
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.koopman import Lifting
+    from rodocp.koopman.quality import KoopmanFitWarning
+
+    path = true_model_file(data, plant, w, trajectories)
+    if path.is_file():
+        model = KoopmanModel.load(path)
+        model.check_robot(plant)
+        return model
+    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
+    lifting = Lifting(plant.num_segments, POINTS_PER_SEGMENT, True, 2, "delta")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", KoopmanFitWarning)
+        model = KoopmanModel.fit(ds, lifting, alpha=0.0, validation_fraction=0.0)
+    model.save(path)
+    if report:
+        print(f"fitted the Koopman model of {plant.name} ({world_key(w)}): "
+              f"{model.describe()}", flush=True)
+        for warning in caught:
+            print(f"  fit warning: {warning.message}", flush=True)
+    else:
+        for warning in caught:
+            warnings.warn(warning.message, warning.category, stacklevel=2)
+    return model
+
+
+def true_model_descriptions(data: str | Path, plants: dict[str, tuple[Robot, Scenario]],
+                            trajectories: int) -> dict:
+    """How every cached model of a comparison was made, from its own provenance.
+
+    ``plants`` maps a label to (true robot, world); labels without a cached model are left out.
+    """
+    out = {}
+    for label, (plant, w) in plants.items():
+        path = true_model_file(data, plant, w, trajectories)
+        if path.is_file():
+            out[label] = KoopmanModel.load(path).describe()
+    return out

@@ -1,0 +1,138 @@
+"""The report of a comparison: ``report.md`` and its figure, made from ``results.json``.
+
+The table gives, per controller, the final RMS shape error in mm (median and p90 over the
+targets), the median steps until the error stays within 2 mm, the compute per re-plan, and the
+failed runs, stalled prediction models and capped solves. The figure shows the RMS error over
+time (median over the targets, with the 10–90 % band) of every controller.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rodocp.compare.controllers import short_name
+from rodocp.compare.world import DT
+from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
+
+__all__ = ["write_report", "table_rows", "TABLE_HEADER", "plot_error_over_time"]
+
+TABLE_HEADER = ("controller", "final RMS [mm], median (p90)", "settle [steps]",
+                "compute / re-plan [ms]", "failed", "stalled", "capped")
+FIGURE = "error_over_time.png"
+
+
+def _mm(x: float | None) -> str:
+    return "—" if x is None else f"{x:.3g}"
+
+
+def table_rows(results: dict) -> list[tuple[str, ...]]:
+    """The report table's rows (one per controller, in the settings' order) from a
+    ``results.json``."""
+    rows = []
+    for name in results["settings"]["controllers"]:
+        row = results["table"].get(name)
+        fail = results["failures"].get(name, {"failed": 0, "runs": 0})
+        if row is None:
+            continue
+        marks = (" (data-driven)" if row["data_driven"] else "") + (" (oracle)" if row["oracle"]
+                                                                     else "")
+        settle = ("—" if row["settle_steps_median"] is None
+                  else f"{row['settle_steps_median']:.0f}")
+        rows.append((
+            f"{short_name(name)}{marks}",
+            f"{_mm(row['final_rms_mm_median'])} ({_mm(row['final_rms_mm_p90'])})",
+            settle,
+            "—" if row["solve_ms_median"] is None else f"{row['solve_ms_median']:.3g}",
+            f"{fail['failed']} / {fail['runs']}",
+            "—" if row["model_stalls"] is None else str(row["model_stalls"]),
+            "—" if row["cut_short_solves"] is None else str(row["cut_short_solves"])))
+    return rows
+
+
+def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: str) -> Path:
+    """Median RMS error over time per controller, with its 10–90 % band over the targets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for name in names:
+        curves = [r["rms_mm"] for r in runs if r["controller"] == name and r["rms_mm"]]
+        if not curves:
+            continue
+        n = min(len(c) for c in curves)
+        curves = np.array([c[:n] for c in curves])
+        t = np.arange(n) * DT
+        (line,) = ax.semilogy(t, np.median(curves, axis=0), label=short_name(name))
+        if len(curves) > 1:
+            ax.fill_between(t, np.percentile(curves, 10, axis=0),
+                            np.percentile(curves, 90, axis=0), color=line.get_color(),
+                            alpha=0.15, linewidth=0)
+    ax.axhline(SETTLE_MM, color="0.5", linestyle=":", linewidth=1)
+    ax.set(xlabel="time [s]", ylabel="RMS shape error [mm]", title=title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=2)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_report(results: dict, runs: list[dict], out: Path) -> Path:
+    """Write ``report.md`` and :data:`FIGURE` into ``out``."""
+    s = results["settings"]
+    sc = results["scenario"]
+    title = (f"{results['robot']}, {sc['name']} scenario, {len(sc['true_robot_seeds'])} true "
+             f"robots, {s['targets']} targets")
+    plot_error_over_time(runs, s["controllers"], out / FIGURE, title)
+    lines = [f"# rodocp compare: {results['robot']}", "",
+             f"`{results['command']}`" if results.get("command") else "", "",
+             f"{results['dynamics']} dynamics; scenario **{sc['name']}** (sensor noise "
+             f"{sc['noise_mm']:g} mm, parameter errors ×{sc['mismatch']:g}, payload "
+             f"{sc['payload_g']:g} g); {s['targets']} seeded targets of {s['steps']} steps "
+             f"({s['steps'] * DT:g} s), on true robots {sc['true_robot_seeds']}; commit "
+             f"{results['commit']}.", "",
+             f"Final RMS: the mean over the last {FINAL_WINDOW} steps. Settle: steps until the "
+             f"error stays within {SETTLE_MM:g} mm (median; — if most runs never do). Failed: "
+             f"runs stopped by an error or diagnosed as not controlling the robot. Stalled: "
+             f"re-plans at which the NMPC's prediction model held its last state. Capped: "
+             f"solves cut short by an iteration or time cap. The error floor is the sensor "
+             f"noise, {results['floor_rms_mm']:g} mm.", "",
+             "| " + " | ".join(TABLE_HEADER) + " |",
+             "|" + "---|" * len(TABLE_HEADER)]
+    lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
+    lines += ["", f"![RMS error over time]({FIGURE})", ""]
+    if results["failing_controllers"]:
+        lines += ["## Controllers that failed on every target", ""]
+        lines += [f"- **{short_name(n)}**: {d}" for n, d in
+                  results["failing_controllers"].items()]
+        lines.append("")
+    partial = {n: f for n, f in results["failures"].items()
+               if 0 < f["failed"] < f["runs"]}
+    if partial:
+        lines += ["## Failed runs", ""]
+        lines += [f"- {short_name(n)}: targets {f['failed_seeds']}: {f['diagnoses'][0]}"
+                  for n, f in partial.items()]
+        lines.append("")
+    if results["models"]:
+        lines += ["## Koopman models (one per true robot)", ""]
+        for label, m in results["models"].items():
+            v = m["in_sample_open_loop"]
+            lines.append(f"- {label}: {m['description']}; spectral radius "
+                         f"{m['spectral_radius']:.4f}; {m['snapshots']} snapshots for "
+                         f"{m['regressors']} regressors; open loop {v['horizon']} steps ahead "
+                         f"{1e3 * v['rmse_m']:.3g} mm RMS against "
+                         f"{1e3 * v['persistence_rmse_m']:.3g} mm for holding the last shape "
+                         f"(in sample)")
+            lines += [f"  - warning: {text}" for text in m["warnings"]]
+        lines.append("")
+    if results["rollouts"]:
+        lines += ["## Rollouts of the first target (open with `rerun FILE`)", ""]
+        lines += [f"- {name}: [{path}]({path})" for name, path in results["rollouts"].items()]
+        lines.append("")
+    lines += ["Every number above is in `results.json`; every run in `runs.jsonl`.", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path

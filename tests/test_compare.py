@@ -1,0 +1,192 @@
+"""``rodocp compare`` (issue #36): Koopman MPC against nonlinear MPC on a robot the package does
+not ship, in the realistic scenario, end to end; its report, rollouts, resume and failures.
+
+The robot is a nitinol rod with the topology of ``tendon_1seg`` (so it reuses its compiled
+code); the settings are tiny (6 trajectories per true robot, 2 targets of 30 steps), so the
+figures say nothing about the controllers, only that the numbers in the report are the runs'.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from conftest import verify_rrd
+from test_new_robot import NEW_ROBOT
+
+from rodocp.cli import main
+from rodocp.compare import controllers as ctl
+from rodocp.compare.summary import summarize_runs
+from rodocp.compare.world import world, world_key
+
+TINY = ["--scenario", "realistic", "--targets", "2", "--steps", "30", "--trajectories", "6",
+        "--workers", "1"]
+
+
+@pytest.fixture
+def robot_toml(tmp_path):
+    path = tmp_path / "nitinol_1seg.toml"
+    path.write_text(NEW_ROBOT)
+    return path
+
+
+def run(argv, capsys) -> tuple[int, str, str]:
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def report_table(path) -> dict[str, list[str]]:
+    """The report's table: cells by controller (first column)."""
+    rows = {}
+    for line in path.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("| ") and not line.startswith("| controller") and len(cells) == 7:
+            rows[cells[0].split(" (")[0]] = cells
+    return rows
+
+
+def test_compare_on_a_new_robot_reports_its_runs(robot_toml, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    code, text, err = run(["compare", robot_toml, "--out", out, *TINY,
+                           "--controllers", "koopman,nmpc,oracle"], capsys)
+    assert code == 0, err
+    results = json.loads((out / "results.json").read_text())
+    assert results["robot"] == "nitinol_1seg" and results["scenario"]["name"] == "realistic"
+    assert results["command"].startswith("rodocp compare") and results["commit"]
+    assert set(results["models"]) == {"true robot 0 (nitinol_1seg_true0)",
+                                      "true robot 1 (nitinol_1seg_true1)"}
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(runs) == 6 and all(r["commit"] for r in runs)
+    table = report_table(out / "report.md")
+    for short in ("koopman", "nmpc", "oracle"):
+        name = ctl.ALIASES[short]
+        row = results["table"][name]
+        finals = [r["final_rms_mm"] for r in sorted(runs, key=lambda r: r["seed"])
+                  if r["controller"] == name]
+        # the table is the runs' median (p90), in mm
+        assert row["final_rms_mm"] == finals
+        assert row["final_rms_mm_median"] == pytest.approx(np.median(finals), rel=1e-12)
+        assert table[short][1] == (f"{row['final_rms_mm_median']:.3g} "
+                                   f"({row['final_rms_mm_p90']:.3g})")
+        assert table[short][4] == f"{results['failures'][name]['failed']} / 2"
+    assert table["nmpc"][6] == str(results["table"][ctl.RTI_MULTI]["cut_short_solves"])
+    assert (out / "error_over_time.png").stat().st_size > 10_000
+    rollouts = [out / p for p in results["rollouts"].values()]
+    assert len(rollouts) == 3
+    verify_rrd(*rollouts)
+    assert "report:" in text and "koopman (data-driven)" in text
+
+
+def test_an_interrupted_comparison_resumes_to_the_uninterrupted_results(robot_toml, tmp_path,
+                                                                        capsys, monkeypatch):
+    from rodocp.compare import comparison
+
+    argv = [*TINY, "--controllers", "koopman,open-loop"]
+    code, _, err = run(["compare", robot_toml, "--out", tmp_path / "whole", *argv], capsys)
+    assert code == 0, err
+    whole = json.loads((tmp_path / "whole" / "results.json").read_text())
+
+    calls = []
+    real = comparison._run_item
+
+    def stopped_after_two(item):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(item)
+        return real(item)
+
+    monkeypatch.setattr(comparison, "_run_item", stopped_after_two)
+    part = tmp_path / "part"
+    code, text, _ = run(["compare", robot_toml, "--out", part, *argv], capsys)
+    assert code == 130 and "2 finished runs are kept" in text
+    assert len((part / "runs.jsonl").read_text().splitlines()) == 2
+    monkeypatch.setattr(comparison, "_run_item", real)
+    code, _, err = run(["compare", robot_toml, "--out", part, *argv], capsys)
+    assert code == 2 and "--resume" in err  # a log is never overwritten silently
+    code, text, err = run(["compare", robot_toml, "--out", part, *argv, "--resume"], capsys)
+    assert code == 0, err
+    assert "2 closed loops of 30 steps to go (2 in the log)" in text
+    resumed = json.loads((part / "results.json").read_text())
+    for name in whole["table"]:
+        for key in ("seeds", "final_rms_mm", "rms_mm_median", "settle_steps_median"):
+            assert resumed["table"][name][key] == whole["table"][name][key]
+    code, _, err = run(["compare", robot_toml, "--out", part, *TINY[:-4], "--steps", "20",
+                        "--workers", "1", "--resume"], capsys)
+    assert code == 2 and "other settings" in err and "steps: 30 before, 20 now" in err
+
+
+def test_a_controller_that_fails_everywhere_fails_the_command(robot_toml, tmp_path, capsys,
+                                                              monkeypatch):
+    """A controller that pulls the robot away from every target: diagnosed, exit status 1."""
+    from rodocp.control import TargetTensions
+
+    wrong = "wrong tensions"
+    monkeypatch.setitem(ctl.CONTROLLERS, wrong, ctl.ControllerSpec(False, "holds 8 N on the "
+                                                                          "tendon the target "
+                                                                          "needs least"))
+    monkeypatch.setitem(ctl.ALIASES, "wrong", wrong)
+    real = ctl.make_controller
+
+    def make(name, nominal, plant, target, model=None):
+        if name != wrong:
+            return real(name, nominal, plant, target, model)
+        u = np.zeros(nominal.num_tendons)
+        u[np.argmin(target.tensions)] = 8.0
+        return TargetTensions(nominal.num_tendons, u)
+
+    monkeypatch.setattr("rodocp.compare.runs.make_controller", make)
+    code, text, err = run(["compare", robot_toml, "--out", tmp_path / "cmp", *TINY,
+                           "--controllers", "wrong,oracle"], capsys)
+    assert code == 1
+    assert "FAILED on every target: wrong tensions: the shape ended farther from the target" in err
+    report = (tmp_path / "cmp" / "report.md").read_text()
+    assert "## Controllers that failed on every target" in report
+    assert report_table(tmp_path / "cmp" / "report.md")["wrong"][4] == "2 / 2"
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--controllers", "koopman,mpc"], "unknown controller 'mpc'"),
+    (["--controllers", "nmpc,nmpc"], "listed twice"),
+    (["--targets", "0"], "--targets must be an integer >= 1"),
+    (["--trajectories", "2"], "--trajectories must be an integer >= 4"),
+    (["--workers", "0"], "--workers must be >= 1"),
+])
+def test_compare_rejects_bad_options_before_any_work(robot_toml, tmp_path, capsys, argv,
+                                                     message):
+    code, _, err = run(["compare", robot_toml, "--out", tmp_path / "cmp", *argv], capsys)
+    assert code == 2 and message in err
+    assert not (tmp_path / "cmp").exists()
+
+
+def test_the_world_cycles_true_robots_and_the_rows_cap_at_the_floor():
+    worlds = [world("realistic", s) for s in range(5)]
+    assert [w.seed for w in worlds] == [0, 1, 2, 0, 1]
+    assert world_key(worlds[1]) == "true1_m1_p0g_noise0.5mm"
+    # without parameter errors every target runs on the one nominal robot
+    assert {world_key(world("noisy", s)) for s in range(3)} == {"nominal_noise0.5mm"}
+    assert world("mismatch", 4, mismatch=2.0, payload_g=20).payload_g == 20.0
+    run = {"error": None, "final_rms_mm": 0.1, "settle_steps": None, "solves_seconds": [0.01],
+           "initial_mse": 1e-2, "final_mse": 1e-12, "failed_solves": 0, "rms_mm": [1.0, 0.1],
+           "seed": 0}
+    row = summarize_runs([run, dict(run, seed=1, settle_steps=3, final_rms_mm=0.3),
+                          dict(run, seed=2)], noise_mm=0.5)
+    assert row["settle_steps_median"] is None and row["settled_fraction"] == pytest.approx(1 / 3)
+    # the reduction is capped at the sensor's floor σ²: 1e-2 m² / (0.5 mm)²
+    assert row["median_reduction_capped"] == pytest.approx(1e-2 / 0.25e-6)
+
+
+def test_two_robots_never_share_a_cache_entry(robot_toml):
+    """Data and models are keyed by the true robot's spec hash, not its name."""
+    from dataclasses import replace
+
+    import rodocp
+    from rodocp.compare.data import data_path
+
+    robot = rodocp.load_robot(robot_toml)
+    other = replace(robot, segments=(replace(robot.segments[0], length=0.61),))
+    w = world("realistic", 0)
+    paths = {data_path("D", w.true_robot(r), w, 6) for r in (robot, other)}
+    assert len(paths) == 2 and all(re.search(r"_[0-9a-f]{12}\.zarr$", str(p)) for p in paths)
