@@ -10,6 +10,7 @@ generated code: a second start-up loads the shared library in milliseconds. With
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import hashlib
 import json
@@ -181,16 +182,48 @@ def compiled_functions(
     lib = folder / f"{label}.so"
     names_file = folder / "names.json"
     info: dict[str, Any] = {"hash": digest, "path": str(lib), "cached": False, "compiled": False}
-    if cc is not None and lib.is_file() and names_file.is_file():
-        names = json.loads(names_file.read_text())
-        funcs = {n: ca.external(n, str(lib)) for n in names}
-        info.update(cached=True, compiled=True, seconds=time.perf_counter() - t0)
-        return funcs, info
-    funcs = build()
     if cc is None:
+        funcs = build()
         info["seconds"] = time.perf_counter() - t0
         return funcs, info
-    folder.mkdir(parents=True, exist_ok=True)
+    if not (lib.is_file() and names_file.is_file()):
+        folder.mkdir(parents=True, exist_ok=True)
+        with _build_lock(folder):  # one process compiles; the others wait and load its code
+            if not (lib.is_file() and names_file.is_file()):
+                _build_library(build, folder, label, lib, names_file, cc)
+                info["compiled_here"] = True
+    if not (lib.is_file() and names_file.is_file()):  # the C compiler failed: the CasADi VM
+        funcs = build()
+        info["seconds"] = time.perf_counter() - t0
+        return funcs, info
+    names = json.loads(names_file.read_text())
+    funcs = {n: ca.external(n, str(lib)) for n in names}
+    cached = not info.pop("compiled_here", False)
+    info.update(cached=cached, compiled=True, seconds=time.perf_counter() - t0)
+    return funcs, info
+
+
+@contextlib.contextmanager
+def _build_lock(folder: Path):
+    """An exclusive lock on ``folder`` across processes (held while one of them compiles)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: concurrent builders each compile (the writes are atomic)
+        yield
+        return
+    with open(folder / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _build_library(build: Callable[[], dict[str, ca.Function]], folder: Path, label: str,
+                   lib: Path, names_file: Path, cc: str) -> None:
+    """Build the functions, generate their C code and compile it into ``lib`` (nothing when
+    the compiler fails: the caller then uses the CasADi VM)."""
+    funcs = build()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         cg = ca.CodeGenerator(f"{label}.c", {"with_header": False})
         for f in funcs.values():
@@ -202,12 +235,8 @@ def compiled_functions(
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             log.warning("C compilation failed, using the CasADi VM: %s", proc.stderr[-2000:])
-            info["seconds"] = time.perf_counter() - t0
-            return funcs, info
+            return
         os.replace(tmp_lib, lib)  # atomic: a concurrent reader never sees a partial library
     names_tmp = names_file.with_suffix(".tmp")
     names_tmp.write_text(json.dumps(list(funcs)))
     os.replace(names_tmp, names_file)
-    funcs = {n: ca.external(n, str(lib)) for n in funcs}
-    info.update(compiled=True, seconds=time.perf_counter() - t0)
-    return funcs, info

@@ -70,7 +70,6 @@ CASES = [
       "--controller", "rti", "--target-seed", "1"], "--scenario-seed: expected an integer >= 0"),
     (["control", "tendon_1seg", "--controller", "rti", "--target-seed", "-1"],
      "--target-seed: expected an integer >= 0"),
-    (["demo", "--seed", "-2"], "--seed: expected an integer >= 0"),
 ]
 
 

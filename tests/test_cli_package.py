@@ -27,7 +27,8 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"rodocp {rodocp.__version__}"
 
 
-@pytest.mark.parametrize("name", ["statics", "simulate", "collect", "fit", "control", "demo"])
+@pytest.mark.parametrize("name", ["statics", "simulate", "collect", "fit", "control", "compare",
+                                  "demo"])
 def test_every_command_has_examples_that_parse(name):
     parser = subcommands()[name]
     epilog = parser.epilog or ""

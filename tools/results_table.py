@@ -341,6 +341,25 @@ def table() -> str:
     return "\n".join(lines)
 
 
+COMPARE_DOC = ROOT / "docs" / "compare.md"
+COMPARE_EXAMPLE = ROOT / "docs" / "examples" / "compare_kestrel_2seg.json"
+COMPARE_BEGIN = ("<!-- compare-example-table: generated from docs/examples/"
+                 "compare_kestrel_2seg.json; do not edit by hand -->")
+COMPARE_END = "<!-- compare-example-table: end -->"
+
+
+def compare_example_table() -> str:
+    """The table of the "compare your own robot" page: the report's table
+    (:func:`rodocp.compare.report.table_rows`) of the committed example results."""
+    from rodocp.compare.report import TABLE_HEADER, table_rows
+
+    results = json.loads(COMPARE_EXAMPLE.read_text())
+    lines = [COMPARE_BEGIN, "| " + " | ".join(TABLE_HEADER) + " |",
+             "|" + "---|" * len(TABLE_HEADER)]
+    lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
+    return "\n".join([*lines, COMPARE_END])
+
+
 def readme_table(text: str, begin: str = BEGIN, end: str = END) -> str | None:
     """The generated block currently in the README, or None."""
     if begin not in text or end not in text:
@@ -354,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--write", action="store_true", help="replace the table in README.md")
     args = parser.parse_args(argv)
     files = {README: [(QUALITY_BEGIN, QUALITY_END, quality_table()), (BEGIN, END, table())],
-             CONTROL_DOC: [(SCENARIO_BEGIN, SCENARIO_END, scenario_table())]}
+             CONTROL_DOC: [(SCENARIO_BEGIN, SCENARIO_END, scenario_table())],
+             COMPARE_DOC: [(COMPARE_BEGIN, COMPARE_END, compare_example_table())]}
     if not args.write:
         print("\n\n".join(new for blocks in files.values() for _, _, new in blocks))
         return 0

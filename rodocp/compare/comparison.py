@@ -208,14 +208,6 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     worlds = [world(settings.scenario, k, random_streams=settings.random_streams)
               for k in range(min(TRUE_ROBOTS, settings.targets))]
     plants = [w.true_robot(robot) for w in worlds]
-    fits = {}
-    if any(CONTROLLERS[n].data_driven for n in settings.names):
-        for w, plant in zip(worlds, plants, strict=True):
-            ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
-                             scheduler=scheduler, progress=progress)
-            model = ensure_true_model(data, plant, w, settings.trajectories, report=True)
-            fits[f"true robot {w.seed} ({plant.name})"] = _fit_report(model, data, plant, w,
-                                                                      settings.trajectories)
     log = out / LOG
     done = read_run_log(log, settings.random_streams)
     rollouts = out / "rollouts"
@@ -225,17 +217,32 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
               str(rollouts / f"{_file_name(name)}.rrd") if seed == 0 else None)
              for seed in range(settings.targets) for name in settings.names
              if (robot.name, name, seed) not in done]
-    if items:
-        print(f"{len(items)} closed loops of {settings.steps} steps to go "
-              f"({len(done)} in the log)", flush=True)
-    provenance = {"commit": code_version(), "random_streams": settings.random_streams}
+    # the model-based controllers compile while the data are collected (the compile cache's
+    # lock makes the runs wait for that code instead of compiling it again)
+    preparing = _prepare_in_background(robot, {item[2] for item in items}, scheduler)
     try:
+        fits = {}
+        if any(CONTROLLERS[n].data_driven for n in settings.names):
+            for w, plant in zip(worlds, plants, strict=True):
+                ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
+                                 scheduler=scheduler, progress=progress)
+                model = ensure_true_model(data, plant, w, settings.trajectories, report=True)
+                fits[f"true robot {w.seed} ({plant.name})"] = _fit_report(
+                    model, data, plant, w, settings.trajectories)
+        if items:
+            print(f"{len(items)} closed loops of {settings.steps} steps to go "
+                  f"({len(done)} in the log)", flush=True)
+        provenance = {"commit": code_version(), "random_streams": settings.random_streams}
         run_logged(_run_item, items, log, done, workers=workers, describe=_describe,
                    provenance=provenance, scheduler=scheduler)
     except KeyboardInterrupt:
         print(f"interrupted: {len(done)} finished runs are kept in {log}; continue with "
               f"--resume", flush=True)
         raise
+    finally:
+        if preparing is not None:
+            preparing.terminate()  # done by now, unless the runs stopped early
+            preparing.join()
     runs = [r for r in done.values() if r["controller"] in settings.names
             and r["seed"] < settings.targets]
     noise = worlds[0].noise_mm
@@ -261,6 +268,36 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     (out / RESULTS).write_text(json.dumps(results, indent=1))
     write_report(results, runs, out)
     return Comparison(results, out)
+
+
+def _prepare(robot: Robot, names: list[str]) -> None:
+    """Build (and so compile) the model-based controllers of a comparison (a process of its
+    own); a failure is left to the runs, which report it."""
+    from rodocp.compare.controllers import OPEN_LOOP, ORACLE, make_controller
+
+    for name in names:
+        if not CONTROLLERS[name].data_driven and name not in (OPEN_LOOP, ORACLE):
+            try:
+                make_controller(name, robot, robot, None)
+            except Exception:  # noqa: BLE001  (the run that builds it again says why)
+                return
+
+
+def _prepare_in_background(robot: Robot, names: set[str], scheduler: str | None):
+    """A process compiling the model-based controllers, when the runs are local and some
+    controller needs it (None otherwise)."""
+    from rodocp.compare.controllers import OPEN_LOOP, ORACLE
+
+    heavy = sorted(n for n in names
+                   if not CONTROLLERS[n].data_driven and n not in (OPEN_LOOP, ORACLE))
+    if not heavy or scheduler not in (None, "local"):
+        return None
+    import multiprocessing as mp
+
+    process = mp.get_context("spawn").Process(target=_prepare, args=(robot, heavy),
+                                              daemon=True)
+    process.start()
+    return process
 
 
 def _file_name(name: str) -> str:
