@@ -65,7 +65,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     logger = None
     if save:
         from rodocp.viz.rerun_log import RolloutLogger
-        logger = RolloutLogger(robot, save)
+        logger = RolloutLogger(robot, save, kind="simulation")
         logger.log_shape(shape, 0)
     tips, times, iters, jacs = [shape.tip_position], [0.0], [], []
     wall = 0.0

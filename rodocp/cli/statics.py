@@ -56,7 +56,7 @@ def cmd_statics(args: argparse.Namespace) -> int:
         print(f"figure: {plot}")
     if save:
         from rodocp.viz.rerun_log import RolloutLogger
-        with RolloutLogger(robot, save) as log:
+        with RolloutLogger(robot, save, kind="shape") as log:
             log.log_shape(shape, 0)
         print(f"rerun: {save}  (open with: rerun {save})")
     return 0

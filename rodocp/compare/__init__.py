@@ -6,7 +6,10 @@
 * :mod:`~rodocp.compare.runs`: one closed loop as a record, and the resumable run log;
 * :mod:`~rodocp.compare.summary`: the table rows;
 * :mod:`~rodocp.compare.report`: ``report.md`` and its figure;
-* :mod:`~rodocp.compare.comparison`: :func:`compare`, all of it in one call.
+* :mod:`~rodocp.compare.comparison`: :func:`~rodocp.compare.comparison.compare`, all of it in
+  one call;
+* :mod:`~rodocp.compare.paper`: the paper's protocol (models fitted on the nominal robot's
+  data) that the shape-control studies share.
 """
 
 from rodocp.compare.comparison import Comparison, ComparisonError, ComparisonSettings, compare

@@ -31,7 +31,7 @@ OBSERVER_GAIN = 0.02
 NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
                  "q": "weighted", "max_iter": 10}
 """NonlinearMPC's defaults, written out so the results record them: 0.5 s horizon of 0.02 s
-steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, |Δu| ≤ 1 N per step, r = 30."""
+steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, ``|Δu| ≤ 1`` N per step, r = 30."""
 RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
 """The real-time iteration's settings: the NMPC's problem, one QP per re-plan (OSQP)."""
 RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")

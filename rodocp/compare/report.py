@@ -16,11 +16,13 @@ from rodocp.compare.controllers import short_name
 from rodocp.compare.world import DT
 from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
 
-__all__ = ["write_report", "table_rows", "TABLE_HEADER", "plot_error_over_time"]
+__all__ = ["write_report", "table_rows", "TABLE_HEADER", "FIGURE", "plot_error_over_time"]
 
 TABLE_HEADER = ("controller", "final RMS [mm], median (p90)", "settle [steps]",
                 "compute / re-plan [ms]", "failed", "stalled", "capped")
+"""Columns of the report's table (:func:`table_rows`)."""
 FIGURE = "error_over_time.png"
+"""File name of the report's figure."""
 
 
 def _mm(x: float | None) -> str:
@@ -81,7 +83,8 @@ def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: 
 
 
 def write_report(results: dict, runs: list[dict], out: Path) -> Path:
-    """Write ``report.md`` and :data:`FIGURE` into ``out``."""
+    """Write ``report.md`` and its figure (:data:`~rodocp.compare.report.FIGURE`) into
+    ``out``."""
     s = results["settings"]
     sc = results["scenario"]
     title = (f"{results['robot']}, {sc['name']} scenario, {len(sc['true_robot_seeds'])} true "

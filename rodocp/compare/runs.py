@@ -58,7 +58,8 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     Returns
     -------
     dict
-        The run's record: its summary (:meth:`ClosedLoopResult.summary`), the RMS error per
+        The run's record: its summary
+        (:meth:`~rodocp.control.closed_loop.ClosedLoopResult.summary`), the RMS error per
         step in mm, the solve times, the diagnosis of a failed loop and ``error`` (None, or why
         the run stopped).
     """

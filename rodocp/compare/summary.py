@@ -1,10 +1,9 @@
 """A comparison's table: one row per robot and controller, from the runs' records.
 
-The figures are the final RMS shape error in mm (mean over the last
-:data:`~rodocp.control.closed_loop.FINAL_WINDOW` steps), the steps until it stays within 2 mm,
-the compute per re-plan, the runs an error stopped and the controllers' rescues (capped solves,
-model resets and stalls); reductions are capped at the floor (:func:`~rodocp.compare.world.
-floor_mse`).
+The figures are the final RMS shape error in mm (mean over the last 20 steps), the steps until
+it stays within 2 mm, the compute per re-plan, the runs an error stopped and the controllers'
+rescues (capped solves, model resets and stalls); reductions are capped at the floor
+(:func:`~rodocp.compare.world.floor_mse`).
 """
 
 from __future__ import annotations

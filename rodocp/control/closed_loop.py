@@ -222,7 +222,7 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
     phases: dict[str, list[float]] = {"preparation": [], "feedback": []}
     failed, error = 0, None
     if logger is not None:
-        logger.log_shape(shape, 0, shape_error=mse[0])
+        logger.log_shape(shape, 0, shape_error_mm=1e3 * np.sqrt(mse[0]))
     rng = progress_bar(range(int(steps)), desc="closed loop", unit="step", progress=progress,
                        leave=False)
     try:
@@ -251,7 +251,8 @@ def run_closed_loop(robot: Robot, controller: Controller, target: Target, steps:
             mse.append(shape_mse(true.points, target.points))
             points.append(true.points)
             if logger is not None:
-                logger.log_shape(shape, k + 1, shape_error=mse[-1], solve_time=step.seconds,
+                logger.log_shape(shape, k + 1, shape_error_mm=1e3 * np.sqrt(mse[-1]),
+                                 solve_time=step.seconds,
                                  solve_failed=float(not step.success), **timed)
     finally:
         if logger is not None:

@@ -3,6 +3,11 @@
 Entities: ``robot/backbone`` (line strip per step), ``robot/disks`` (segment boundary disks),
 ``robot/tendons`` (tendon paths), ``reference`` (static), and scalar series under ``plots/``.
 Timelines: ``step`` (sequence) and ``sim_time`` (seconds).
+
+Every file carries a blueprint (:func:`rollout_blueprint`), the layout the viewer opens with:
+a large 3D view of the robot, its tendons and the target, and beside it the shape error in mm,
+all tensions in one plot and the solve times (a closed loop), or the simulator's effort (a
+simulation).
 """
 
 from __future__ import annotations
@@ -17,7 +22,13 @@ from rodocp.robot import Robot
 from rodocp.rod.model import active_tendons
 from rodocp.shape import Shape
 
-__all__ = ["RolloutLogger", "read_backbones", "tendon_paths"]
+__all__ = ["RolloutLogger", "read_backbones", "tendon_paths", "rollout_blueprint", "KINDS"]
+
+KINDS = ("closed loop", "simulation", "shape")
+"""What a file holds, which decides its blueprint's plots."""
+TIMINGS = ("plots/solve_time", "plots/preparation_time", "plots/feedback_time")
+EFFORT = ("plots/newton_iterations", "plots/jacobian_evaluations", "plots/retried",
+          "plots/substeps", "plots/step_time_ms")
 
 
 def tendon_paths(robot: Robot, shape: Shape) -> list[np.ndarray]:
@@ -41,6 +52,36 @@ def _disk(center: np.ndarray, R: np.ndarray, radius: float, n: int = 24) -> np.n
     return center + ring @ R.T
 
 
+def rollout_blueprint(robot: Robot, kind: str = "closed loop"):
+    """The viewer's layout of a file of ``kind`` (:data:`KINDS`): the 3D view takes three
+    fifths of the width, the plots share the rest, one above the other.
+
+    Raises
+    ------
+    ValueError
+        For an unknown kind.
+    """
+    import rerun.blueprint as rrb
+
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    plots = []
+    if kind == "closed loop":
+        plots.append(rrb.TimeSeriesView(origin="plots/shape_error_mm",
+                                        name="shape error (RMS) [mm]"))
+    if robot.num_tendons and kind != "shape":
+        plots.append(rrb.TimeSeriesView(origin="plots/tension", name="tensions [N]"))
+    if kind == "closed loop":
+        plots.append(rrb.TimeSeriesView(origin="plots", contents=list(TIMINGS),
+                                        name="solve time [s]"))
+    elif kind == "simulation":
+        plots.append(rrb.TimeSeriesView(origin="plots", contents=list(EFFORT),
+                                        name="simulator effort per step"))
+    view = rrb.Spatial3DView(origin="world", name=f"{robot.name}: robot, tendons, target")
+    layout = rrb.Horizontal(view, rrb.Vertical(*plots), column_shares=[3, 2]) if plots else view
+    return rrb.Blueprint(layout, collapse_panels=True)
+
+
 class RolloutLogger:
     """Write a rollout (or a single shape) of one robot to an ``.rrd`` file.
 
@@ -52,14 +93,17 @@ class RolloutLogger:
         Output ``.rrd`` file (parent folders are created).
     application_id
         Rerun application id.
+    kind
+        What the file holds (:data:`KINDS`): decides the plots of its blueprint.
     """
 
-    def __init__(self, robot: Robot, path: str | Path, application_id: str = "rodocp"):
+    def __init__(self, robot: Robot, path: str | Path, application_id: str = "rodocp",
+                 kind: str = "closed loop"):
         self.robot = robot
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream(application_id)
-        self.rec.save(str(self.path))
+        self.rec.save(str(self.path), default_blueprint=rollout_blueprint(robot, kind))
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._disk_radius = max(max((t.offset for t in s.tendons), default=0.01)
                                 for s in robot.segments) * 1.25
