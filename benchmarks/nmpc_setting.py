@@ -1,7 +1,7 @@
 """Benchmark: which NMPC setting users meet first (issue #29, item 4).
 
-``rodocp demo`` and ``rodocp control --controller nmpc`` run the real-time iteration; it must
-be at least as accurate as the IPOPT NMPC the demo ran before (5 nodes/segment, capped at
+``rodocp demo`` and ``rodocp control MODEL --controller nmpc`` run the real-time iteration; it
+must be at least as accurate as the IPOPT NMPC the demo ran before (5 nodes/segment, capped at
 0.5 s per re-plan). On the demo's robot and dynamics, for targets ``--seeds`` (the demo's is
 seed 0), 200 steps each: the final RMS shape error (mean over the last 20 steps), the time per
 re-plan and the wall time of the closed loop, for

@@ -7,7 +7,7 @@ RTI, quasi-static, open loop) are built from the nominal robot; the Koopman mode
 on data collected from the true robot with the same noise (the package's
 :mod:`rodocp.compare` has the whole protocol). ``ideal``, ``noisy`` and ``mismatch`` show
 each effect on its own; ``--mismatch`` and ``--payload-g`` scale the parameter errors and add
-an unmodelled tip payload (the mismatch sweep, ``--sweep``).
+an unmodelled tip payload (the mismatch sweep, ``--mismatch-sweep``).
 
 Per controller and robot it reports the median and p90 over targets of the final RMS shape
 error (mm, mean over the last 20 steps), the median steps until the error stays within 2 mm,

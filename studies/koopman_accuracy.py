@@ -7,7 +7,10 @@ dashed comparison, with the measured segment base frames (an oracle the model do
 
 The models are the studies' shared ones (:func:`rodocp.compare.paper.ensure_model`: fitted on all of
 ``<data>/<N>seg.zarr`` and cached in ``<data>/models``); the test data is
-``<data>/<N>seg_test.zarr`` (``rodocp collect ... --trajectories 200 --steps 200 --seed 1``):
+``<data>/<N>seg_test.zarr``:
+
+    rodocp collect tendon_<N>seg --trajectories 200 --steps 200 --seed 1 \\
+        --out DATA/<N>seg_test.zarr
 
     python studies/koopman_accuracy.py --data DATA --segments 3 [--lasso]
     python studies/koopman_accuracy.py --data DATA_PAPER --dynamics paper --segments 3

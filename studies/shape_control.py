@@ -24,7 +24,8 @@ figure are rebuilt from the log:
 
 Writes studies/results/shape_control.json and .png from every run in the log (robots may have
 different numbers of targets; the table gives the count). Datasets: ``<data>/<N>seg.zarr`` from
-``rodocp collect tendon_<N>seg --trajectories 480 --steps 250 --seed 0``; fitted models are
+``rodocp collect tendon_<N>seg --trajectories 480 --steps 250 --seed 0 --out DATA/<N>seg.zarr``;
+fitted models are
 cached in ``<data>/models``.
 """
 

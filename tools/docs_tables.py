@@ -25,7 +25,8 @@ BENCHMARKS = ROOT / "benchmarks" / "results"
 STUDIES = {
     "koopman_accuracy": ("Fig. koopman-accuracy: world-frame prediction MSE against the horizon "
                          "for u / Δu × projected / not", "python studies/koopman_accuracy.py "
-                         "--data DATA --segments 1,2,3,4,5 [--lasso]",
+                         "--data DATA --segments N [--lasso]` (N = 1 … 5), then `python "
+                         "studies/koopman_accuracy.py --data DATA --table",
                          "koopman_accuracy_tendon_<N>seg.json/.png, koopman_accuracy_table.json"),
     "steady_state_error": ("Fig. steady_err: drift of each model from an equilibrium",
                            "python studies/steady_state_error.py --data DATA --segments 3",
@@ -47,7 +48,8 @@ STUDIES = {
     "mpc_tuning": ("R and horizon per robot, on tuning seeds 1000+",
                    "python studies/mpc_tuning.py --data DATA", "mpc_tuning.json/.png"),
     "data_size": ("does more training data help the multi-segment Koopman MPC?",
-                  "python studies/data_size.py --data DATA", "data_size.json/.png"),
+                  "python studies/data_size.py --data DATA --dataset exp/2seg_x4.zarr "
+                  "--segments 2 --sizes 480,960,1920", "data_size.json/.png"),
     **{f"control_quality_{scenario}": (
         f"beyond the paper: every controller in the {scenario} scenario, final RMS in mm",
         f"python studies/control_quality.py --data DATA --scenario {scenario}"

@@ -1,7 +1,10 @@
 """Write the letter strokes "R" and "S" (planar polylines in the x–z plane, metres) used as
-drawn-curve targets; scaled to the 4-segment robot (4 m of backbone). Run to regenerate
-rodocp/models/letters/*.csv."""
+drawn-curve targets; scaled to the 4-segment robot (4 m of backbone).
 
+Run:  python tools/make_letters.py --write     # regenerate rodocp/models/letters/*.csv
+"""
+
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -45,10 +48,24 @@ def scaled(points, length):
     return points * (length / seg.sum())
 
 
-if __name__ == "__main__":
-    OUT.mkdir(parents=True, exist_ok=True)
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--write", action="store_true",
+                        help="write the letters (without it: print what would be written)")
+    parser.add_argument("--out", type=Path, default=OUT, help=f"folder (default {OUT.name})")
+    args = parser.parse_args(argv)
     for name, pts in (("R", letter_r()), ("S", letter_s())):
         pts = scaled(pts, 4.0)
-        np.savetxt(OUT / f"{name}.csv", pts, delimiter=",", fmt="%.6f",
-                   header="x,z  (m; planar stroke in the robot's x-z plane, starting at the base)")
-        print(name, pts.shape, "length", np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        if args.write:
+            args.out.mkdir(parents=True, exist_ok=True)
+            np.savetxt(args.out / f"{name}.csv", pts, delimiter=",", fmt="%.6f",
+                       header="x,z  (m; planar stroke in the robot's x-z plane, starting at "
+                              "the base)")
+        print(name, pts.shape, "length", np.linalg.norm(np.diff(pts, axis=0), axis=1).sum(),
+              f"written to {args.out / f'{name}.csv'}" if args.write else "(not written)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -13,6 +13,7 @@ Run:  python tools/merge_study_cells.py FRESH.json COMMITTED.json
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
 import sys
@@ -47,5 +48,10 @@ def merge(fresh_path: Path, committed_path: Path) -> list[tuple[str, str]]:
 
 
 if __name__ == "__main__":
-    for robot, controller in merge(Path(sys.argv[1]), Path(sys.argv[2])):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("fresh", type=Path, help="the fresh run's results JSON")
+    parser.add_argument("committed", type=Path, help="the committed results JSON to update")
+    args = parser.parse_args()
+    for robot, controller in merge(args.fresh, args.committed):
         print(f"merged {robot}: {controller}")

@@ -10,13 +10,24 @@ dynamics, and the step Jacobian ∂F/∂x (the sensitivity Newton and the NMPC u
 state.
 """
 
+import argparse
 import json
 import sys
 
 import numpy as np
 
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("checkout", help="a source tree of rodocp (its rodocp is imported)")
+    p.add_argument("out", help="the reference JSON to write")
+    return p
+
+
 if __name__ == "__main__":
-    sys.path.insert(0, sys.argv[1])  # the checkout's rodocp, not the installed one
+    ARGS = parser().parse_args()
+    sys.path.insert(0, ARGS.checkout)  # the checkout's rodocp, not the installed one
 
 import rodocp  # noqa: E402
 from rodocp import Material, Robot, Segment, Tendon  # noqa: E402
@@ -76,7 +87,7 @@ def reference(robot: Robot) -> dict:
 def main() -> None:
     print(f"rodocp from {rodocp.__file__}", flush=True)
     out = {str(seed): reference(drawn_robot(seed)) for seed in range(DRAWS)}
-    with open(sys.argv[2], "w") as f:
+    with open(ARGS.out, "w") as f:
         json.dump(out, f)
 
 

@@ -5,10 +5,16 @@ Run:  python tools/ramp_hold_reference.py CHECKOUT OUT.json
       (CHECKOUT: a source tree of rodocp, e.g. a ``git worktree`` of an earlier commit)
 """
 
+import argparse
 import json
 import sys
 
-sys.path.insert(0, sys.argv[1])  # the checkout's rodocp, not the installed one
+_parser = argparse.ArgumentParser(description=__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+_parser.add_argument("checkout", help="a source tree of rodocp (its rodocp is imported)")
+_parser.add_argument("out", help="the reference JSON to write")
+ARGS = _parser.parse_args()
+sys.path.insert(0, ARGS.checkout)  # the checkout's rodocp, not the installed one
 
 import rodocp  # noqa: E402
 from rodocp.collect import CollectionSettings  # noqa: E402
@@ -32,7 +38,7 @@ def main() -> None:
                 nodes[str(k + 1)] = shape.positions[::25].tolist()
         out[f"{name}_{dynamics}_{index}"] = nodes
         print(name, dynamics, "done", flush=True)
-    with open(sys.argv[2], "w") as f:
+    with open(ARGS.out, "w") as f:
         json.dump(out, f)
 
 
