@@ -35,9 +35,13 @@ def data_folders(text: str) -> list[str]:
 
 
 @functools.cache
+@functools.cache
 def code_version() -> str:
     """The git commit of the rodocp source that runs (``+dirty`` when its Python files have
-    uncommitted changes), or ``rodocp <version>`` for an installed copy outside git."""
+    uncommitted changes), or ``rodocp <version>`` for an installed copy outside git.
+
+    Read once per process, at the first call: a commit made while a long run goes on is not
+    the code that run loaded (call it when a run starts)."""
     try:
         commit = subprocess.run(["git", "-C", str(_PACKAGE), "rev-parse", "HEAD"],
                                 capture_output=True, text=True, timeout=10, check=True

@@ -15,6 +15,7 @@ folder:
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -202,6 +203,8 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     from rodocp.compare.report import write_report
 
     settings = settings or ComparisonSettings()
+    commit = code_version()  # the code that runs: read before anything else
+    t0 = time.perf_counter()
     out = Path(out)
     _check_out(out, robot, settings, resume, restart_on_change)
     data = out / "data"
@@ -232,7 +235,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         if items:
             print(f"{len(items)} closed loops of {settings.steps} steps to go "
                   f"({len(done)} in the log)", flush=True)
-        provenance = {"commit": code_version(), "random_streams": settings.random_streams}
+        provenance = {"commit": commit, "random_streams": settings.random_streams}
         run_logged(_run_item, items, log, done, workers=workers, describe=_describe,
                    provenance=provenance, scheduler=scheduler)
     except KeyboardInterrupt:
@@ -260,7 +263,8 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         "failing_controllers": {},
         "rollouts": {short_name(n): f"rollouts/{_file_name(n)}.rrd" for n in settings.names
                      if (rollouts / f"{_file_name(n)}.rrd").is_file()},
-        "commit": code_version(), "commits": sorted({r.get("commit", "?") for r in runs}),
+        "commit": commit, "commits": sorted({r.get("commit", "?") for r in runs}),
+        "wall_seconds": round(time.perf_counter() - t0, 1),
     }
     results["failing_controllers"] = {
         n: f["diagnoses"][0] for n, f in results["failures"].items()

@@ -96,7 +96,9 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
              f"{sc['noise_mm']:g} mm, parameter errors ×{sc['mismatch']:g}, payload "
              f"{sc['payload_g']:g} g); {s['targets']} seeded targets of {s['steps']} steps "
              f"({s['steps'] * DT:g} s), on true robots {sc['true_robot_seeds']}; commit "
-             f"{results['commit']}.", "",
+             f"{results['commit']}" + ("" if results["commits"] == [results["commit"]] else
+                                       f" (its runs: {', '.join(results['commits'])})")
+             + f"; {results['wall_seconds']:.0f} s.", "",
              f"Final RMS: the mean over the last {FINAL_WINDOW} steps. Settle: steps until the "
              f"error stays within {SETTLE_MM:g} mm (median; — if most runs never do). Failed: "
              f"runs stopped by an error or diagnosed as not controlling the robot. Stalled: "

@@ -20,6 +20,7 @@ from rodocp.compare.controllers import CONTROLLERS, make_controller, reusable
 from rodocp.compare.data import DATA_TRAJECTORIES, ensure_true_model
 from rodocp.compare.world import DT, POINTS_PER_SEGMENT, world_key
 from rodocp.control.scenario import Scenario
+from rodocp.provenance import code_version
 from rodocp.random_streams import OVERLAPPING
 from rodocp.robot import Robot
 
@@ -70,8 +71,11 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
 
     t0 = time.perf_counter()
     plant = w.true_robot(nominal)
+    # the commit of the code this process loaded (a spawned worker loads the source on disk
+    # when it starts, which may be newer than its parent's)
     head = {"robot": nominal.name, "segments": nominal.num_segments, "controller": name,
-            "seed": seed, "true_robot": w.seed, "world": world_key(w)}
+            "seed": seed, "true_robot": w.seed, "world": world_key(w),
+            "commit": code_version()}
     sim_key = ("sim", plant.spec_hash())
     if sim_key not in _CACHE:
         _CACHE[sim_key] = Simulator(plant, dt=DT)
@@ -157,7 +161,7 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: str | Path
     describe
         One progress line about a finished run.
     provenance
-        Added to every record (e.g. the commit and the random-stream layout).
+        Added to every record that lacks it (e.g. the commit and the random-stream layout).
     every
         Print progress at most every ``every`` runs (and every 10 % when the output is not a
         terminal).
@@ -179,7 +183,8 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: str | Path
     with _results(run, items, workers, scheduler, remote) as results, \
             Path(log).open("a") as fh:
         for r in results:
-            r.update(provenance)
+            for field, value in provenance.items():
+                r.setdefault(field, value)
             fh.write(json.dumps(r) + "\n")
             fh.flush()
             finished += 1
