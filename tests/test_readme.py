@@ -11,21 +11,25 @@ sys.path.insert(0, str(ROOT / "tools"))
 import results_table  # noqa: E402
 
 
+STALE = "is stale: run python tools/results_table.py --write"
+
+
 def test_readme_results_table_is_generated_from_the_results_files():
     text = (ROOT / "README.md").read_text()
-    assert results_table.readme_table(text) == results_table.table(), (
-        "README.md's results table is stale: run python tools/results_table.py --write")
-    quality = results_table.readme_table(text, results_table.QUALITY_BEGIN,
-                                         results_table.QUALITY_END)
-    assert quality == results_table.quality_table(), (
-        "README.md's control-quality table is stale: run python tools/results_table.py --write")
-    # the realistic rows lead: the control-quality table comes before the paper's claims
-    assert text.index(results_table.QUALITY_BEGIN) < text.index(results_table.BEGIN)
-    control = results_table.CONTROL_DOC.read_text()
-    assert results_table.readme_table(control, results_table.SCENARIO_BEGIN,
-                                      results_table.SCENARIO_END) == (
-        results_table.scenario_table()), (
-        "docs/control.md's scenario table is stale: run python tools/results_table.py --write")
+    t = results_table
+    assert t.readme_table(text, t.FRONT_BEGIN, t.FRONT_END) == t.front_table(), (
+        f"README.md's front table {STALE}")
+    assert t.readme_table(text, t.CLAIMS_BEGIN, t.CLAIMS_END) == t.claims_table(), (
+        f"README.md's claims table {STALE}")
+    # the realistic rows lead: "how close" comes before the paper's claims
+    assert text.index(t.FRONT_BEGIN) < text.index(t.CLAIMS_BEGIN)
+    reproducing = t.REPRODUCING_DOC.read_text()
+    assert t.readme_table(reproducing) == t.table(), f"docs/reproducing.md's claims {STALE}"
+    control = t.CONTROL_DOC.read_text()
+    assert t.readme_table(control, t.QUALITY_BEGIN, t.QUALITY_END) == t.quality_table(), (
+        f"docs/control.md's control-quality table {STALE}")
+    assert t.readme_table(control, t.SCENARIO_BEGIN, t.SCENARIO_END) == t.scenario_table(), (
+        f"docs/control.md's scenario table {STALE}")
     compare = results_table.COMPARE_DOC.read_text()
     assert results_table.readme_table(compare, results_table.COMPARE_BEGIN,
                                       results_table.COMPARE_END) == (
@@ -42,8 +46,17 @@ def test_control_quality_cells_never_show_a_figure_below_the_floor():
 
 
 def test_readme_is_a_short_front_page():
+    """Read in two minutes (issue #38): at most 120 lines, two tables of at most 7 columns, no
+    cell longer than 80 characters, one figure."""
     text = (ROOT / "README.md").read_text()
-    assert len(text.splitlines()) <= 150
+    assert len(text.splitlines()) <= 120
+    rows = [line for line in text.splitlines() if line.startswith("|")]
+    assert sum(1 for r in rows if set(r) <= set("|-")) == 2  # two tables
+    for row in rows:
+        cells = row.strip().strip("|").split("|")
+        assert len(cells) <= 7, row
+        assert all(len(c.strip()) <= results_table.MAX_CELL for c in cells), row
+    assert len(re.findall(r"!\[", text)) == 1
     for link in re.findall(r"\]\(((?:docs|studies)/[^)]+)\)", text):
         assert (ROOT / link).is_file(), link
 
