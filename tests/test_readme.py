@@ -10,7 +10,6 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import results_table  # noqa: E402
 
-
 STALE = "is stale: run python tools/results_table.py --write"
 
 
