@@ -37,8 +37,17 @@ autodoc_typehints = "signature"
 numpydoc_show_class_members = False
 numpydoc_xref_param_type = False
 
-html_theme = "alabaster"
+html_theme = "pydata_sphinx_theme"  # as PyBaMM, NumPy, SciPy: search, sidebars, dark mode
 html_title = f"rodocp {release}"
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "header_links_before_dropdown": 6,
+    "navbar_end": ["theme-switcher", "navbar-icon-links"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version", "theme-version"],
+}
+html_context = {"default_mode": "auto"}
 
 
 def _resolve_reexported(app, env, node, contnode):

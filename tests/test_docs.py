@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 import docs_tables  # noqa: E402
 
 #: the packages whose ``__all__`` the API reference must cover
-PUBLIC_PACKAGES = ("rodocp", "rodocp.control", "rodocp.koopman", "rodocp.cli")
+PUBLIC_PACKAGES = ("rodocp", "rodocp.control", "rodocp.koopman", "rodocp.cli", "rodocp.compare")
 
 
 @pytest.fixture(scope="module")
