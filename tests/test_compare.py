@@ -190,3 +190,15 @@ def test_two_robots_never_share_a_cache_entry(robot_toml):
     w = world("realistic", 0)
     paths = {data_path("D", w.true_robot(r), w, 6) for r in (robot, other)}
     assert len(paths) == 2 and all(re.search(r"_[0-9a-f]{12}\.zarr$", str(p)) for p in paths)
+
+
+def test_compare_runs_its_closed_loops_on_a_dask_cluster(robot_toml, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    code, _, err = run(["compare", robot_toml, "--out", out, "--scenario", "mismatch",
+                        "--targets", "2", "--steps", "10", "--controllers", "open-loop,oracle",
+                        "--scheduler", "local", "--workers", "2"], capsys)
+    assert code == 0, err
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert sorted((r["controller"], r["seed"]) for r in runs) == [
+        (ctl.OPEN_LOOP, 0), (ctl.OPEN_LOOP, 1), (ctl.ORACLE, 0), (ctl.ORACLE, 1)]
+    assert {r["true_robot"] for r in runs} == {0, 1}
