@@ -117,6 +117,25 @@ def cmd_control(args: argparse.Namespace) -> int:
     plot = output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
+    # the target's arguments are checked before anything compiles
+    curve_points = tensions = None
+    if args.target_curve:
+        from rodocp.control.curves import letter, load_curve
+
+        try:
+            curve_points = (letter(args.target_curve.split(":", 1)[1])
+                            if args.target_curve.startswith("letter:")
+                            else load_curve(args.target_curve))
+        except ValueError as err:
+            raise UserError(f"--target-curve: {err}") from None
+    elif args.target_tensions:
+        tensions = parse_tensions(args.target_tensions, robot)
+        if np.any(tensions > args.u_max):
+            # the controllers keep 0 <= u <= u_max: such a target is out of their reach
+            raise UserError(f"--target-tensions: {np.round(tensions, 3).tolist()} N exceed "
+                            f"--u-max {args.u_max:g} N (tendon "
+                            f"{int(np.argmax(tensions > args.u_max))}); no controller can "
+                            f"reach that shape within the bounds: lower them or raise --u-max")
     points_per_segment = 10
     if args.controller == "quasistatic":
         try:
@@ -180,13 +199,11 @@ def cmd_control(args: argparse.Namespace) -> int:
                 else "offset-free Koopman MPC (integral action)" if args.integral
                 else "Koopman MPC")
     curve = None
-    if args.target_curve:
-        from rodocp.control.curves import curve_target, letter, load_curve
+    if curve_points is not None:
+        from rodocp.control.curves import curve_target
 
         try:
-            pts = (letter(args.target_curve.split(":", 1)[1])
-                   if args.target_curve.startswith("letter:") else load_curve(args.target_curve))
-            curve = curve_target(plant, pts, points_per_segment=points_per_segment,
+            curve = curve_target(plant, curve_points, points_per_segment=points_per_segment,
                                  u_max=args.u_max)
         except ValueError as err:
             raise UserError(f"--target-curve: {err}") from None
@@ -194,14 +211,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         print(f"closest reachable shape to {args.target_curve}: RMS distance "
               f"{curve.residual_rms * 1e3:.1f} mm at tensions "
               f"{np.round(target.tensions, 2).tolist()} N")
-    elif args.target_tensions:
-        tensions = parse_tensions(args.target_tensions, robot)
-        if np.any(tensions > args.u_max):
-            # the controllers keep 0 <= u <= u_max: such a target is out of their reach
-            raise UserError(f"--target-tensions: {np.round(tensions, 3).tolist()} N exceed "
-                            f"--u-max {args.u_max:g} N (tendon "
-                            f"{int(np.argmax(tensions > args.u_max))}); no controller can "
-                            f"reach that shape within the bounds: lower them or raise --u-max")
+    elif tensions is not None:
         target = target_from_shape(solve_statics(plant, tensions), points_per_segment)
     else:  # the targets are the true robot's own static shapes
         target = random_target(plant, args.target_seed, points_per_segment=points_per_segment,
