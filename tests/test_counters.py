@@ -60,7 +60,7 @@ def test_a_run_whose_model_stalled_at_most_re_plans_failed():
 
 
 def test_summaries_sum_the_counters_and_never_invent_a_zero():
-    from common import counter_totals
+    from rodocp.compare.summary import counter_totals
 
     runs = [{"cut_short": 2, "model_resets": 0, "model_stalls": 1, "commit": "abc"},
             {"cut_short": 3, "model_resets": 1, "model_stalls": 0, "commit": "abc"}]

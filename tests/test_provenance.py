@@ -73,6 +73,7 @@ def test_code_version_is_the_commit_of_the_source_that_runs():
                           text=True)
     if head.returncode != 0:
         pytest.skip("not a git checkout: the version is the package's")
+    code_version.cache_clear()  # read once per process: this process may be older than HEAD
     assert code_version().split("+")[0] == head.stdout.strip()
 
 
