@@ -52,12 +52,12 @@ def test_tracking_cost_derivatives_reach_casadi_as_gradient_and_gauss_newton_hes
 
 
 def test_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
-    plant = coarse_robot(load_robot("tendon_1seg"), 10)
-    ctrl = NonlinearMPC(plant, nodes_per_segment=10, dt=0.01, plant_dt=0.01, horizon=6,
-                        intervals_per_segment=2, r=1.0)
+    # the 5-node model of the closed-loop tests: its compiled code is shared with them
+    plant = coarse_robot(load_robot("tendon_1seg"), 5)
+    ctrl = NonlinearMPC(plant, nodes_per_segment=5, dt=0.01, plant_dt=0.01, horizon=6, r=1.0)
     start = np.array([2.0, 2.0, 2.0])  # away from the bounds: no constraint active
     target = target_from_shape(solve_statics(plant, [3.0, 1.5, 2.5]), 10)
-    sim = Simulator(plant, dt=0.01, intervals_per_segment=2)
+    sim = Simulator(plant, dt=0.01)
     meas = Measurement.from_shape(sim.reset(start), 10)
     ctrl.reset(meas, target, tensions=start)
     step = ctrl.control(meas)

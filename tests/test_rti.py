@@ -105,12 +105,12 @@ def test_on_a_linear_plant_the_first_move_equals_the_finite_horizon_lqr_gain():
 
 
 def test_rti_prediction_equal_to_plant_matches_the_rollout_of_its_inputs():
-    plant = coarse_robot(load_robot("tendon_1seg"), 10)
-    rti = RealTimeNMPC(plant, nodes_per_segment=10, dt=0.01, plant_dt=0.01, horizon=6,
-                       intervals_per_segment=2, r=1.0)
+    # the 5-node model of the closed-loop tests: its compiled code is shared with them
+    plant = coarse_robot(load_robot("tendon_1seg"), 5)
+    rti = RealTimeNMPC(plant, nodes_per_segment=5, dt=0.01, plant_dt=0.01, horizon=6, r=1.0)
     start = np.array([2.0, 2.0, 2.0])
     target = target_from_shape(solve_statics(plant, [3.0, 1.5, 2.5]), 10)
-    sim = Simulator(plant, dt=0.01, intervals_per_segment=2)
+    sim = Simulator(plant, dt=0.01)
     meas = Measurement.from_shape(sim.reset(start), 10)
     rti.reset(meas, target, tensions=start)
     step = rti.control(meas)

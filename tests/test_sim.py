@@ -101,7 +101,9 @@ def test_time_step_refinement_shows_second_order():
     assert np.all(orders > 1.6), (errors, orders)
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
+# 3–5 segments compile three robots that no other default test needs (70–200 s each from an
+# empty cache): they run with the slow tests; 1 and 2 segments check the same in the default
+@pytest.mark.parametrize("n", [1, 2, *(pytest.param(n, marks=pytest.mark.slow) for n in (3, 4, 5))])
 def test_ramp_and_hold_runs_on_paper_robots(n):
     robot = rodocp.load_robot(f"tendon_{n}seg")
     sim = Simulator(robot)
