@@ -45,3 +45,39 @@ def _verify_written_rrd_files(request):
     if files:
         verify_rrd(*files)
 
+
+# -- a robot the package does not ship (issue #27), for the command-line tests --------------
+NEW_ROBOT = """
+name = "nitinol_1seg"
+gravity = [0.0, -9.81, 0.0]
+
+[material]
+youngs_modulus = 60e9
+poisson_ratio = 0.33
+density = 6450.0
+radius = 0.0012
+bending_damping = 4e-4
+
+[[segments]]
+length = 0.6
+nodes = 100
+tendons = [{ offset = 0.012, angle = 10.0 }, { offset = 0.015, angle = 130.0 },
+           { offset = 0.012, angle = 250.0 }]
+"""
+
+
+@pytest.fixture
+def robot_toml(tmp_path):
+    """The TOML file of :data:`NEW_ROBOT`: a nitinol rod of tendon_1seg's topology."""
+    path = tmp_path / "nitinol_1seg.toml"
+    path.write_text(NEW_ROBOT)
+    return path
+
+
+def run(argv, capsys) -> tuple[int, str, str]:
+    """``rodocp ARGV`` in this process: (exit status, stdout, stderr)."""
+    from rodocp.cli import main
+
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err

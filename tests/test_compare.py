@@ -13,29 +13,14 @@ import re
 
 import numpy as np
 import pytest
-from conftest import verify_rrd
-from test_new_robot import NEW_ROBOT
+from conftest import run, verify_rrd
 
-from rodocp.cli import main
 from rodocp.compare import controllers as ctl
 from rodocp.compare.summary import summarize_runs
 from rodocp.compare.world import world, world_key
 
 TINY = ["--scenario", "realistic", "--targets", "2", "--steps", "30", "--trajectories", "6",
         "--workers", "1"]
-
-
-@pytest.fixture
-def robot_toml(tmp_path):
-    path = tmp_path / "nitinol_1seg.toml"
-    path.write_text(NEW_ROBOT)
-    return path
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def report_table(path) -> dict[str, list[str]]:

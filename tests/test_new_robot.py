@@ -11,40 +11,7 @@ from __future__ import annotations
 
 import re
 
-import pytest
-
-from rodocp.cli import main
-
-NEW_ROBOT = """
-name = "nitinol_1seg"
-gravity = [0.0, -9.81, 0.0]
-
-[material]
-youngs_modulus = 60e9
-poisson_ratio = 0.33
-density = 6450.0
-radius = 0.0012
-bending_damping = 4e-4
-
-[[segments]]
-length = 0.6
-nodes = 100
-tendons = [{ offset = 0.012, angle = 10.0 }, { offset = 0.015, angle = 130.0 },
-           { offset = 0.012, angle = 250.0 }]
-"""
-
-
-@pytest.fixture
-def robot_toml(tmp_path):
-    path = tmp_path / "nitinol_1seg.toml"
-    path.write_text(NEW_ROBOT)
-    return path
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+from conftest import run
 
 
 def test_new_robot_chain_controls_it_on_the_defaults(robot_toml, tmp_path, capsys):
