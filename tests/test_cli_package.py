@@ -6,6 +6,7 @@ import argparse
 import io
 import shlex
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -113,3 +114,21 @@ def test_control_with_the_nmpc(tmp_path, capsys, controller, name):
     assert name in out
     assert ("+ feedback" in out) == (controller != "nmpc-ipopt")
     assert rrd.stat().st_size > 1000  # and, as every .rrd of a test, rerun rrd verify passes
+
+
+def test_the_installed_package_holds_every_subpackage():
+    """``pip install .`` (not editable) ships every folder of rodocp: an explicit package
+    list once left out rodocp.compare, and ``rodocp`` then failed at start."""
+    import tomllib
+
+    from setuptools import find_namespace_packages
+
+    root = Path(__file__).resolve().parent.parent
+    find = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"]["find"]
+    shipped = set(find_namespace_packages(str(root), include=find["include"],
+                                          exclude=find.get("exclude", ())))
+    folders = {str(p.parent.relative_to(root)).replace("/", ".")
+               for p in (root / "rodocp").rglob("*") if p.is_file()
+               and p.suffix in (".py", ".toml", ".csv") and "__pycache__" not in p.parts}
+    assert folders <= shipped, sorted(folders - shipped)
