@@ -232,12 +232,16 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
                 model = ensure_true_model(data, plant, w, settings.trajectories, report=True)
                 fits[f"true robot {w.seed} ({plant.name})"] = _fit_report(
                     model, data, plant, w, settings.trajectories)
+        timings = {"data_and_models": round(time.perf_counter() - t0, 1)}
         if items:
             print(f"{len(items)} closed loops of {settings.steps} steps to go "
-                  f"({len(done)} in the log)", flush=True)
+                  f"({len(done)} in the log; data and models took "
+                  f"{timings['data_and_models']:.0f} s)", flush=True)
         provenance = {"commit": commit, "random_streams": settings.random_streams}
+        t_runs = time.perf_counter()
         run_logged(_run_item, items, log, done, workers=workers, describe=_describe,
                    provenance=provenance, scheduler=scheduler)
+        timings["closed_loops"] = round(time.perf_counter() - t_runs, 1)
     except KeyboardInterrupt:
         print(f"interrupted: {len(done)} finished runs are kept in {log}; continue with "
               f"--resume", flush=True)
@@ -264,7 +268,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         "rollouts": {short_name(n): f"rollouts/{_file_name(n)}.rrd" for n in settings.names
                      if (rollouts / f"{_file_name(n)}.rrd").is_file()},
         "commit": commit, "commits": sorted({r.get("commit", "?") for r in runs}),
-        "wall_seconds": round(time.perf_counter() - t0, 1),
+        "wall_seconds": round(time.perf_counter() - t0, 1), "timings_s": timings,
     }
     results["failing_controllers"] = {
         n: f["diagnoses"][0] for n, f in results["failures"].items()
