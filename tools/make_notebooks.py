@@ -35,41 +35,38 @@ ROBOT = [
        "static shape; and a short dynamic rollout."),
     "import numpy as np, casadi as ca, matplotlib.pyplot as plt, tempfile, pathlib\nimport rodocp",
     md("## In TOML\n\nEvery key is validated when the file is loaded (unknown keys suggest the "
-       "nearest valid one)."),
+       "nearest valid one). This robot has the topology of the shipped `tendon_2seg` (2 "
+       "segments of 100 nodes, 3 straight tendons each) with its own lengths, offsets and "
+       "angles, so it reuses that robot's compiled code: only the topology is compiled."),
     '''toml = """
 name = "my_two_segment_robot"
 [material]
 radius = 0.001
 [[segments]]
 length = 0.5
-nodes = 40
-  [[segments.tendons]]
-  offset = 0.02
-  angle = 0.0
-  [[segments.tendons]]
-  offset = 0.02
-  angle = 180.0
+nodes = 100
+tendons = [{ offset = 0.02, angle = 0.0 }, { offset = 0.02, angle = 120.0 },
+           { offset = 0.02, angle = 240.0 }]
 [[segments]]
 length = 0.4
-nodes = 30
-  [[segments.tendons]]
-  offset = 0.02
-  angle = 90.0
+nodes = 100
+tendons = [{ offset = 0.015, angle = 60.0 }, { offset = 0.015, angle = 180.0 },
+           { offset = 0.015, angle = 300.0 }]
 """
 path = pathlib.Path(tempfile.mkdtemp()) / "my_robot.toml"
 path.write_text(toml)
 robot = rodocp.load_robot(path)
 print(robot.name, robot.num_segments, "segments,", robot.num_tendons, "tendons")''',
-    '''shape = rodocp.solve_statics(robot, [1.0, 0.0, 0.5])
+    '''shape = rodocp.solve_statics(robot, [1.0, 0.0, 0.0, 0.5, 0.0, 0.0])
 print("tip:", shape.tip_position.round(4))
 plt.plot(shape.positions[:, 0], shape.positions[:, 2]); plt.axis("equal"); plt.xlabel("x [m]"); plt.ylabel("z [m]");''',
     md("## In Python, with a symbolic routing\n\nA tendon whose offset shrinks linearly "
        "along the segment, r(s) = (0.02 − 0.01 s, 0, 0): the routing is any CasADi "
        "expression of the tendon's arclength s."),
     '''tendon = rodocp.Tendon(offset=0.02, routing=lambda s: ca.vertcat(0.02 - 0.01 * s, 0, 0))
-tapered = rodocp.Robot(name="tapered", segments=(rodocp.Segment(length=1.0, nodes=50, tendons=(tendon,)),))
+tapered = rodocp.Robot(name="tapered", segments=(rodocp.Segment(length=1.0, nodes=100, tendons=(tendon,)),))
 s_tapered = rodocp.solve_statics(tapered, [2.0])
-straight = rodocp.Robot(name="straight", segments=(rodocp.Segment(length=1.0, nodes=50, tendons=(rodocp.Tendon(offset=0.02),)),))
+straight = rodocp.Robot(name="straight", segments=(rodocp.Segment(length=1.0, nodes=100, tendons=(rodocp.Tendon(offset=0.02),)),))
 s_straight = rodocp.solve_statics(straight, [2.0])
 for sh, label in ((s_tapered, "tapered routing"), (s_straight, "straight routing")):
     plt.plot(sh.positions[:, 0], sh.positions[:, 2], label=label)
@@ -82,7 +79,7 @@ assert abs(s_tapered.curvature[-1, 1]) < abs(s_tapered.curvature[0, 1])''',
        "after a tension step; the tip swings and, lightly damped, keeps oscillating."),
     '''sim = rodocp.Simulator(robot, dt=0.01)
 sim.reset()
-tip = [sim.step([1.0, 0.0, 0.5]).tip_position for _ in range(40)]
+tip = [sim.step([1.0, 0.0, 0.0, 0.5, 0.0, 0.0]).tip_position for _ in range(40)]
 tip = np.array(tip)
 plt.plot(np.arange(1, 41) * 0.01, tip[:, 0]); plt.xlabel("t [s]"); plt.ylabel("tip x [m]");
 print("static tip x:", shape.tip_position[0].round(4), " dynamic tip x after 0.4 s:", tip[-1, 0].round(4))''',
