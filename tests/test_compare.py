@@ -93,7 +93,7 @@ def test_an_interrupted_comparison_resumes_to_the_uninterrupted_results(robot_to
     assert code == 2 and "--resume" in err  # a log is never overwritten silently
     code, text, err = run(["compare", robot_toml, "--out", part, *argv, "--resume"], capsys)
     assert code == 0, err
-    assert "2 closed loops of 30 steps to go (2 in the log)" in text
+    assert "2 closed loops of 30 steps to go (2 in the log;" in text
     resumed = json.loads((part / "results.json").read_text())
     for name in whole["table"]:
         for key in ("seeds", "final_rms_mm", "rms_mm_median", "settle_steps_median"):

@@ -37,7 +37,7 @@ ROBOT = [
     md("## In TOML\n\nEvery key is validated when the file is loaded (unknown keys suggest the "
        "nearest valid one). This robot has the topology of the shipped `tendon_2seg` (2 "
        "segments of 100 nodes, 3 straight tendons each) with its own lengths, offsets and "
-       "angles, so it reuses that robot's compiled code: only the topology is compiled."),
+       "angles, so it compiles nothing: it reuses that robot's compiled code."),
     '''toml = """
 name = "my_two_segment_robot"
 [material]
