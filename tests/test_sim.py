@@ -29,7 +29,8 @@ def test_bdf_alpha_coefficients():
 
 
 def test_held_tension_converges_to_statics():
-    robot = paper_segment(bending_damping=0.025, nodes=50)  # ζ ≈ 0.7: settles in ~1.5 s
+    # ζ ≈ 0.7: settles in ~1.5 s; 20 nodes, the topology of the other tests here (compiled once)
+    robot = paper_segment(bending_damping=0.025, nodes=20)
     sim = Simulator(robot, dt=0.01)
     sim.reset()
     for _ in range(250):
