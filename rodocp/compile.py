@@ -186,20 +186,18 @@ def compiled_functions(
         funcs = build()
         info["seconds"] = time.perf_counter() - t0
         return funcs, info
+    built = None  # the functions, when this process built them
     if not (lib.is_file() and names_file.is_file()):
         folder.mkdir(parents=True, exist_ok=True)
         with _build_lock(folder):  # one process compiles; the others wait and load its code
             if not (lib.is_file() and names_file.is_file()):
-                _build_library(build, folder, label, lib, names_file, cc)
-                info["compiled_here"] = True
+                built = _build_library(build, folder, label, lib, names_file, cc)
     if not (lib.is_file() and names_file.is_file()):  # the C compiler failed: the CasADi VM
-        funcs = build()
         info["seconds"] = time.perf_counter() - t0
-        return funcs, info
+        return (built if built is not None else build()), info
     names = json.loads(names_file.read_text())
     funcs = {n: ca.external(n, str(lib)) for n in names}
-    cached = not info.pop("compiled_here", False)
-    info.update(cached=cached, compiled=True, seconds=time.perf_counter() - t0)
+    info.update(cached=built is None, compiled=True, seconds=time.perf_counter() - t0)
     return funcs, info
 
 
@@ -220,9 +218,10 @@ def _build_lock(folder: Path):
 
 
 def _build_library(build: Callable[[], dict[str, ca.Function]], folder: Path, label: str,
-                   lib: Path, names_file: Path, cc: str) -> None:
-    """Build the functions, generate their C code and compile it into ``lib`` (nothing when
-    the compiler fails: the caller then uses the CasADi VM)."""
+                   lib: Path, names_file: Path, cc: str) -> dict[str, ca.Function]:
+    """Build the functions, generate their C code and compile it into ``lib``; returns the
+    built functions (when the compiler fails there is no ``lib``, and the caller runs them in
+    the CasADi VM)."""
     funcs = build()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         cg = ca.CodeGenerator(f"{label}.c", {"with_header": False})
@@ -235,8 +234,9 @@ def _build_library(build: Callable[[], dict[str, ca.Function]], folder: Path, la
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             log.warning("C compilation failed, using the CasADi VM: %s", proc.stderr[-2000:])
-            return
+            return funcs
         os.replace(tmp_lib, lib)  # atomic: a concurrent reader never sees a partial library
     names_tmp = names_file.with_suffix(".tmp")
     names_tmp.write_text(json.dumps(list(funcs)))
     os.replace(names_tmp, names_file)
+    return funcs

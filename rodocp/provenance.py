@@ -35,7 +35,6 @@ def data_folders(text: str) -> list[str]:
 
 
 @functools.cache
-@functools.cache
 def code_version() -> str:
     """The git commit of the rodocp source that runs (``+dirty`` when its Python files have
     uncommitted changes), or ``rodocp <version>`` for an installed copy outside git.

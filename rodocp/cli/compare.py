@@ -70,13 +70,13 @@ def settings_from_args(args: argparse.Namespace):
         return ComparisonSettings(scenario=args.scenario, targets=args.targets,
                                   steps=args.steps, trajectories=args.trajectories,
                                   controllers=tuple(args.controllers.split(",")))
-    except ComparisonError as err:
+    except ComparisonError as err:  # name the option, as on the command line
         text = str(err)
-        for option in ("targets", "steps", "trajectories"):
-            if text.startswith(f"{option} must"):
-                text = f"--{text}"
-        raise UserError(text if text.startswith("--") else f"--controllers: {text}"
-                        if "controller" in text else text) from None
+        if text.startswith(("targets ", "steps ", "trajectories ")):
+            text = f"--{text}"
+        elif "controller" in text:
+            text = f"--controllers: {text}"
+        raise UserError(text) from None
 
 
 def run_comparison(robot, out: str, settings, args: argparse.Namespace, argv_name: str, *,

@@ -254,6 +254,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
             and r["seed"] < settings.targets]
     noise = worlds[0].noise_mm
     table = summarize(runs, noise).get(robot.name, {})
+    failures = _failures(runs, settings.names)
     results = {
         "command": command, "robot": robot.name, "robot_hash": robot.spec_hash(),
         "dynamics": robot.dynamics, "settings": settings.record(),
@@ -263,32 +264,29 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
                         for w, p in zip(worlds, plants, strict=True)},
         "floor_rms_mm": floor_rms_mm(noise), "protocol": settings_record(settings.trajectories),
         "models": fits, "table": table,
-        "failures": _failures(runs, settings.names),
-        "failing_controllers": {},
+        "failures": failures,
+        "failing_controllers": {n: f["diagnoses"][0] for n, f in failures.items()
+                                if f["failed"] == f["runs"] > 0},
         "rollouts": {short_name(n): f"rollouts/{_file_name(n)}.rrd" for n in settings.names
                      if (rollouts / f"{_file_name(n)}.rrd").is_file()},
         "commit": commit, "commits": sorted({r.get("commit", "?") for r in runs}),
         "wall_seconds": round(time.perf_counter() - t0, 1), "timings_s": timings,
     }
-    results["failing_controllers"] = {
-        n: f["diagnoses"][0] for n, f in results["failures"].items()
-        if f["failed"] == f["runs"] and f["runs"] > 0}
     (out / RESULTS).write_text(json.dumps(results, indent=1))
     write_report(results, runs, out)
     return Comparison(results, out)
 
 
 def _prepare(robot: Robot, names: list[str]) -> None:
-    """Build (and so compile) the model-based controllers of a comparison (a process of its
-    own); a failure is left to the runs, which report it."""
-    from rodocp.compare.controllers import OPEN_LOOP, ORACLE, make_controller
+    """Build (and so compile) the controllers ``names`` (a process of its own); a failure is
+    left to the runs, which report it."""
+    from rodocp.compare.controllers import make_controller
 
     for name in names:
-        if not CONTROLLERS[name].data_driven and name not in (OPEN_LOOP, ORACLE):
-            try:
-                make_controller(name, robot, robot, None)
-            except Exception:  # noqa: BLE001  (the run that builds it again says why)
-                return
+        try:
+            make_controller(name, robot, robot, None)
+        except Exception:  # noqa: BLE001  (the run that builds it again says why)
+            return
 
 
 def _prepare_in_background(robot: Robot, names: set[str], scheduler: str | None):
