@@ -41,8 +41,19 @@ def test_parameter_vector_names_every_entry_and_topology_ignores_parameters():
     assert same and all(n.endswith("turns_per_meter") for n in same)
 
 
+# The reference topology is the suite's only one of its kind (helical and base-routed tendons,
+# 12 + 10 nodes), and its three compiles took 220-260 s of a cold suite: by default the CasADi
+# virtual machine evaluates the same parametric functions (7 s; that the C code and the VM agree
+# is test_statics' test), and the compiled code is checked in the slow suite.
+BACKENDS = [pytest.param("vm", id="vm"),
+            pytest.param("compiled", id="compiled", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", sorted(REFERENCE, key=int))
-def test_parametric_functions_equal_the_specialised_ones(seed):
+def test_parametric_functions_equal_the_specialised_ones(seed, backend, monkeypatch):
+    if backend == "vm":
+        monkeypatch.setenv("RODOCP_NO_COMPILE", "1")
     robot = reference_tool.drawn_robot(int(seed))
     ref = REFERENCE[seed]
     shape = rodocp.solve_statics(robot, reference_tool.TENSIONS)
@@ -52,6 +63,7 @@ def test_parametric_functions_equal_the_specialised_ones(seed):
     for dynamics in ("full", "paper"):
         # the reference's layout (25d7163's default: 2 shooting intervals per segment)
         sim = rodocp.Simulator(robot.with_dynamics(dynamics), dt=0.01, intervals_per_segment=2)
+        assert sim.compile_info["compiled"] == (backend == "compiled")
         r = ref[dynamics]
         x, hist = np.asarray(r["x"]), np.asarray(r["hist"])
         # the same functions: at the reference's own state, F ≈ 0 and ∂F/∂x to round-off
