@@ -68,14 +68,16 @@ def test_first_bending_frequency_and_kelvin_voigt_damping():
     mat = rodocp.Material()
     f1 = 1.8751**2 / (2 * math.pi) * math.sqrt(mat.bending_stiffness / (mat.density * mat.area))
     assert f1 == pytest.approx(1.399, abs=1e-3)
-    x = _release(paper_segment(bending_damping=2e-5), dt, 600)
+    # 20 nodes, the topology of the other tests here (the first mode's frequency is within
+    # 1e-4 of the 100-node rod's: fourth order in space)
+    x = _release(paper_segment(bending_damping=2e-5, nodes=20), dt, 600)
     t = dt * np.arange(1, x.size + 1)
     tc, _ = _zero_crossings(t, x)
     f = 1.0 / (2 * np.mean(np.diff(tc)))
     assert abs(f / f1 - 1) < 0.01
     # damping ratio of the paper's Kelvin–Voigt damping: ζ = b ω1 / (2 EI)
     b = 5e-4
-    x = _release(paper_segment(bending_damping=b), dt, 600)
+    x = _release(paper_segment(bending_damping=b, nodes=20), dt, 600)
     _, idx = _zero_crossings(t, x)
     peaks = np.array([np.abs(x[a:c]).max() for a, c in zip(idx[:-1], idx[1:], strict=True)])
     zeta = -np.polyfit(np.arange(peaks.size), np.log(peaks), 1)[0] / math.pi
@@ -163,17 +165,15 @@ def test_simulator_input_errors():
 
 
 def test_the_retry_rescues_a_step_and_solves_the_same_bdf_step():
-    from rodocp.control.nmpc import coarse_robot
-
-    robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
+    robot = paper_segment(nodes=20)  # the topology of the other tests here
     reference = Simulator(robot, newton_steps=None)  # exact Newton: iterations are telling
     reference.reset()
-    expected = reference.step([2.0, 0.0, 0.0])
+    expected = reference.step([2.0])
     assert reference.last_stats.iterations > 3 and not reference.last_stats.retried
     # 3 Newton iterations are not enough for this jump from rest: the retry takes over
     sim = Simulator(robot, max_iter=3, newton_steps=None)
     sim.reset()
-    shape = sim.step([2.0, 0.0, 0.0])
+    shape = sim.step([2.0])
     assert sim.last_stats.retried and sim.last_stats.substeps == 0
     np.testing.assert_allclose(shape.positions, expected.positions, atol=1e-9)
     assert sim.step_residual() <= sim.newton.tol
@@ -181,7 +181,7 @@ def test_the_retry_rescues_a_step_and_solves_the_same_bdf_step():
     strict = Simulator(robot, max_iter=3, newton_steps=None, globalize=False)
     strict.reset()
     with pytest.raises(SimulationError, match="did not converge"):
-        strict.step([2.0, 0.0, 0.0])
+        strict.step([2.0])
     assert strict.step_count == 0
 
 
@@ -189,12 +189,11 @@ def test_a_step_whose_bdf_alpha_solves_all_fail_is_taken_by_sub_steps_at_the_app
     # issue #35: the tension continuation returned a stage converged at λ < 1, which the step
     # then stored under the full tensions. Here every solve of the BDF-α step at the applied
     # tensions fails (and only those): the step must end at the applied tensions, by sub-steps
-    from rodocp.control.nmpc import coarse_robot
     from rodocp.rod.newton import NewtonResult
 
-    robot = coarse_robot(rodocp.load_robot("tendon_1seg"), 20)
+    robot = paper_segment(nodes=20)
     sim = Simulator(robot, max_iter=3, newton_steps=None)
-    applied = np.array([2.0, 0.0, 0.0])
+    applied = np.array([2.0])
     functions, solve = sim._newton_functions, sim._stage_newton.solve
 
     def tagged(tau, hist, c0, exact=False):
