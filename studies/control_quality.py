@@ -178,7 +178,8 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
             for w in worlds:
                 plant = w.true_robot(study_robot(n, args.dynamics))
                 ensure_true_data(data, plant, w, args.trajectories, workers=args.workers)
-                ensure_true_model(data, plant, w, args.trajectories)
+                for kind in sorted({ctl.CONTROLLERS[c].model for c in data_driven}):
+                    ensure_true_model(data, plant, w, args.trajectories, kind=kind)
         print(f"{name}, {n} segments: {len(items)} runs to go", flush=True)
         try:
             run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,

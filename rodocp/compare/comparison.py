@@ -225,13 +225,22 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     preparing = _prepare_in_background(robot, {item[2] for item in items}, scheduler)
     try:
         fits = {}
-        if any(CONTROLLERS[n].data_driven for n in settings.names):
+        kinds = sorted({CONTROLLERS[n].model for n in settings.names
+                        if CONTROLLERS[n].data_driven})
+        if kinds:
             for w, plant in zip(worlds, plants, strict=True):
                 ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
                                  scheduler=scheduler, progress=progress)
-                model = ensure_true_model(data, plant, w, settings.trajectories, report=True)
-                fits[f"true robot {w.seed} ({plant.name})"] = _fit_report(
-                    model, data, plant, w, settings.trajectories)
+                for kind in kinds:
+                    model = ensure_true_model(data, plant, w, settings.trajectories,
+                                              report=True, kind=kind)
+                    label = f"true robot {w.seed} ({plant.name})"
+                    fits[label if kind == "koopman" else f"{label}, {kind} model"] = (
+                        _fit_report(model, data, plant, w, settings.trajectories)
+                        if kind == "koopman" else
+                        {"world": world_key(w), "description": model.describe(),
+                         "spectral_radius": model.spectral_radius(),
+                         "held_out_open_loop": model.provenance.get("validation")})
         timings = {"data_and_models": round(time.perf_counter() - t0, 1)}
         if items:
             print(f"{len(items)} closed loops of {settings.steps} steps to go "

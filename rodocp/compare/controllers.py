@@ -15,7 +15,8 @@ from rodocp.robot import Robot
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
            "NMPC_SETTINGS", "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS",
-           "RTI_VARIANTS", "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "make_controller", "reusable",
+           "RTI_VARIANTS", "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "STRAIN_MODEL_SETTINGS",
+           "STRAIN_RTI_SETTINGS", "make_controller", "reusable",
            "resolve_controllers", "settings_record"]
 
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
@@ -43,14 +44,26 @@ refreshed every 3 re-plans: the NMPC that ``rodocp demo`` and ``rodocp control -
 nmpc`` run."""
 
 
+STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
+"""The learned strain model (:class:`rodocp.learned.StrainModel`): 3 Legendre coefficients
+per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
+the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
+5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
+STRAIN_RTI_SETTINGS = dict(RTI_SETTINGS, strain_disturbance_gain=0.05)
+""":class:`rodocp.learned.StrainRTI`: the RTI's problem on the learned model, its state
+measured, with an offset-free estimate of the strain dynamics' disturbance."""
+
+
 @dataclass(frozen=True)
 class ControllerSpec:
     """A comparison's controller: whether it is data-driven, what it is, and whether it is an
-    oracle (knows the true robot)."""
+    oracle (knows the true robot); ``model`` is the kind of model a data-driven one is built
+    from: ``"koopman"`` or ``"strain"``."""
 
     data_driven: bool
     description: str
     oracle: bool = False
+    model: str = "koopman"
 
 
 KOOPMAN = "Koopman MPC"
@@ -63,6 +76,7 @@ RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
 RTI_VARIANTS = {RTI: dict(RTI_SETTINGS, nodes_per_segment=5), RTI_SHORT: RTI_SHORT_SETTINGS,
                 RTI_MULTI: dict(RTI_MULTI_SETTINGS, nodes_per_segment=5)}
 """``RealTimeNMPC``'s arguments (besides the robot) of every real-time iteration named here."""
+STRAIN_RTI = "learned strain model, RTI"
 QUASI_STATIC = "quasi-static"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
@@ -73,6 +87,10 @@ CONTROLLERS = {
                                       f"shape error (integral={OFFSET_FREE_GAIN})"),
     OBSERVER: ControllerSpec(True, f"the Koopman MPC with an input-disturbance observer "
                                    f"(offset_free={OBSERVER_GAIN})"),
+    STRAIN_RTI: ControllerSpec(True, "StrainRTI(the true robot's StrainModel("
+                                     "STRAIN_MODEL_SETTINGS), STRAIN_RTI_SETTINGS): the RTI on "
+                                     "learned curvature dynamics with exact kinematics, its "
+                                     "state measured", model="strain"),
     NMPC: ControllerSpec(False, "NonlinearMPC(nominal robot, 5 nodes/segment, NMPC_SETTINGS)"),
     RTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, RTI_SETTINGS)"),
     RTI_SHORT: ControllerSpec(False, "RealTimeNMPC(nominal robot, RTI_SHORT_SETTINGS)"),
@@ -89,6 +107,7 @@ CONTROLLERS = {
 """The controllers of a comparison, by name."""
 
 ALIASES = {"koopman": KOOPMAN, "offset-free": OFFSET_FREE, "observer": OBSERVER,
+           "strain-rti": STRAIN_RTI,
            "nmpc": RTI_MULTI, "nmpc-ipopt": NMPC, "rti": RTI, "rti-short": RTI_SHORT,
            "quasi-static": QUASI_STATIC, "open-loop": OPEN_LOOP, "oracle": ORACLE}
 """Command-line names of the controllers: ``nmpc`` is the refresh-3 real-time iteration, the
@@ -140,8 +159,8 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
     target
         The run's target (the open loop is made for it).
     model
-        The true robot's Koopman model (:func:`rodocp.compare.data.ensure_true_model`), for
-        the data-driven controllers.
+        The true robot's model (:func:`rodocp.compare.data.ensure_true_model`) of the kind
+        the data-driven controller names.
     """
     from rodocp.control import LinearMPC, QuasiStaticController, RealTimeNMPC, TargetTensions
     from rodocp.control.nmpc import NonlinearMPC
@@ -153,6 +172,12 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
         extra = ({"integral": OFFSET_FREE_GAIN} if name == OFFSET_FREE
                  else {"offset_free": OBSERVER_GAIN} if name == OBSERVER else {})
         return LinearMPC(model, q="weighted", **MPC_SETTINGS, **extra)
+    if name == STRAIN_RTI:
+        from rodocp.learned import StrainRTI
+
+        if model is None:
+            raise ValueError(f"{name!r} needs the true robot's strain model")
+        return StrainRTI(model, **STRAIN_RTI_SETTINGS)
     if name == NMPC:
         return NonlinearMPC(nominal, nodes_per_segment=5, **NMPC_SETTINGS)
     if name in RTI_VARIANTS:
@@ -183,6 +208,7 @@ def settings_record(trajectories: int) -> dict:
             "koopman_mpc": MPC_SETTINGS,
             "integral_gain": OFFSET_FREE_GAIN, "observer_gain": OBSERVER_GAIN,
             "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
+            "strain_model": STRAIN_MODEL_SETTINGS, "strain_rti": STRAIN_RTI_SETTINGS,
             "rti_short": RTI_SHORT_SETTINGS,
             "controllers": {n: {"data_driven": s.data_driven, "oracle": s.oracle,
                                 "description": s.description}

@@ -61,24 +61,32 @@ def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: 
     return path
 
 
-def true_model_file(data: str | Path, plant: Robot, w: Scenario, trajectories: int) -> Path:
-    """The cached Koopman model of a world's true robot (:func:`ensure_true_model`)."""
-    return data_path(data, plant, w, trajectories).with_suffix(".koopman.npz")
+def true_model_file(data: str | Path, plant: Robot, w: Scenario, trajectories: int,
+                    kind: str = "koopman") -> Path:
+    """The cached model of a world's true robot (:func:`ensure_true_model`)."""
+    return data_path(data, plant, w, trajectories).with_suffix(f".{kind}.npz")
 
 
 def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
-                      report: bool = False) -> KoopmanModel:
-    """The Koopman model of a world's true robot: projected, Δu input, 2 delays, least
-    squares, fitted on all its data and cached beside them.
+                      report: bool = False, kind: str = "koopman"):
+    """The model of a world's true robot, fitted on its data and cached beside them.
 
-    With ``report``, a newly fitted model's quality warnings
+    ``kind="koopman"``: the Koopman model, projected, Δu input, 2 delays, least squares,
+    fitted on all the data. With ``report``, a newly fitted model's quality warnings
     (:class:`rodocp.koopman.quality.KoopmanFitWarning`) are printed, and a cached model's
-    recorded ones.
+    recorded ones. ``kind="strain"``: the learned strain model
+    (:class:`rodocp.learned.StrainModel`, :data:`~rodocp.compare.controllers.
+    STRAIN_MODEL_SETTINGS`), fitted on the first 90 % of the trajectories; the last 10 % give
+    its recorded open-loop errors.
     """
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import Lifting
     from rodocp.koopman.quality import KoopmanFitWarning
 
+    if kind == "strain":
+        return _ensure_strain_model(data, plant, w, trajectories, report)
+    if kind != "koopman":
+        raise ValueError(f"kind must be 'koopman' or 'strain', got {kind!r}")
     path = true_model_file(data, plant, w, trajectories)
     if path.is_file():
         model = KoopmanModel.load(path)
@@ -98,6 +106,26 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     else:
         for warning in caught:
             warnings.warn(warning.message, warning.category, stacklevel=2)
+    return model
+
+
+def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, report: bool):
+    from rodocp.compare.controllers import STRAIN_MODEL_SETTINGS
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.learned import StrainModel
+
+    path = true_model_file(data, plant, w, trajectories, "strain")
+    if path.is_file():
+        model = StrainModel.load(path)
+        model.check_robot(plant)
+        return model
+    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
+    settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
+    model = StrainModel.fit(ds, validation_fraction=0.1, **settings)
+    model.save(path)
+    if report:
+        print(f"fitted the strain model of {plant.name} ({world_key(w)}): "
+              f"{model.describe()}", flush=True)
     return model
 
 

@@ -122,8 +122,12 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
                   for n, f in partial.items()]
         lines.append("")
     if results["models"]:
-        lines += ["## Koopman models (one per true robot)", ""]
+        lines += ["## Models (one per true robot)", ""]
         for label, m in results["models"].items():
+            if "held_out_open_loop" in m:  # a learned strain model
+                lines.append(f"- {label}: {m['description']}; spectral radius "
+                             f"{m['spectral_radius']:.4f}")
+                continue
             v = m["in_sample_open_loop"]
             lines.append(f"- {label}: {m['description']}; spectral radius "
                          f"{m['spectral_radius']:.4f}; {m['snapshots']} snapshots for "

@@ -92,7 +92,8 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     data_driven = CONTROLLERS[name].data_driven
     key = (name, nominal.spec_hash(), (plant.spec_hash(), str(data)) if data_driven else "")
     if not reusable(name) or key not in _CACHE:
-        model = ensure_true_model(data, plant, w, trajectories) if data_driven else None
+        model = (ensure_true_model(data, plant, w, trajectories, kind=CONTROLLERS[name].model)
+                 if data_driven else None)
         ctrl = make_controller(name, nominal, plant, target, model)
         if reusable(name):
             _CACHE[key] = ctrl

@@ -409,6 +409,10 @@ class NonlinearMPC:
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
+    model
+        A learned prediction model (:class:`~rodocp.learned.StrainModel`) instead of the rod's:
+        the controller is then data-driven, and ``nodes_per_segment`` and
+        ``intervals_per_segment`` do not apply. ``robot`` may be None with it.
     """
 
     def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.02,
@@ -418,7 +422,7 @@ class NonlinearMPC:
                  du_max: float | None = 1.0,
                  points_per_segment: int = 10, max_iter: int = 10,
                  max_seconds: float | None = None, intervals_per_segment: int | None = None,
-                 disturbance_gain: float = 1.0, tol: float = 1e-5):
+                 disturbance_gain: float = 1.0, tol: float = 1e-5, model=None):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise ValueError(f"dt ({dt!r}) must be a positive multiple of plant_dt ({plant_dt!r})")
@@ -441,16 +445,27 @@ class NonlinearMPC:
         if min(blocks) < 1 or sum(blocks) != int(horizon):
             raise ValueError(f"blocks must be positive lengths summing to horizon {horizon}, "
                              f"got {blocks}")
-        self.robot, self.model_robot = robot, coarse_robot(robot, nodes_per_segment)
+        if robot is None and model is None:
+            raise ValueError("give the robot, or a learned model to predict with")
         self.dt, self.plant_dt, self.substeps = float(dt), float(plant_dt), int(round(ratio))
         self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
-        self.num_inputs = robot.num_tendons
         self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
-        if intervals_per_segment is None:
-            intervals_per_segment = default_intervals(robot)
-        self.prediction = RodPrediction(self.model_robot, dt, block_of_step,
-                                        points_per_segment=points_per_segment,
-                                        intervals_per_segment=intervals_per_segment)
+        self.robot = robot
+        if model is not None:
+            from rodocp.learned.prediction import LearnedPrediction
+
+            self.model_robot = None
+            self.num_inputs = model.num_inputs
+            self.prediction = LearnedPrediction(model, dt, block_of_step,
+                                                points_per_segment=points_per_segment)
+        else:
+            self.model_robot = coarse_robot(robot, nodes_per_segment)
+            self.num_inputs = robot.num_tendons
+            if intervals_per_segment is None:
+                intervals_per_segment = default_intervals(robot)
+            self.prediction = RodPrediction(self.model_robot, dt, block_of_step,
+                                            points_per_segment=points_per_segment,
+                                            intervals_per_segment=intervals_per_segment)
         P = self.prediction.ny // 3
         self.q = q_weights(q, P)
         self._cost = _TrackingCost(self.prediction, self.q, self.substeps)

@@ -105,7 +105,8 @@ class RealTimeNMPC(NonlinearMPC):
         self.refresh, self.refresh_threshold = refresh, refresh_threshold
         self._qp_solver, self._qp_options = solver, dict(solver_options or {})
         super().__init__(robot, **kwargs)
-        self.prediction.sim.newton.tol = float(model_tol)
+        if hasattr(self.prediction.sim, "newton"):  # a learned model has no Newton
+            self.prediction.sim.newton.tol = float(model_tol)
 
     def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
                       max_seconds: float | None) -> None:

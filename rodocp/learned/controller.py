@@ -1,0 +1,146 @@
+"""The real-time iteration on a learned strain model whose state is measured.
+
+A lightly damped rod rings for seconds, and a model run open loop beside the plant (the state
+estimate of :class:`~rodocp.control.NonlinearMPC`: the model driven by the applied inputs, plus
+an output offset) drifts out of phase with it. The state of a
+:class:`~rodocp.learned.StrainModel` is made of the latest strains and inputs, and the strains
+are measured: every measured frame is fitted by the kinematics (a few warm-started
+Gauss–Newton steps). :class:`StrainRTI` keeps the real-time iteration's split:
+
+* **preparation**, before the measurement: the model advanced from the last measured state
+  with the input applied since, the rollout along the shifted plan, the points' sensitivities
+  to the block tensions and to the initial state, and the condensed QP;
+* **feedback**, once the measurement arrives: its strains, hence the measured state x; the
+  QP's gradient moves by the first-order effect of x − x_predicted (exact for the strains,
+  which are linear in the state), plus the output offset of the points the strains do not
+  explain; one QP.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+
+from rodocp.control.linear_mpc import ControlStep
+from rodocp.control.rti import Prepared, RealTimeNMPC
+from rodocp.control.targets import Measurement, Target
+from rodocp.learned.model import StrainModel
+
+__all__ = ["StrainRTI"]
+
+
+class StrainRTI(RealTimeNMPC):
+    """:class:`~rodocp.control.RealTimeNMPC` on a learned strain model, with the model's state
+    measured at every plant step.
+
+    Parameters
+    ----------
+    model
+        The learned model; its time step must be the plant's.
+    ik_iterations
+        Gauss–Newton steps of the strain fit of each measured frame (from the last frame's).
+    strain_disturbance_gain
+        Gain β of the offset-free estimate of a constant disturbance w of the strain update:
+        w ← w + β Δw, with Δw what explains the last re-plan's prediction error of the strains
+        (0: no estimate).
+    **kwargs
+        As :class:`~rodocp.control.RealTimeNMPC` (no robot: the model is the prediction).
+
+    Attributes
+    ----------
+    observe_seconds : list of float
+        Wall time of every frame's strain fit (the re-plans' fits are in their feedback time).
+    """
+
+    def __init__(self, model: StrainModel, *, ik_iterations: int = 3,
+                 strain_disturbance_gain: float = 0.05, **kwargs):
+        if not 0 <= strain_disturbance_gain <= 1:
+            raise ValueError(f"strain_disturbance_gain must be in [0, 1], got "
+                             f"{strain_disturbance_gain!r}")
+        plant_dt = kwargs.get("plant_dt", 0.01)
+        if abs(model.dt - plant_dt) > 1e-12:
+            raise ValueError(f"the model's step ({model.dt}) must be the plant's ({plant_dt}): "
+                             f"its state holds the strains of consecutive frames")
+        super().__init__(None, model=model, **kwargs)
+        self.strain_model, self.ik_iterations = model, int(ik_iterations)
+        self.strain_disturbance_gain = float(strain_disturbance_gain)
+        sim = self.prediction.sim
+        self._explain = np.linalg.pinv(sim.C @ sim.E)  # strain error ↦ Δw
+
+    def reset(self, measurement: Measurement, target: Target,
+              tensions: np.ndarray | None = None) -> None:
+        """Start a run with the plant at rest: its past strains and inputs are the current."""
+        super().reset(measurement, target, tensions)
+        na, nb = self.strain_model.delays
+        self._z: np.ndarray | None = None
+        self._z_past: deque = deque(maxlen=na)
+        self._u_past: deque = deque([self.u_prev.copy()] * (nb - 1), maxlen=max(nb - 1, 1))
+        self.observe_seconds: list[float] = []
+        self._observe(measurement)
+        self._z_past.extend([self._z] * (na - 1))
+        self.prediction.sim.x = self._measured_state()
+        self.prediction.sim.disturbance = np.zeros(self.strain_model.kinematics.nz)
+
+    def _observe(self, measurement: Measurement) -> None:
+        """Fit the strains of a measured frame (from the last frame's)."""
+        t0 = time.perf_counter()
+        kin, model = self.strain_model.kinematics, self.strain_model
+        y = np.asarray(measurement.points, float).reshape(1, -1)
+        warm = self._z is not None
+        z, _ = kin.fit(y, model.lengths, self._z[None] if warm else None,
+                       iterations=self.ik_iterations if warm else 40)
+        self._z = z[0]
+        self._z_past.appendleft(self._z)
+        self.observe_seconds.append(time.perf_counter() - t0)
+
+    def _measured_state(self) -> np.ndarray:
+        nb = self.strain_model.delays[1]
+        parts = list(self._z_past) + (list(self._u_past)[:nb - 1] if nb > 1 else [])
+        return np.concatenate(parts)
+
+    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
+        """The RTI's preparation, and the gradient's part per unit state error."""
+        prepared = super().prepare(state, u_prev, V0)
+        if prepared is not None:
+            self._WSL_Sx = self._stored_WSL.T @ self.prediction.state_sensitivity()
+        return prepared
+
+    def control(self, measurement: Measurement) -> ControlStep:
+        """Every plant step: the measured strains; every ``dt``: preparation, then feedback
+        with the measured state."""
+        t0 = time.perf_counter()
+        if self.reference is None:
+            raise RuntimeError("call reset(measurement, target) before control()")
+        if self._calls > 0:
+            self._u_past.appendleft(self.u_prev.copy())  # the input of the step just taken
+        if self._calls % self.substeps:
+            self._observe(measurement)
+            return super().control(measurement)  # holds the input
+        hold = self._hold_or_advance(t0)  # the model, from the last measured state
+        assert hold is None
+        model = self.prediction.sim
+        predicted = model.save_state()
+        prepared = self.prepare(predicted, self.u_prev, self._V0)
+        t1 = time.perf_counter()
+        self._observe(measurement)
+        model.x = self._measured_state()
+        dx = model.x - predicted["x"]
+        if self.strain_disturbance_gain and self._calls > 1:
+            model.disturbance = model.disturbance + self.strain_disturbance_gain * (
+                self._explain @ (model.C @ dx))
+        self._update_disturbance(measurement)  # the points the strains do not explain
+        if prepared is None:
+            V, ok, status = self.u_prev.copy(), False, "model failed"
+        else:
+            Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
+            g = g + self._WSL_Sx @ dx
+            V, ok, status = self.feedback(Hqp, g, self.u_prev)
+        u = self._accept(V, ok)
+        t2 = time.perf_counter()
+        self.preparation_seconds.append(t1 - t0)
+        self.feedback_seconds.append(t2 - t1)
+        self.solve_seconds.append(t2 - t0)
+        return ControlStep(u, t2 - t0, ok, status, preparation_seconds=t1 - t0,
+                           feedback_seconds=t2 - t1)

@@ -1,0 +1,212 @@
+"""Strain coordinates of a measured backbone: curvature-field forward kinematics and its inverse.
+
+A learned model of the rod predicts *strains*, not points. The measured points of a lightly
+damped rod that curls by more than 180° are far from any linear function of the inputs (a
+static polynomial map from tensions to the points of the 2-segment demo robot left 565–690 mm
+RMS), while the bending curvatures, which the tendons' moments set, are close to one. The
+points follow from the curvatures by exact kinematics, which this module writes as CasADi
+expressions, so that an MPC can differentiate and compile them.
+
+The backbone of every segment is clamped at the previous segment's tip (the first at the
+origin, along +z, as :class:`~rodocp.robot.Robot`). Along segment i its body-frame curvature
+(κx, κy) is a Legendre series in the normalized arclength σ ∈ [−1, 1], ``modes`` coefficients
+per direction: the strain vector z holds them segment by segment, (κx coefficients, κy
+coefficients). The curvature is taken constant over ``substeps`` sub-intervals between two
+measured points and every sub-interval is integrated exactly (Rodrigues' formula, with its
+coefficients as Taylor series in θ² so that z = 0 is smooth): an arc is reproduced to
+round-off.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["StrainKinematics"]
+
+
+def _series(t, coefficients):
+    """Σ c_j t^j by Horner's rule (t = θ²)."""
+    out = coefficients[-1]
+    for c in reversed(coefficients[:-1]):
+        out = out * t + c
+    return out
+
+
+# sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³ as series in t = θ², to θ⁸ (error < 3e-8 at θ = 1)
+_SIN = [1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880]
+_COS = [1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800]
+_REM = [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800]
+
+
+def _arc_step(R, p, kx, ky, h):
+    """Frame (R, p) after an arc of length h with body curvature (kx, ky, 0)."""
+    phi = ca.vertcat(kx * h, ky * h, 0)
+    t = kx ** 2 * h ** 2 + ky ** 2 * h ** 2
+    K = ca.skew(phi)
+    K2 = K @ K
+    E = ca.DM.eye(3) + _series(t, _SIN) * K + _series(t, _COS) * K2
+    V = ca.DM.eye(3) + _series(t, _COS) * K + _series(t, _REM) * K2
+    return R @ E, p + h * (R @ V[:, 2])
+
+
+class StrainKinematics:
+    """Points of a backbone from its strain vector z, as CasADi functions.
+
+    Parameters
+    ----------
+    num_segments
+        Segments from base to tip.
+    points_per_segment
+        Measured points per segment, at the fractions j/P (j = 1..P) of its arclength (as
+        :class:`~rodocp.control.Measurement`).
+    modes
+        Legendre coefficients per curvature direction and segment (3: constant, linear and
+        quadratic curvature along the segment).
+    substeps
+        Constant-curvature sub-intervals between two measured points.
+
+    Attributes
+    ----------
+    nz : int
+        Length of z, 2 · modes · num_segments.
+    ny : int
+        Length of the flattened points, 3 · P · num_segments.
+    points : casadi.Function
+        (z, lengths) ↦ the points (P·S, 3) flattened row by row (as ``Measurement.points``).
+    """
+
+    def __init__(self, num_segments: int, points_per_segment: int = 10, *, modes: int = 3,
+                 substeps: int = 2):
+        for name, v in (("num_segments", num_segments), ("points_per_segment",
+                        points_per_segment), ("modes", modes), ("substeps", substeps)):
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        self.num_segments, self.points_per_segment = int(num_segments), int(points_per_segment)
+        self.modes, self.substeps = int(modes), int(substeps)
+        self.nz = 2 * self.modes * self.num_segments
+        self.ny = 3 * self.points_per_segment * self.num_segments
+        n = self.points_per_segment * self.substeps
+        sigma = -1.0 + (2.0 * np.arange(n) + 1.0) / n  # sub-interval midpoints in [-1, 1]
+        self.basis = np.polynomial.legendre.legvander(sigma, self.modes - 1)  # (n, modes)
+        z, lengths = ca.SX.sym("z", self.nz), ca.SX.sym("lengths", self.num_segments)
+        self.points = ca.Function("strain_points", [z, lengths], [self._expression(z, lengths)],
+                                  ["z", "lengths"], ["points"])
+        Y = self.points(z, lengths)
+        self.points_jacobian = ca.Function(
+            "strain_points_jacobian", [z, lengths], [Y, ca.jacobian(Y, z)],
+            ["z", "lengths"], ["points", "dpoints_dz"])
+        self.points_length_jacobian = ca.Function(
+            "strain_points_length_jacobian", [z, lengths],
+            [Y, ca.jacobian(Y, ca.vertcat(z, lengths))],
+            ["z", "lengths"], ["points", "dpoints"])
+
+    def _expression(self, z, lengths):
+        M, P, d = self.modes, self.points_per_segment, self.substeps
+        R, p = ca.SX.eye(3), ca.SX.zeros(3, 1)
+        out = []
+        for i in range(self.num_segments):
+            zi = z[2 * M * i:2 * M * (i + 1)]
+            kx, ky = ca.DM(self.basis) @ zi[:M], ca.DM(self.basis) @ zi[M:]
+            h = lengths[i] / (P * d)
+            for k in range(P * d):
+                R, p = _arc_step(R, p, kx[k], ky[k], h)
+                if (k + 1) % d == 0:
+                    out.append(p.T)
+        return ca.vec(ca.vertcat(*out).T)
+
+    # -- numpy helpers ----------------------------------------------------------------------------
+    def _mapped(self, name: str, n: int) -> ca.Function:
+        """``name`` mapped over n frames (built once per n)."""
+        cache = self.__dict__.setdefault("_maps", {})
+        if (name, n) not in cache:
+            f = getattr(self, name)
+            cache[name, n] = f if n == 1 else f.map(n)
+        return cache[name, n]
+
+    def evaluate(self, z: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """Points of the strains ``z`` (nz,) or (N, nz): (ny,) or (N, ny)."""
+        z = np.asarray(z, float)
+        Z = np.atleast_2d(z)
+        Y = np.asarray(self._mapped("points", Z.shape[0])(Z.T, np.asarray(lengths, float)),
+                       float).T
+        return Y[0] if z.ndim == 1 else Y
+
+    def fit(self, points: np.ndarray, lengths: np.ndarray, z0: np.ndarray | None = None, *,
+            iterations: int = 20, tol: float = 1e-10, ridge: float = 1e-9
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """Strains of measured points by damped Gauss–Newton, many frames at once.
+
+        Parameters
+        ----------
+        points
+            Measured points, (N, ny) or (N, P·S, 3).
+        lengths
+            Segment lengths, (S,).
+        z0
+            Start, (N, nz) (default 0: the straight rod).
+        iterations, tol
+            Gauss–Newton iterations at most; stop when every frame's step is below ``tol``.
+        ridge
+            Tikhonov term on the step (keeps the normal equations regular).
+
+        Returns
+        -------
+        z : (N, nz)
+        rms : (N,)
+            Each frame's RMS point residual, m.
+        """
+        Y = np.asarray(points, float).reshape(len(points), -1)
+        N = Y.shape[0]
+        Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
+        f = self._mapped("points_jacobian", N)
+        L = np.asarray(lengths, float)
+        lam = np.full(N, 1e-6)
+        cost, step = None, np.zeros_like(Z)
+        for _ in range(iterations):
+            y, J = f(Z.T, L)
+            r = np.asarray(y, float).T - Y
+            J = np.asarray(J, float).reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+            c = np.sum(r ** 2, axis=1)
+            if cost is not None:  # undo the steps that raised the cost, with more damping
+                worse = c > cost
+                Z[worse] -= step[worse]
+                lam = np.where(worse, lam * 10.0, np.maximum(lam / 3.0, 1e-9))
+                if np.any(worse):
+                    y, J2 = f(Z.T, L)
+                    r = np.asarray(y, float).T - Y
+                    J = np.asarray(J2, float).reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+                    c = np.sum(r ** 2, axis=1)
+            JtJ = np.einsum("nia,nib->nab", J, J)
+            g = np.einsum("nia,ni->na", J, r)
+            scale = np.einsum("naa->na", JtJ).mean(axis=1)
+            A = JtJ + (lam * scale + ridge)[:, None, None] * np.eye(self.nz)
+            step = -np.linalg.solve(A, g[..., None])[..., 0]
+            Z += step
+            cost = c
+            if np.max(np.abs(step)) < tol:
+                break
+        rms = np.sqrt(np.mean((self.evaluate(Z, L) - Y) ** 2, axis=1) * 3.0)
+        return Z, rms
+
+    def fit_lengths(self, points: np.ndarray, guess: np.ndarray, z0: np.ndarray, *,
+                    iterations: int = 30) -> np.ndarray:
+        """Segment lengths that best explain measured frames (N, ny): one Gauss–Newton fit of
+        (z, lengths) per frame from the strains ``z0`` (N, nz) fitted at the ``guess``, and the
+        median of the frames' lengths."""
+        Y = np.asarray(points, float).reshape(len(points), -1)
+        S, N, nz = self.num_segments, Y.shape[0], self.nz
+        Z = np.array(z0, float)
+        L = np.tile(np.asarray(guess, float), (N, 1))
+        for _ in range(iterations):
+            y, J = self._mapped("points_length_jacobian", N)(Z.T, L.T)
+            r = np.asarray(y, float).T - Y
+            J = np.asarray(J, float).reshape(self.ny, N, nz + S).transpose(1, 0, 2)
+            JtJ = np.einsum("nia,nib->nab", J, J)
+            g = np.einsum("nia,ni->na", J, r)
+            damping = 1e-6 * np.einsum("naa->na", JtJ).mean(axis=1) + 1e-12
+            step = -np.linalg.solve(JtJ + damping[:, None, None] * np.eye(nz + S),
+                                    g[..., None])[..., 0]
+            Z += step[:, :nz]
+            L += step[:, nz:]
+        return np.median(L, axis=0)

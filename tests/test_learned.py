@@ -1,0 +1,142 @@
+"""The learned strain model (rodocp.learned): kinematics, strain fit, identification,
+sensitivities and the real-time iteration on it."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rodocp
+from rodocp.control.closed_loop import run_closed_loop
+from rodocp.control.targets import random_target
+from rodocp.learned import LearnedPrediction, StrainKinematics, StrainModel, StrainRTI
+
+# fitted by StrainModel.fit(delays=(8, 8)) on 60 ramp-and-hold trajectories of tendon_1seg,
+# full physics, exact sensors (`rodocp collect tendon_1seg --trajectories 60 --out d.zarr`);
+# its JSON holds the provenance and the held-out errors
+FIXTURE = Path(__file__).parent / "data" / "strain_model_tendon_1seg.npz"
+
+
+def _arc(kappa, s):
+    """Points of a unit-speed arc of curvature kappa about body x, from the origin along +z."""
+    return np.stack([np.zeros_like(s), -(1 - np.cos(kappa * s)) / kappa,
+                     np.sin(kappa * s) / kappa], axis=1)
+
+
+def test_kinematics_give_analytic_arcs_on_two_segments():
+    kin = StrainKinematics(2, 10)
+    z = np.zeros(kin.nz)
+    z[0] = 2.0  # segment 1: κx = 2 (constant Legendre mode)
+    z[kin.modes * 3] = 1.5  # segment 2: κy = 1.5
+    Y = kin.evaluate(z, [0.8, 0.6]).reshape(-1, 3)
+    s1, s2 = 0.8 * np.arange(1, 11) / 10, 0.6 * np.arange(1, 11) / 10
+    np.testing.assert_allclose(Y[:10], _arc(2.0, s1), atol=1e-14)
+    # the second arc bends about its base frame's y: the rotation of the first arc's tip
+    a = 2.0 * 0.8
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    local = np.stack([(1 - np.cos(1.5 * s2)) / 1.5, np.zeros_like(s2), np.sin(1.5 * s2) / 1.5],
+                     axis=1)
+    np.testing.assert_allclose(Y[10:], Y[9] + local @ R.T, atol=1e-14)
+
+
+def test_strain_fit_recovers_strains_and_lengths():
+    kin = StrainKinematics(2, 10)
+    rng = np.random.default_rng(3)
+    Z = rng.normal(0.0, 0.5, (20, kin.nz))
+    Y = kin.evaluate(Z, [1.0, 0.7])
+    Zf, rms = kin.fit(Y, [1.0, 0.7], Z + rng.normal(0.0, 0.05, Z.shape))
+    assert rms.max() < 1e-12
+    np.testing.assert_allclose(Zf, Z, atol=1e-9)
+    noisy = Y + rng.normal(0.0, 5e-4, Y.shape)  # 0.5 mm of sensor noise
+    L = kin.fit_lengths(noisy, [0.95, 0.75], kin.fit(noisy, [0.95, 0.75], Z)[0])
+    np.testing.assert_allclose(L, [1.0, 0.7], atol=1e-3)
+
+
+def _oscillators(rng, S, m, N, T, dt):
+    """Trajectories of points of a known linear strain system: damped oscillators per strain
+    coordinate, driven through a random input matrix by random ramps."""
+    kin = StrainKinematics(S, 10)
+    w, zeta = 2 * np.pi * rng.uniform(1.0, 3.0, kin.nz), 0.05
+    A1, A2 = np.diag(2 - (w * dt) ** 2 - 2 * zeta * w * dt), np.diag(-1 + 2 * zeta * w * dt)
+    B0 = rng.normal(0.0, 1.0, (kin.nz, m)) * (w[:, None] * dt) ** 2 * 0.05
+    Z = np.zeros((N, T + 1, kin.nz))
+    knots = rng.uniform(0.0, 8.0, (N, T // 40 + 2, m))
+    tk = np.arange(knots.shape[1]) * 40
+    U = np.stack([[np.interp(np.arange(T + 1), tk, knots[i, :, j]) for j in range(m)]
+                  for i in range(N)]).transpose(0, 2, 1)
+    for k in range(T):
+        prev = Z[:, k - 1] if k > 0 else Z[:, 0]
+        Z[:, k + 1] = Z[:, k] @ A1.T + prev @ A2.T + U[:, k + 1] @ B0.T
+    points = kin.evaluate(Z.reshape(-1, kin.nz), np.ones(S)).reshape(N, T + 1, -1, 3)
+    return points, U, A1, A2, B0
+
+
+def test_identification_recovers_a_known_strain_system():
+    rng = np.random.default_rng(0)
+    points, U, A1, A2, B0 = _oscillators(rng, 1, 3, 8, 160, 0.01)
+    model = StrainModel.fit_arrays(points, U, dt=0.01, num_segments=1, points_per_segment=10,
+                                   delays=(2, 1), ridge=1e-14, validation_fraction=0.25)
+    np.testing.assert_allclose(model.lengths, [1.0], atol=1e-9)
+    np.testing.assert_allclose(model.A_z[0], A1, atol=1e-6)
+    np.testing.assert_allclose(model.A_z[1], A2, atol=1e-6)
+    np.testing.assert_allclose(model.B_u[0], B0, atol=1e-6 * np.abs(B0).max())
+    val = model.provenance["validation"]
+    assert val["h50_rms_mm"] < 1e-3 and val["simulation_rms_mm"] < 1e-2, val
+
+
+def test_save_and_load_round_trip(tmp_path):
+    model = StrainModel.load(FIXTURE)
+    path = model.save(tmp_path / "m.npz")
+    again = StrainModel.load(path)
+    np.testing.assert_array_equal(again.A_z, model.A_z)
+    np.testing.assert_array_equal(again.B_u, model.B_u)
+    assert again.provenance == model.provenance and again.delays == (8, 8)
+    with pytest.raises(ValueError, match="fitted on data of robot 'tendon_1seg'"):
+        again.check_robot(rodocp.load_robot("tendon_2seg"))
+
+
+def test_prediction_sensitivities_are_the_finite_differences(monkeypatch):
+    monkeypatch.setenv("RODOCP_NO_COMPILE", "1")  # the same functions; nothing to compile
+    model = StrainModel.load(FIXTURE)
+    pred = LearnedPrediction(model, 0.02, [0, 0, 1, 1, 1, 2])
+    rng = np.random.default_rng(1)
+    pred.sim.reset(rng.uniform(0, 4, 3))
+    state = pred.sim.save_state()
+    V = rng.uniform(1.0, 6.0, pred.nv)
+    Y, S = pred.rollout(state, V)
+    Sx = pred.state_sensitivity()
+    h = 1e-6
+    for j in range(pred.nv):
+        e = np.zeros(pred.nv)
+        e[j] = h
+        fd = (pred.rollout(state, V + e, sensitivities=False)[0]
+              - pred.rollout(state, V - e, sensitivities=False)[0]) / (2 * h)
+        np.testing.assert_allclose(S[:, j], fd, atol=1e-7 * np.abs(S).max())
+    for j in range(0, state["x"].size, 7):
+        dx = np.zeros_like(state["x"])
+        dx[j] = h
+        up = pred.rollout({"x": state["x"] + dx}, V, sensitivities=False)[0]
+        down = pred.rollout({"x": state["x"] - dx}, V, sensitivities=False)[0]
+        np.testing.assert_allclose(Sx[:, j], (up - down) / (2 * h), atol=1e-7 * np.abs(Sx).max())
+    # the model's own points and the first predicted step agree with a step of its sim
+    pred.sim.restore_state(state)
+    pred.sim.step(V[:3])
+    np.testing.assert_allclose(pred.points(), Y[:pred.ny], atol=1e-12)
+
+
+def test_strain_rti_controls_the_inertial_one_segment_rod():
+    robot = rodocp.load_robot("tendon_1seg")  # full physics, the 100-node plant
+    rti = StrainRTI(StrainModel.load(FIXTURE), dt=0.02, horizon=25, du_max=1.0, r=30.0)
+    target = random_target(robot, 0)
+    res = run_closed_loop(robot, rti, target, 200)
+    rms = np.sqrt(res.mse)
+    # measured: 65.9 mm → 0.01 mm (the RTI on the rod model: 1.2e5× on this robot)
+    assert rms[-1] < rms[0] / 1000, (rms[0], rms[-1])
+    assert len(rti.preparation_seconds) == len(rti.feedback_seconds) == 100
+    assert rti.failed == 0
+
+
+def test_strain_rti_rejects_a_model_at_another_time_step():
+    model = StrainModel.load(FIXTURE)
+    with pytest.raises(ValueError, match="must be the plant's"):
+        StrainRTI(model, plant_dt=0.005, dt=0.02)
