@@ -17,6 +17,13 @@ from rodocp.learned import LearnedPrediction, StrainKinematics, StrainModel, Str
 FIXTURE = Path(__file__).parent / "data" / "strain_model_tendon_1seg.npz"
 
 
+@pytest.fixture(autouse=True)
+def _virtual_machine(monkeypatch):
+    # the CasADi VM evaluates the kinematics (compiling them takes 15-30 s on 1 segment, for
+    # the same functions: compiled_functions' own tests check that C and VM agree)
+    monkeypatch.setenv("RODOCP_NO_COMPILE", "1")
+
+
 def _arc(kappa, s):
     """Points of a unit-speed arc of curvature kappa about body x, from the origin along +z."""
     return np.stack([np.zeros_like(s), -(1 - np.cos(kappa * s)) / kappa,
@@ -95,8 +102,7 @@ def test_save_and_load_round_trip(tmp_path):
         again.check_robot(rodocp.load_robot("tendon_2seg"))
 
 
-def test_prediction_sensitivities_are_the_finite_differences(monkeypatch):
-    monkeypatch.setenv("RODOCP_NO_COMPILE", "1")  # the same functions; nothing to compile
+def test_prediction_sensitivities_are_the_finite_differences():
     model = StrainModel.load(FIXTURE)
     pred = LearnedPrediction(model, 0.02, [0, 0, 1, 1, 1, 2])
     rng = np.random.default_rng(1)

@@ -22,6 +22,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from rodocp.compile import compiled_functions
+
 __all__ = ["StrainKinematics"]
 
 
@@ -74,6 +76,10 @@ class StrainKinematics:
         Length of the flattened points, 3 · P · num_segments.
     points : casadi.Function
         (z, lengths) ↦ the points (P·S, 3) flattened row by row (as ``Measurement.points``).
+    points_jacobian : casadi.Function
+        (z, lengths) ↦ (points, ∂points/∂z).
+
+    The functions are compiled to C once per layout (:func:`rodocp.compile.compiled_functions`).
     """
 
     def __init__(self, num_segments: int, points_per_segment: int = 10, *, modes: int = 3,
@@ -89,17 +95,28 @@ class StrainKinematics:
         n = self.points_per_segment * self.substeps
         sigma = -1.0 + (2.0 * np.arange(n) + 1.0) / n  # sub-interval midpoints in [-1, 1]
         self.basis = np.polynomial.legendre.legvander(sigma, self.modes - 1)  # (n, modes)
+        key = {"kind": "strain_kinematics", "num_segments": self.num_segments,
+               "points_per_segment": self.points_per_segment, "modes": self.modes,
+               "substeps": self.substeps}
+        funcs, self.compile_info = compiled_functions(
+            key, self._build, label=f"strain_kinematics_{self.num_segments}seg")
+        self.points = funcs["strain_points"]
+        self.points_jacobian = funcs["strain_points_jacobian"]
+        self.points_length_jacobian = funcs["strain_points_length_jacobian"]
+
+    def _build(self) -> dict[str, ca.Function]:
         z, lengths = ca.SX.sym("z", self.nz), ca.SX.sym("lengths", self.num_segments)
-        self.points = ca.Function("strain_points", [z, lengths], [self._expression(z, lengths)],
-                                  ["z", "lengths"], ["points"])
-        Y = self.points(z, lengths)
-        self.points_jacobian = ca.Function(
-            "strain_points_jacobian", [z, lengths], [Y, ca.jacobian(Y, z)],
-            ["z", "lengths"], ["points", "dpoints_dz"])
-        self.points_length_jacobian = ca.Function(
-            "strain_points_length_jacobian", [z, lengths],
-            [Y, ca.jacobian(Y, ca.vertcat(z, lengths))],
-            ["z", "lengths"], ["points", "dpoints"])
+        Y = self._expression(z, lengths)
+        return {
+            "strain_points": ca.Function("strain_points", [z, lengths], [Y],
+                                         ["z", "lengths"], ["points"]),
+            "strain_points_jacobian": ca.Function(
+                "strain_points_jacobian", [z, lengths], [Y, ca.jacobian(Y, z)],
+                ["z", "lengths"], ["points", "dpoints_dz"]),
+            "strain_points_length_jacobian": ca.Function(
+                "strain_points_length_jacobian", [z, lengths],
+                [Y, ca.jacobian(Y, ca.vertcat(z, lengths))],
+                ["z", "lengths"], ["points", "dpoints"])}
 
     def _expression(self, z, lengths):
         M, P, d = self.modes, self.points_per_segment, self.substeps
@@ -116,7 +133,7 @@ class StrainKinematics:
         return ca.vec(ca.vertcat(*out).T)
 
     # -- numpy helpers ----------------------------------------------------------------------------
-    def _mapped(self, name: str, n: int) -> ca.Function:
+    def mapped(self, name: str, n: int) -> ca.Function:
         """``name`` mapped over n frames (built once per n)."""
         cache = self.__dict__.setdefault("_maps", {})
         if (name, n) not in cache:
@@ -128,7 +145,7 @@ class StrainKinematics:
         """Points of the strains ``z`` (nz,) or (N, nz): (ny,) or (N, ny)."""
         z = np.asarray(z, float)
         Z = np.atleast_2d(z)
-        Y = np.asarray(self._mapped("points", Z.shape[0])(Z.T, np.asarray(lengths, float)),
+        Y = np.asarray(self.mapped("points", Z.shape[0])(Z.T, np.asarray(lengths, float)),
                        float).T
         return Y[0] if z.ndim == 1 else Y
 
@@ -159,7 +176,7 @@ class StrainKinematics:
         Y = np.asarray(points, float).reshape(len(points), -1)
         N = Y.shape[0]
         Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
-        f = self._mapped("points_jacobian", N)
+        f = self.mapped("points_jacobian", N)
         L = np.asarray(lengths, float)
         lam = np.full(N, 1e-6)
         cost, step = None, np.zeros_like(Z)
@@ -199,7 +216,7 @@ class StrainKinematics:
         Z = np.array(z0, float)
         L = np.tile(np.asarray(guess, float), (N, 1))
         for _ in range(iterations):
-            y, J = self._mapped("points_length_jacobian", N)(Z.T, L.T)
+            y, J = self.mapped("points_length_jacobian", N)(Z.T, L.T)
             r = np.asarray(y, float).T - Y
             J = np.asarray(J, float).reshape(self.ny, N, nz + S).transpose(1, 0, 2)
             JtJ = np.einsum("nia,nib->nab", J, J)

@@ -9,15 +9,13 @@ the plant plus the measured output disturbance, as with the rod model.
 
 The strains are linear in the block tensions, so their sensitivities are propagated through
 the state-space matrices; the points' Jacobian in the strains comes from CasADi (the
-kinematics differentiated symbolically and compiled to C, one call for the whole horizon).
+kinematics differentiated symbolically and compiled to C, mapped over the horizon).
 """
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
-from rodocp.compile import compiled_functions
 from rodocp.learned.model import StrainModel
 
 __all__ = ["LearnedPrediction", "LearnedSim"]
@@ -98,26 +96,11 @@ class LearnedPrediction:
         self.m = model.num_inputs
         self.nv = self.m * self.num_blocks
         self.ny = kin.ny
-        key = {"kind": "strain_points_jacobian", "num_segments": kin.num_segments,
-               "points_per_segment": kin.points_per_segment, "modes": kin.modes,
-               "substeps": kin.substeps, "horizon": self.horizon}
-        funcs, self.compile_info = compiled_functions(
-            key, self._build, label=f"strain_points_{kin.num_segments}seg_h{self.horizon}")
-        self._points_jacobian = funcs["points_jacobian"]
-        self._points = funcs["points"]
+        self.compile_info = kin.compile_info
+        self._points_jacobian = kin.mapped("points_jacobian", self.horizon)
+        self._points = kin.points
         self.last_rollout = None  # the rod model's Newton starts: nothing to keep here
         self.steps_failed = 0
-
-    def _build(self) -> dict:
-        kin = self.model.kinematics
-        named = {"points_jacobian": kin.points_jacobian.map(self.horizon),
-                 "points": kin.points}
-        # the generated symbols are the functions' names
-        out = {}
-        for name, f in named.items():
-            args = f.mx_in()
-            out[name] = ca.Function(name, args, f.call(args))
-        return out
 
     def points(self) -> np.ndarray:
         """Points of the model's current state, flattened (3P,)."""
