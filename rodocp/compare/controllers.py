@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rodocp.compare.data import STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
@@ -44,13 +45,8 @@ refreshed every 3 re-plans: the NMPC that ``rodocp demo`` and ``rodocp control -
 nmpc`` run."""
 
 
-STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
-"""The learned strain model (:class:`rodocp.learned.StrainModel`): 3 Legendre coefficients
-per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
-the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
-5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
 STRAIN_RTI_SETTINGS = dict(RTI_SETTINGS, strain_disturbance_gain=0.05)
-""":class:`rodocp.learned.StrainRTI`: the RTI's problem on the learned model, its state
+""":class:`rodocp.learned.controller.StrainRTI`: the RTI's problem on the learned model, its state
 measured, with an offset-free estimate of the strain dynamics' disturbance."""
 
 

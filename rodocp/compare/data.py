@@ -16,7 +16,8 @@ from rodocp.control.scenario import Scenario
 from rodocp.koopman.model import KoopmanModel
 from rodocp.robot import Robot
 
-__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "data_path", "ensure_true_data",
+__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_MODEL_SETTINGS", "data_path",
+           "ensure_true_data",
            "true_model_file", "ensure_true_model", "true_model_descriptions"]
 
 DATA_TRAJECTORIES = 160
@@ -24,6 +25,12 @@ DATA_TRAJECTORIES = 160
 paper used 480)."""
 DATA_STEPS = 250
 """Steps of 10 ms per trajectory."""
+
+STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
+"""The learned strain model (:class:`rodocp.learned.model.StrainModel`): 3 Legendre coefficients
+per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
+the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
+5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
 
 
 def _stem(plant: Robot) -> str:
@@ -75,9 +82,8 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     fitted on all the data. With ``report``, a newly fitted model's quality warnings
     (:class:`rodocp.koopman.quality.KoopmanFitWarning`) are printed, and a cached model's
     recorded ones. ``kind="strain"``: the learned strain model
-    (:class:`rodocp.learned.StrainModel`, :data:`~rodocp.compare.controllers.
-    STRAIN_MODEL_SETTINGS`), fitted on the first 90 % of the trajectories; the last 10 % give
-    its recorded open-loop errors.
+    (:class:`rodocp.learned.model.StrainModel`, :data:`STRAIN_MODEL_SETTINGS`), fitted on the
+    first 90 % of the trajectories; the last 10 % give its recorded open-loop errors.
     """
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import Lifting
@@ -110,7 +116,6 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
 
 
 def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, report: bool):
-    from rodocp.compare.controllers import STRAIN_MODEL_SETTINGS
     from rodocp.dataset import TrajectoryDataset
     from rodocp.learned import StrainModel
 

@@ -410,8 +410,8 @@ class NonlinearMPC:
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
     model
-        A learned prediction model (:class:`~rodocp.learned.StrainModel`) instead of the rod's:
-        the controller is then data-driven, and ``nodes_per_segment`` and
+        A learned prediction model (:class:`~rodocp.learned.model.StrainModel`) instead of
+        the rod's: the controller is then data-driven, and ``nodes_per_segment`` and
         ``intervals_per_segment`` do not apply. ``robot`` may be None with it.
     """
 

@@ -3,7 +3,7 @@
 A lightly damped rod rings for seconds, and a model run open loop beside the plant (the state
 estimate of :class:`~rodocp.control.NonlinearMPC`: the model driven by the applied inputs, plus
 an output offset) drifts out of phase with it. The state of a
-:class:`~rodocp.learned.StrainModel` is made of the latest strains and inputs, and the strains
+:class:`~rodocp.learned.model.StrainModel` is made of the latest strains and inputs, and the strains
 are measured: every measured frame is fitted by the kinematics (a few warm-started
 Gauss–Newton steps). :class:`StrainRTI` keeps the real-time iteration's split:
 

@@ -2,8 +2,9 @@
 
 :class:`StrainModel` is a Wiener model learned from measured trajectories alone:
 
-* every measured frame is mapped to its strains z (:class:`~.kinematics.StrainKinematics`,
-  warm-started Gauss–Newton along each trajectory; the segment lengths are fitted first);
+* every measured frame is mapped to its strains z (warm-started Gauss–Newton along each
+  trajectory, :class:`~rodocp.learned.kinematics.StrainKinematics`; the segment lengths
+  are fitted first);
 * the strains follow a linear ARX model at the data's time step,
   z_{k+1} = Σ_{i<na} A_i z_{k−i} + Σ_{j<nb} B_j u_{k−j},
   fitted by ridge-regularized least squares (no constant: without tension the rod is
@@ -114,7 +115,7 @@ class StrainModel:
         return np.linalg.solve(np.eye(A.shape[0]) - A, B @ np.asarray(u, float))
 
     def spectral_radius(self) -> float:
-        """max |λ(A)|."""
+        """The spectral radius max abs(eig(A)) of the state matrix."""
         return float(np.max(np.abs(np.linalg.eigvals(self.state_space()[0]))))
 
     def points(self, z: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@
 (rollouts over the horizon from a saved state, with the points' sensitivities to the block
 tensions, and a running copy of the plant in ``sim``), so that
 :class:`~rodocp.control.NonlinearMPC` and :class:`~rodocp.control.RealTimeNMPC` run on a
-:class:`~rodocp.learned.StrainModel` unchanged: the state estimate is the model run alongside
+:class:`~rodocp.learned.model.StrainModel` unchanged: the state estimate is the model run alongside
 the plant plus the measured output disturbance, as with the rod model.
 
 The strains are linear in the block tensions, so their sensitivities are propagated through
@@ -64,7 +64,7 @@ class LearnedSim:
 
 
 class LearnedPrediction:
-    """Rollouts of a :class:`~rodocp.learned.StrainModel` with exact input sensitivities.
+    """Rollouts of a :class:`~rodocp.learned.model.StrainModel` with exact input sensitivities.
 
     Parameters
     ----------
