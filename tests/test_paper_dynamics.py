@@ -29,7 +29,7 @@ def test_option_in_toml_python_api_and_hash():
     assert paper.with_dynamics("full") == full
 
 
-def test_shear_coupling_option_changes_the_dynamics_but_not_statics_or_old_hashes():
+def test_shear_coupling_option_changes_the_dynamics_but_not_statics_or_old_hashes(monkeypatch):
     paper = one_segment("paper")
     dropped = paper.with_changes(shear_coupling=False)
     # robots that keep the term describe (and hash) as before the option existed
@@ -43,9 +43,11 @@ def test_shear_coupling_option_changes_the_dynamics_but_not_statics_or_old_hashe
     with pytest.raises(RobotDefinitionError, match="shear_coupling = 'off'"):
         robot_from_dict(dict(data, dynamics={"shear_coupling": "off"}))
     # a tip force sideways makes the internal force non-tangent: then the term matters
-    # (a 10-node copy: two robots of their own to compile, quickly)
+    # (a 10-node copy, on the CasADi VM: its two topologies took 90-100 s to compile from a
+    # cold cache, for three steps)
     from rodocp.control.nmpc import coarse_robot
 
+    monkeypatch.setenv("RODOCP_NO_COMPILE", "1")
     load = {"tip_force": (0.05, 0.0, 0.0)}
     tips = []
     for robot in (coarse_robot(paper, 10).with_changes(**load),
