@@ -34,6 +34,11 @@ def test_readme_results_table_is_generated_from_the_results_files():
                                       results_table.COMPARE_END) == (
         results_table.compare_example_table()), (
         "docs/compare.md's table is stale: run python tools/results_table.py --write")
+    learned = results_table.LEARNED_DOC.read_text()
+    assert results_table.readme_table(learned, results_table.LEARNED_BEGIN,
+                                      results_table.LEARNED_END) == (
+        results_table.learned_table()), (
+        "docs/learned.md's table is stale: run python tools/results_table.py --write")
 
 
 def test_control_quality_cells_never_show_a_figure_below_the_floor():

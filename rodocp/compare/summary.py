@@ -62,6 +62,11 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
     floor = floor_mse(noise_mm)
     reductions = [r["initial_mse"] / max(r["final_mse"], floor) for r in ok]
     rms = np.array([r["rms_mm"] for r in ok if len(r["rms_mm"]) == len(ok[0]["rms_mm"])])
+    phases = {}  # the real-time iterations' two phases, when every run recorded them
+    if all(r.get("preparation_ms_p99") is not None for r in ok):
+        phases = {"preparation_ms_p99_worst": float(max(r["preparation_ms_p99"] for r in ok)),
+                  "feedback_ms_median": float(np.median([r["feedback_ms_median"] for r in ok])),
+                  "feedback_ms_p99_worst": float(max(r["feedback_ms_p99"] for r in ok))}
     return {
         "runs": len(rs), "failed_runs": len(failed), "seeds": [r["seed"] for r in rs],
         "final_rms_mm_median": float(np.median(final)),
@@ -72,7 +77,7 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
         "solve_ms_median": float(np.median(solves)),
         "solve_ms_p99": float(np.percentile(solves, 99)),
         "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-        **counter_totals(rs),
+        **counter_totals(rs), **phases,
         "final_rms_mm": final.tolist(),
         "rms_mm_median": np.median(rms, axis=0).round(4).tolist() if rms.size else [],
     }
