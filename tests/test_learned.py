@@ -146,3 +146,16 @@ def test_strain_rti_rejects_a_model_at_another_time_step():
     model = StrainModel.load(FIXTURE)
     with pytest.raises(ValueError, match="must be the plant's"):
         StrainRTI(model, plant_dt=0.005, dt=0.02)
+
+
+def test_strain_rti_records_its_prediction_errors_along_the_closed_loop():
+    robot = rodocp.load_robot("tendon_1seg")
+    rti = StrainRTI(StrainModel.load(FIXTURE), dt=0.02, horizon=25, du_max=1.0, r=30.0)
+    run_closed_loop(robot, rti, random_target(robot, 1), 80)
+    # re-plans at steps 0, 2, …, 78: a prediction 5 steps (10 plant steps) ahead is checked
+    # for the first 35 of them, 12 ahead for 28, 25 ahead for 15
+    assert [len(rti.prediction_errors[h]) for h in (5, 12, 25)] == [35, 28, 15]
+    errors = rti.prediction_errors_mm()
+    assert list(errors) == ["0.10 s", "0.24 s", "0.50 s"]
+    # the model's own points: the look-ahead costs accuracy, and 0.1 s ahead is within cm
+    assert errors["0.10 s"] < errors["0.50 s"] and errors["0.10 s"] < 10.0, errors

@@ -39,6 +39,10 @@ def test_readme_results_table_is_generated_from_the_results_files():
                                       results_table.LEARNED_END) == (
         results_table.learned_table()), (
         "docs/learned.md's table is stale: run python tools/results_table.py --write")
+    assert results_table.readme_table(learned, results_table.LEARNED_MODELS_BEGIN,
+                                      results_table.LEARNED_MODELS_END) == (
+        results_table.learned_models_table()), (
+        "docs/learned.md's models table is stale: run python tools/results_table.py --write")
 
 
 def test_control_quality_cells_never_show_a_figure_below_the_floor():

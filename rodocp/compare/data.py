@@ -136,13 +136,23 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
 
 def true_model_descriptions(data: str | Path, plants: dict[str, tuple[Robot, Scenario]],
                             trajectories: int) -> dict:
-    """How every cached model of a comparison was made, from its own provenance.
+    """How every cached model of a comparison was made, from its own provenance: the Koopman
+    model's description under the label, a strain model's (description and held-out open-loop
+    errors) under ``"<label>, strain model"``.
 
     ``plants`` maps a label to (true robot, world); labels without a cached model are left out.
     """
+    from rodocp.learned import StrainModel
+
     out = {}
     for label, (plant, w) in plants.items():
         path = true_model_file(data, plant, w, trajectories)
         if path.is_file():
             out[label] = KoopmanModel.load(path).describe()
+        path = true_model_file(data, plant, w, trajectories, "strain")
+        if path.is_file():
+            model = StrainModel.load(path)
+            out[f"{label}, strain model"] = {
+                "description": model.describe(),
+                "held_out_open_loop": model.provenance.get("validation")}
     return out

@@ -103,6 +103,8 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     res = run_closed_loop(plant, ctrl, target, steps, simulator=_CACHE[sim_key], sensor=sensor,
                           rrd=rrd)
     rms_mm = 1e3 * np.sqrt(res.mse)
+    if hasattr(ctrl, "prediction_errors_mm"):  # the learned model's, along this closed loop
+        head["closed_loop_prediction_rms_mm"] = ctrl.prediction_errors_mm()
     return {**head, "wall_seconds": round(time.perf_counter() - t0, 2), **res.summary(),
             "rms_mm": np.round(rms_mm, 4).tolist(), "solves_seconds": res.solves.tolist(),
             "sim_seconds": float(np.sum(res.sim_seconds)), "diagnosis": diagnose(ctrl, res)}

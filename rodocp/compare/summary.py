@@ -67,6 +67,11 @@ def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
         phases = {"preparation_ms_p99_worst": float(max(r["preparation_ms_p99"] for r in ok)),
                   "feedback_ms_median": float(np.median([r["feedback_ms_median"] for r in ok])),
                   "feedback_ms_p99_worst": float(max(r["feedback_ms_p99"] for r in ok))}
+    if all("closed_loop_prediction_rms_mm" in r for r in ok):
+        ahead = ok[0]["closed_loop_prediction_rms_mm"]
+        phases["closed_loop_prediction_rms_mm"] = {
+            k: float(np.median([r["closed_loop_prediction_rms_mm"][k] for r in ok]))
+            for k in ahead}
     return {
         "runs": len(rs), "failed_runs": len(failed), "seeds": [r["seed"] for r in rs],
         "final_rms_mm_median": float(np.median(final)),

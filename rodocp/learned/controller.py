@@ -52,6 +52,11 @@ class StrainRTI(RealTimeNMPC):
     ----------
     observe_seconds : list of float
         Wall time of every frame's strain fit (the re-plans' fits are in their feedback time).
+    prediction_errors : dict of int to list of float
+        Along the closed loop's own trajectory: for h prediction steps (5, 12 and 25, the last
+        the horizon), the RMS error in m between the points the model predicted at each
+        re-plan for the plan it applied (with the output offset) and those measured h steps
+        later (sensor noise included); :meth:`prediction_errors_mm` sums them up.
     """
 
     def __init__(self, model: StrainModel, *, ik_iterations: int = 3,
@@ -78,10 +83,40 @@ class StrainRTI(RealTimeNMPC):
         self._z_past: deque = deque(maxlen=na)
         self._u_past: deque = deque([self.u_prev.copy()] * (nb - 1), maxlen=max(nb - 1, 1))
         self.observe_seconds: list[float] = []
+        self.prediction_errors: dict[int, list[float]] = {h: [] for h in self.CHECKED_STEPS
+                                                          if h <= self.horizon}
+        self._pending: list[tuple[int, int, np.ndarray]] = []  # (due step, h, points)
         self._observe(measurement)
         self._z_past.extend([self._z] * (na - 1))
         self.prediction.sim.x = self._measured_state()
         self.prediction.sim.disturbance = np.zeros(self.strain_model.kinematics.nz)
+
+    CHECKED_STEPS = (5, 12, 25)
+    """Prediction steps at which the closed loop's prediction errors are recorded."""
+
+    def prediction_errors_mm(self) -> dict[str, float]:
+        """Median over the run's re-plans of the prediction error h steps ahead, mm, keyed by
+        the look-ahead in seconds."""
+        return {f"{h * self.dt:.2f} s": 1e3 * float(np.median(e))
+                for h, e in self.prediction_errors.items() if e}
+
+    def _check_predictions(self, measurement: Measurement) -> None:
+        """Compare the predictions due at this plant step with the measurement."""
+        step, y = self._calls, np.asarray(measurement.points, float).ravel()
+        due = [p for p in self._pending if p[0] == step]
+        self._pending = [p for p in self._pending if p[0] > step]
+        for _, h, predicted in due:
+            e = (y - predicted).reshape(-1, 3)
+            self.prediction_errors[h].append(float(np.sqrt(np.mean(np.sum(e ** 2, axis=1)))))
+
+    def _record_prediction(self, V: np.ndarray) -> None:
+        """The model's points along the applied plan from the measured state (a rollout
+        after the re-plan's timing, for :attr:`prediction_errors`)."""
+        Y, _ = self.prediction.rollout(self.prediction.sim.save_state(), V, sensitivities=False)
+        Y = Y.reshape(self.horizon, -1) + self.disturbance
+        now = self._calls - 1
+        for h in self.prediction_errors:
+            self._pending.append((now + h * self.substeps, h, Y[h - 1]))
 
     def _observe(self, measurement: Measurement) -> None:
         """Fit the strains of a measured frame (from the last frame's)."""
@@ -115,6 +150,7 @@ class StrainRTI(RealTimeNMPC):
             raise RuntimeError("call reset(measurement, target) before control()")
         if self._calls > 0:
             self._u_past.appendleft(self.u_prev.copy())  # the input of the step just taken
+        self._check_predictions(measurement)
         if self._calls % self.substeps:
             self._observe(measurement)
             return super().control(measurement)  # holds the input
@@ -142,5 +178,7 @@ class StrainRTI(RealTimeNMPC):
         self.preparation_seconds.append(t1 - t0)
         self.feedback_seconds.append(t2 - t1)
         self.solve_seconds.append(t2 - t0)
+        if ok:
+            self._record_prediction(V)
         return ControlStep(u, t2 - t0, ok, status, preparation_seconds=t1 - t0,
                            feedback_seconds=t2 - t1)
