@@ -159,3 +159,30 @@ def test_strain_rti_records_its_prediction_errors_along_the_closed_loop():
     assert list(errors) == ["0.10 s", "0.24 s", "0.50 s"]
     # the model's own points: the look-ahead costs accuracy, and 0.1 s ahead is within cm
     assert errors["0.10 s"] < errors["0.50 s"] and errors["0.10 s"] < 10.0, errors
+
+
+def test_strain_rti_survives_a_lost_frame():
+    from dataclasses import replace
+
+    from rodocp.control.targets import Measurement
+
+    robot = rodocp.load_robot("tendon_1seg")
+    rti = StrainRTI(StrainModel.load(FIXTURE), dt=0.02, horizon=25)
+    target = random_target(robot, 2)
+    rest = Measurement.from_shape(rodocp.solve_statics(robot, [0.0, 0.0, 0.0]), 10)
+    rti.reset(rest, target)
+    rti.control(rest)
+    # a frame far from the last one (the target's shape at once), then one of NaN points
+    jump = replace(rest, points=target.points)
+    step = rti.control(jump)
+    assert np.all(np.isfinite(step.tensions))
+    np.testing.assert_allclose(rti.strain_model.points(rti._z).reshape(-1, 3), target.points,
+                               atol=1e-3)
+    refits = rti.refits
+    lost = replace(rest, points=np.full_like(rest.points, np.nan))
+    for _ in range(2):  # a re-plan and a hold: the last frame's strains stand in
+        step = rti.control(lost)
+        assert np.all(np.isfinite(step.tensions))
+    assert rti.refits == refits + 2
+    np.testing.assert_allclose(rti.strain_model.points(rti._z).reshape(-1, 3), target.points,
+                               atol=1e-3)

@@ -20,7 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = {"paper": ROOT / "studies" / "results" / "paper_dynamics",
            "full": ROOT / "studies" / "results",
-           "learned": ROOT / "studies" / "results" / "learned"}
+           "learned": ROOT / "studies" / "results" / "learned",
+           "learned_5s": ROOT / "studies" / "results" / "learned" / "window_5s"}
 """Results folders: the paper's dynamics, the full physics, and the learned strain model's
 runs (full physics, with the physics-model RTI on the same targets in the same run)."""
 README = ROOT / "README.md"
@@ -439,10 +440,12 @@ def learned_table() -> str:
              "median reduction | preparation p99, ms | feedback median, ms | "
              "closed loop's prediction error 0.1 / 0.24 / 0.5 s ahead, mm |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for scenario in ("realistic", "ideal"):
-        r = load("learned", f"control_quality_{scenario}")
+    for label, folder, scenario in (("realistic", "learned", "realistic"),
+                                    ("ideal", "learned", "ideal"),
+                                    ("realistic, 5 s", "learned_5s", "realistic")):
+        r = load(folder, f"control_quality_{scenario}")
         if r is None:
-            lines.append(f"| {scenario} | – | – | – | {NOT_RUN} | – | – | – | – |")
+            lines.append(f"| {label} | – | – | – | {NOT_RUN} | – | – | – | – |")
             continue
         for robot, rows in r["table"].items():
             for name in LEARNED_ROWS:
@@ -452,7 +455,7 @@ def learned_table() -> str:
                 prep, fb = row.get("preparation_ms_p99_worst"), row.get("feedback_ms_median")
                 ahead = row.get("closed_loop_prediction_rms_mm")
                 lines.append(
-                    f"| {scenario} | {_segments(robot)} | {name} | {row['runs']} | "
+                    f"| {label} | {_segments(robot)} | {name} | {row['runs']} | "
                     f"{quality_cell(row, r['floor_rms_mm'], row['runs'])} | "
                     f"{fmt(row['median_reduction_capped'], '×')} | "
                     f"{'–' if prep is None else fmt(prep)} | {'–' if fb is None else fmt(fb)} | "

@@ -83,14 +83,20 @@ class StrainRTI(RealTimeNMPC):
         self._z_past: deque = deque(maxlen=na)
         self._u_past: deque = deque([self.u_prev.copy()] * (nb - 1), maxlen=max(nb - 1, 1))
         self.observe_seconds: list[float] = []
+        self.refits = 0
         self.prediction_errors: dict[int, list[float]] = {h: [] for h in self.CHECKED_STEPS
                                                           if h <= self.horizon}
         self._pending: list[tuple[int, int, np.ndarray]] = []  # (due step, h, points)
         self._observe(measurement)
+        if self._z is None:
+            raise ValueError("the strains of the first measured frame could not be fitted")
         self._z_past.extend([self._z] * (na - 1))
         self.prediction.sim.x = self._measured_state()
         self.prediction.sim.disturbance = np.zeros(self.strain_model.kinematics.nz)
 
+    REFIT_RMS = 0.01
+    """A frame's strain fit with an RMS point residual above this (m) is fitted again from
+    the straight rod (counted in ``refits``)."""
     CHECKED_STEPS = (5, 12, 25)
     """Prediction steps at which the closed loop's prediction errors are recorded."""
 
@@ -124,9 +130,16 @@ class StrainRTI(RealTimeNMPC):
         kin, model = self.strain_model.kinematics, self.strain_model
         y = np.asarray(measurement.points, float).reshape(1, -1)
         warm = self._z is not None
-        z, _ = kin.fit(y, model.lengths, self._z[None] if warm else None,
-                       iterations=self.ik_iterations if warm else 40)
-        self._z = z[0]
+        z, rms = kin.fit(y, model.lengths, self._z[None] if warm else None,
+                         iterations=self.ik_iterations if warm else 40)
+        if warm and not (np.all(np.isfinite(z)) and rms[0] < self.REFIT_RMS):
+            # the warm start lost the frame (a jump, a bad measurement): from the straight rod
+            cold, cold_rms = kin.fit(y, model.lengths, None, iterations=40)
+            if np.all(np.isfinite(cold)) and not cold_rms[0] >= rms[0]:  # rms may be NaN
+                z = cold
+            self.refits += 1
+        if np.all(np.isfinite(z)):  # else the last frame's strains stand in
+            self._z = z[0]
         self._z_past.appendleft(self._z)
         self.observe_seconds.append(time.perf_counter() - t0)
 
