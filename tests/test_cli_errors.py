@@ -1,6 +1,8 @@
 """Every command fails on bad input with one clear line on stderr, exit status 2, no traceback,
 and no partly written output."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,8 @@ def files(tmp_path):
     (tmp_path / "bad.toml").write_text("name = 'x'\n[[segments]]\nlength = -1\n")
     return tmp_path
 
+
+STRAIN_MODEL = Path(__file__).parent / "data" / "strain_model_tendon_1seg.npz"
 
 CASES = [
     (["statics", "no_such_model"], "unknown model"),
@@ -61,6 +65,11 @@ CASES = [
     (["control", "tendon_1seg", "--controller", "nmpc-ipopt", "--max-iter", "0"], "max_iter"),
     (["control", "tendon_1seg", "--controller", "rti", "--nmpc-refresh", "0"], "refresh"),
     (["control", "tendon_1seg", "--koopman", "{tmp}/k1.npz", "--integral", "0"], "integral"),
+    (["control", "tendon_1seg", "--controller", "strain-rti"], "--strain-model is required"),
+    (["control", "tendon_1seg", "--controller", "strain-rti", "--strain-model",
+      "{tmp}/missing.npz"], "cannot read"),
+    (["control", "tendon_2seg", "--controller", "strain-rti", "--strain-model",
+      str(STRAIN_MODEL)], "1 segments and 3 tendons, tendon_2seg has 2 and 6"),
     (["demo", "--trajectories", "1"], "--trajectories"),
     # every seed option (issue #35: a negative one ended in NumPy's traceback)
     (["collect", "tendon_1seg", "--seed", "-1", "--out", "{tmp}/a.zarr"], "--seed: expected"),

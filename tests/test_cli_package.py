@@ -132,3 +132,14 @@ def test_the_installed_package_holds_every_subpackage():
                for p in (root / "rodocp").rglob("*") if p.is_file()
                and p.suffix in (".py", ".toml", ".csv") and "__pycache__" not in p.parts}
     assert folders <= shipped, sorted(folders - shipped)
+
+
+def test_control_with_the_learned_strain_model(capsys):
+    from conftest import run
+
+    model = Path(__file__).parent / "data" / "strain_model_tendon_1seg.npz"
+    code, out, err = run(["control", "tendon_1seg", "--controller", "strain-rti",
+                          "--strain-model", model, "--steps", "60", "--target-seed", "1"],
+                         capsys)
+    assert code == 0, err
+    assert "RTI on the learned strain model" in out

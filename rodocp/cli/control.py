@@ -19,7 +19,7 @@ from rodocp.cli.common import (
     scenario_from_args,
 )
 
-CONTROLLERS = ("koopman", "nmpc", "rti", "nmpc-ipopt", "quasistatic")
+CONTROLLERS = ("koopman", "nmpc", "rti", "nmpc-ipopt", "strain-rti", "quasistatic")
 NODES = {"nmpc": 5, "rti": 5, "nmpc-ipopt": 10}
 """The default spatial steps per segment of each NMPC's prediction model."""
 REFRESH = {"nmpc": 3, "rti": 1}
@@ -34,16 +34,20 @@ def add_parser(sub) -> None:
         "rodocp control tendon_2seg --controller nmpc --target-tensions 2,0,0,0,3,0 "
         "--plot nmpc.png",
         "rodocp control tendon_4seg --koopman k4.npz --offset-free --target-curve letter:R",
-        "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 10 --target-seed 3"])
+        "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 10 --target-seed 3",
+        "rodocp control tendon_1seg --controller strain-rti --strain-model strain_1seg.npz"])
     add_robot_arguments(p)
     p.add_argument("--controller", choices=CONTROLLERS, default="koopman",
                    help="koopman: Koopman linear MPC (needs --koopman); nmpc: nonlinear MPC on "
                         "a coarse copy of the rod dynamics by the real-time iteration (one "
                         "Gauss-Newton QP per re-plan, sensitivities every 3 re-plans); rti: "
                         "the same with exact sensitivities at every re-plan; nmpc-ipopt: the "
-                        "same problem solved by IPOPT; quasistatic: the quasi-static baseline "
-                        "(inverse statics by IPOPT each step)")
+                        "same problem solved by IPOPT; strain-rti: the real-time iteration on "
+                        "a learned strain model (needs --strain-model); quasistatic: the "
+                        "quasi-static baseline (inverse statics by IPOPT each step)")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
+    p.add_argument("--strain-model",
+                   help="learned strain model (.npz from `rodocp fit --kind strain`)")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
                         help="random static target: tensions U(0, u_max) from this seed")
@@ -100,6 +104,34 @@ def _blocks(text: str):
         raise UserError(f"--blocks: expected comma-separated integers, got {text!r}") from None
 
 
+def _strain_rti(args: argparse.Namespace, plant, robot):
+    """:class:`~rodocp.learned.controller.StrainRTI` on ``--strain-model``, checked against
+    the plant."""
+    from rodocp.learned import StrainModel, StrainRTI
+
+    if not args.strain_model:
+        raise UserError("--strain-model is required with --controller strain-rti")
+    try:  # its layout first: loading builds (and may compile) its kinematics
+        layout = StrainModel.read_layout(args.strain_model)
+    except (ValueError, KeyError, OSError) as err:
+        raise UserError(f"--strain-model: cannot read {args.strain_model}: {err}") from None
+    if (layout["num_segments"], layout["num_inputs"]) != (robot.num_segments,
+                                                          robot.num_tendons):
+        raise UserError(f"--strain-model: {args.strain_model} models {layout['num_segments']} "
+                        f"segments and {layout['num_inputs']} tendons, {robot.name} has "
+                        f"{robot.num_segments} and {robot.num_tendons}")
+    model = StrainModel.load(args.strain_model)
+    try:
+        model.check_robot(plant)
+        return StrainRTI(model, dt=args.nmpc_dt,
+                         horizon=25 if args.horizon is None else args.horizon,
+                         blocks=_blocks(args.blocks), q=args.q,
+                         r=30.0 if args.r is None else args.r, u_max=args.u_max,
+                         du_max=1.0 if args.du_max is None else args.du_max)
+    except ValueError as err:
+        raise UserError(f"--strain-model: {err}") from None
+
+
 def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.compile import describe_build
     from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
@@ -144,6 +176,9 @@ def cmd_control(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserError(str(err)) from None
         name = "quasi-static inverse statics"
+    elif args.controller == "strain-rti":
+        controller = _strain_rti(args, plant, robot)
+        name = "RTI on the learned strain model"
     elif args.controller in NODES:
         from rodocp.control import NonlinearMPC, RealTimeNMPC
 

@@ -1,4 +1,4 @@
-"""``rodocp fit``: a Koopman model from a trajectory dataset."""
+"""``rodocp fit``: a Koopman model (or a learned strain model) from a trajectory dataset."""
 
 from __future__ import annotations
 
@@ -14,9 +14,14 @@ def add_parser(sub) -> None:
     """Register the ``fit`` sub-command."""
     p = add_command(sub, "fit", "fit a Koopman model to a trajectory dataset", [
         "rodocp fit data/3seg.zarr --out koopman_3seg.npz",
+        "rodocp fit data/1seg.zarr --kind strain --out strain_1seg.npz",
         "rodocp fit data/3seg.zarr --projection off --input u --alpha 0 --out plain.npz",
         "rodocp fit data/3seg.zarr --model tendon_3seg --alpha 1e-6 --out lasso.npz"])
     p.add_argument("data", help="dataset (.zarr) written by `rodocp collect`")
+    p.add_argument("--kind", choices=("koopman", "strain"), default="koopman",
+                   help="koopman (default) or strain: the learned strain model of "
+                        "`rodocp control --controller strain-rti` (its own lags, "
+                        "STRAIN_MODEL_SETTINGS; only --model, --dynamics and --out apply)")
     p.add_argument("--input", choices=("u", "delta"), default="delta")
     p.add_argument("--projection", choices=("on", "off"), default="on")
     p.add_argument("--delays", type=int, default=2)
@@ -33,6 +38,18 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_fit)
 
 
+def _fit_strain(data, args: argparse.Namespace) -> int:
+    from rodocp.compare.data import STRAIN_MODEL_SETTINGS
+    from rodocp.learned import StrainModel
+
+    settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
+    model = StrainModel.fit(data, progress=args.progress, **settings)
+    model.save(args.out)
+    print(f"fit {model.describe()} in {model.provenance['fit_seconds']:.1f} s; spectral "
+          f"radius {model.spectral_radius():.4f}; wrote {args.out}")
+    return 0
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from rodocp.dataset import DatasetError, TrajectoryDataset
     from rodocp.koopman import KoopmanModel, Lifting
@@ -43,6 +60,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     try:
         robot = load_robot(args.model, dynamics=args.dynamics) if args.model else None
         data = TrajectoryDataset(args.data, robot)
+        if args.kind == "strain":
+            return _fit_strain(data, args)
         lifting = Lifting(num_segments=len(data.attrs["robot"]["segments"]),
                           points_per_segment=data.settings["points_per_segment"],
                           projection=args.projection == "on", delays=args.delays,

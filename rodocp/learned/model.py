@@ -44,7 +44,7 @@ def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarr
     Y = points.reshape(N, T, -1)
     Z, rms = np.zeros((N, T, kin.nz)), np.zeros((N, T))
     z = None
-    for t in progress_bar(range(T), total=T, desc="strains", progress=progress):
+    for t in progress_bar(range(T), total=T, desc="strains", unit="frame", progress=progress):
         z, r = kin.fit(Y[:, t], lengths, z, iterations=20 if t == 0 else 6)
         bad = r > 5 * np.median(r) + 1e-3
         if np.any(bad):
@@ -269,6 +269,17 @@ class StrainModel:
                 "provenance": self.provenance}
         Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
         return path
+
+    @staticmethod
+    def read_layout(path: str | Path) -> dict:
+        """A saved model's segments, inputs and points per segment, without building its
+        kinematics (which compiles them once per layout)."""
+        path = Path(path)
+        meta = json.loads(Path(f"{path}.json").read_text())
+        with np.load(path) as arrays:
+            m = int(arrays["B_u"].shape[2])
+        return {"num_segments": int(meta["num_segments"]), "num_inputs": m,
+                "points_per_segment": int(meta["points_per_segment"])}
 
     @classmethod
     def load(cls, path: str | Path) -> StrainModel:
