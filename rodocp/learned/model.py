@@ -143,7 +143,7 @@ class StrainModel:
 
     # -- fitting ----------------------------------------------------------------------------------
     @classmethod
-    def fit(cls, dataset, *, modes: int = 3, delays: tuple[int, int] = (2, 2),
+    def fit(cls, dataset, *, modes: int = 3, delays: tuple[int, int] = (8, 8),
             ridge: float = 1e-6, validation_fraction: float = 0.2, progress: bool = False,
             substeps: int = 2) -> StrainModel:
         """Learn the model from a :class:`~rodocp.dataset.TrajectoryDataset`'s measured points
@@ -177,7 +177,7 @@ class StrainModel:
     @classmethod
     def fit_arrays(cls, points: np.ndarray, tensions: np.ndarray, *, dt: float,
                    num_segments: int, points_per_segment: int, modes: int = 3,
-                   delays: tuple[int, int] = (2, 2), ridge: float = 1e-6,
+                   delays: tuple[int, int] = (8, 8), ridge: float = 1e-6,
                    validation_fraction: float = 0.2, progress: bool = False,
                    substeps: int = 2) -> StrainModel:
         """:meth:`fit` on arrays: measured points (N, T+1, P·S, 3) and the tensions that led
