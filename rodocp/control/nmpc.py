@@ -410,9 +410,11 @@ class NonlinearMPC:
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
     model
-        A learned prediction model (:class:`~rodocp.learned.model.StrainModel`) instead of
-        the rod's: the controller is then data-driven, and ``nodes_per_segment`` and
-        ``intervals_per_segment`` do not apply. ``robot`` may be None with it.
+        A learned prediction model (:class:`~rodocp.learned.model.StrainModel`, or anything
+        whose ``prediction(dt, block_of_step, points_per_segment=…)`` returns an object with
+        :class:`RodPrediction`'s interface) instead of the rod's: the controller is then
+        data-driven, and ``nodes_per_segment`` and ``intervals_per_segment`` do not apply.
+        ``robot`` may be None with it.
     """
 
     def __init__(self, robot: Robot, *, nodes_per_segment: int = 10, dt: float = 0.02,
@@ -452,12 +454,12 @@ class NonlinearMPC:
         self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
         self.robot = robot
         if model is not None:
-            from rodocp.learned.prediction import LearnedPrediction
-
+            # the model makes its own prediction: this module imports no learned model, so
+            # that the rod model's compiled code does not depend on their source
             self.model_robot = None
             self.num_inputs = model.num_inputs
-            self.prediction = LearnedPrediction(model, dt, block_of_step,
-                                                points_per_segment=points_per_segment)
+            self.prediction = model.prediction(dt, block_of_step,
+                                               points_per_segment=points_per_segment)
         else:
             self.model_robot = coarse_robot(robot, nodes_per_segment)
             self.num_inputs = robot.num_tendons

@@ -109,6 +109,14 @@ class StrainModel:
         C = np.eye(nz, nx)
         return A, B, C
 
+    def prediction(self, dt: float, block_of_step: list[int], *, points_per_segment: int = 10):
+        """The model as the prediction of :class:`~rodocp.control.nmpc.NonlinearMPC` and
+        :class:`~rodocp.control.rti.RealTimeNMPC`
+        (:class:`~rodocp.learned.prediction.LearnedPrediction`)."""
+        from rodocp.learned.prediction import LearnedPrediction
+
+        return LearnedPrediction(self, dt, block_of_step, points_per_segment=points_per_segment)
+
     def steady_state(self, u: np.ndarray) -> np.ndarray:
         """The state at rest under the constant input ``u``."""
         A, B, _ = self.state_space()

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodocp.learned.model import StrainModel
-
 __all__ = ["LearnedPrediction", "LearnedSim"]
 
 
@@ -33,7 +31,7 @@ class LearnedSim:
     accepted, for the controllers that set it.
     """
 
-    def __init__(self, model: StrainModel, substeps: int):
+    def __init__(self, model, substeps: int):
         A, B, self.C = model.state_space()
         powers = sum(np.linalg.matrix_power(A, i) for i in range(substeps))
         self.A = np.linalg.matrix_power(A, substeps)
@@ -78,7 +76,7 @@ class LearnedPrediction:
         Must be the model's.
     """
 
-    def __init__(self, model: StrainModel, dt: float, block_of_step: list[int], *,
+    def __init__(self, model, dt: float, block_of_step: list[int], *,
                  points_per_segment: int = 10):
         kin = model.kinematics
         if points_per_segment != kin.points_per_segment:
