@@ -259,6 +259,12 @@ class RealTimeNMPC(NonlinearMPC):
         else:
             Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
+        return self._finish(V, ok, status, t0, t1)
+
+    def _finish(self, V: np.ndarray, ok: bool, status: str, t0: float, t1: float
+                ) -> ControlStep:
+        """Apply the plan's first block (or hold) and record the two phases' times (the
+        preparation from ``t0`` to ``t1``, the feedback from ``t1`` to now)."""
         u = self._accept(V, ok)
         t2 = time.perf_counter()
         self.preparation_seconds.append(t1 - t0)

@@ -186,12 +186,7 @@ class StrainRTI(RealTimeNMPC):
             Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
             g = g + self._WSL_Sx @ dx
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
-        u = self._accept(V, ok)
-        t2 = time.perf_counter()
-        self.preparation_seconds.append(t1 - t0)
-        self.feedback_seconds.append(t2 - t1)
-        self.solve_seconds.append(t2 - t0)
+        step = self._finish(V, ok, status, t0, t1)
         if ok:
             self._record_prediction(V)
-        return ControlStep(u, t2 - t0, ok, status, preparation_seconds=t1 - t0,
-                           feedback_seconds=t2 - t1)
+        return step
