@@ -48,6 +48,9 @@ class Stream(enum.IntEnum):
     """Sensor noise of closed-loop run ``run`` in the scenario of seed ``seed``."""
     TRUE_ROBOTS = 6
     """Parameter errors of true robot ``seed`` (the realistic and mismatch scenarios)."""
+    RECOLLECTION_NOISE = 7
+    """Sensor noise of closed loop ``run`` of a learned model's re-collection with seed
+    ``seed`` (:func:`rodocp.learned.recollect.refine_by_closed_loop`)."""
 
 
 # the overlapping layout's keys, as rodocp drew them before issue #35 (for reproduction only)
@@ -83,6 +86,9 @@ def key(stream: Stream, seed: int, *keys: int, layout: str = DISJOINT) -> np.ran
     if any(v < 0 for v in values):
         raise ValueError(f"{Stream(stream).name.lower()}: seeds are integers >= 0, got {values}")
     if layout == OVERLAPPING:
+        if Stream(stream) not in _OVERLAPPING:
+            raise ValueError(f"the {OVERLAPPING!r} layout predates the "
+                             f"{Stream(stream).name.lower()} stream: draw it with {DISJOINT!r}")
         return np.random.SeedSequence(_OVERLAPPING[Stream(stream)](*values))
     if stream == Stream.SCHEDULES:  # the key of the first data sets (module docstring)
         return np.random.SeedSequence(values)

@@ -187,3 +187,16 @@ def test_compare_runs_its_closed_loops_on_a_dask_cluster(robot_toml, tmp_path, c
     assert sorted((r["controller"], r["seed"]) for r in runs) == [
         (ctl.OPEN_LOOP, 0), (ctl.OPEN_LOOP, 1), (ctl.ORACLE, 0), (ctl.ORACLE, 1)]
     assert {r["true_robot"] for r in runs} == {0, 1}
+
+
+def test_each_learned_controller_names_the_model_it_needs(tmp_path):
+    from rodocp.compare.controllers import CONTROLLERS, resolve_controllers
+    from rodocp.compare.data import STRAIN_KINDS, ensure_true_model
+
+    names = resolve_controllers("strain-rti,strain-dagger")
+    assert [CONTROLLERS[n].model for n in names] == list(STRAIN_KINDS)
+    # every data-driven controller's model is a kind ensure_true_model makes
+    assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS}
+    with pytest.raises(ValueError, match="kind must be 'koopman' or one of strain, "
+                                         "strain-dagger, got 'neural'"):
+        ensure_true_model(tmp_path, None, world("ideal", 0), 6, kind="neural")

@@ -186,3 +186,49 @@ def test_strain_rti_survives_a_lost_frame():
     assert rti.refits == refits + 2
     np.testing.assert_allclose(rti.strain_model.points(rti._z).reshape(-1, 3), target.points,
                                atol=1e-3)
+
+
+def test_closed_loop_recollection_trains_on_the_loops_it_measured(tmp_path):
+    from rodocp.collect import CollectionSettings, collect
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.learned.recollect import refine_by_closed_loop
+
+    robot = rodocp.load_robot("tendon_1seg")
+    steps = 100
+    collect(robot, tmp_path / "d.zarr", CollectionSettings(trajectories=4, steps=steps),
+            progress=False)
+    ds = TrajectoryDataset(tmp_path / "d.zarr")
+    points, tensions = ds.array("points"), ds.array("tensions")
+    train, held_out = (points[:3], tensions[:3]), (points[3:], tensions[3:])
+    first = StrainModel.load(FIXTURE)  # the first round's controller
+    refined = refine_by_closed_loop(first, robot, *train, validation=held_out, iterations=1,
+                                    loops=2, steps=steps, noise_mm=0.5, seed=4,
+                                    controller_settings={"dt": 0.02, "horizon": 25})
+    record = refined.provenance["recollection"]
+    (only,) = record["rounds"]
+    assert only["trajectories"] == 5 and only["failed_loops"] == 0
+    # the loops reached their tuning targets (the fixture's loop: 65.9 → 0.01 mm in 200 steps)
+    assert only["closed_loop_final_rms_mm_median"] < 5.0, only
+    # the held-out trajectory stays held out, and the refit is on the loops too
+    assert refined.provenance["validation_trajectories"] == 1
+    assert refined.provenance["trajectories"] == 6
+    alone = StrainModel.fit_arrays(np.concatenate([points[:3], points[3:]]),
+                                   np.concatenate([tensions[:3], tensions[3:]]),
+                                   dt=0.01, num_segments=1, points_per_segment=10,
+                                   validation_trajectories=1)
+    assert not np.allclose(alone.A_z, refined.A_z)
+    with pytest.raises(ValueError, match="must be the training trajectories' length"):
+        refine_by_closed_loop(first, robot, *train, steps=50)
+
+
+def test_the_recording_sensor_keeps_what_the_controller_measured():
+    from rodocp.control.scenario import NoisySensor
+    from rodocp.control.targets import Measurement
+    from rodocp.learned.recollect import RecordingSensor
+
+    robot = rodocp.load_robot("tendon_1seg")
+    exact = Measurement.from_shape(rodocp.solve_statics(robot, [1.0, 0.0, 0.0]), 10)
+    sensor = RecordingSensor(NoisySensor(10, 5e-4, np.random.default_rng(0)))
+    seen = [sensor.perturb(exact).points for _ in range(2)]
+    np.testing.assert_array_equal(np.array(sensor.points), np.array(seen))
+    assert 1e-4 < np.std(seen[0] - exact.points) < 1e-3  # noisy, as the controller saw it

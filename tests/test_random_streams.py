@@ -73,3 +73,5 @@ def test_bad_seeds_and_layouts_are_refused():
         generator(Stream.TARGETS, 0, layout="mixed")
     with pytest.raises(ValueError, match="unknown random-stream layout"):
         scenario("ideal", 0, "mixed")
+    with pytest.raises(ValueError, match="predates the recollection_noise stream"):
+        generator(Stream.RECOLLECTION_NOISE, 0, 1, layout=OVERLAPPING)

@@ -31,6 +31,7 @@ from rodocp.compare.data import (
     data_path,
     ensure_true_data,
     ensure_true_model,
+    strain_model_record,
     true_model_file,
 )
 from rodocp.compare.runs import read_run_log, run_logged, run_target
@@ -238,9 +239,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
                     fits[label if kind == "koopman" else f"{label}, {kind} model"] = (
                         _fit_report(model, data, plant, w, settings.trajectories)
                         if kind == "koopman" else
-                        {"world": world_key(w), "description": model.describe(),
-                         "spectral_radius": model.spectral_radius(),
-                         "held_out_open_loop": model.provenance.get("validation")})
+                        {"world": world_key(w), **strain_model_record(model)})
         timings = {"data_and_models": round(time.perf_counter() - t0, 1)}
         if items:
             print(f"{len(items)} closed loops of {settings.steps} steps to go "

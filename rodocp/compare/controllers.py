@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rodocp.compare.data import STRAIN_MODEL_SETTINGS
+from rodocp.compare.data import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
@@ -54,7 +54,7 @@ measured, with an offset-free estimate of the strain dynamics' disturbance."""
 class ControllerSpec:
     """A comparison's controller: whether it is data-driven, what it is, and whether it is an
     oracle (knows the true robot); ``model`` is the kind of model a data-driven one is built
-    from: ``"koopman"`` or ``"strain"``."""
+    from: ``"koopman"`` or a kind of :data:`~rodocp.compare.data.STRAIN_KINDS`."""
 
     data_driven: bool
     description: str
@@ -73,6 +73,7 @@ RTI_VARIANTS = {RTI: dict(RTI_SETTINGS, nodes_per_segment=5), RTI_SHORT: RTI_SHO
                 RTI_MULTI: dict(RTI_MULTI_SETTINGS, nodes_per_segment=5)}
 """``RealTimeNMPC``'s arguments (besides the robot) of every real-time iteration named here."""
 STRAIN_RTI = "learned strain model, RTI"
+STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
 QUASI_STATIC = "quasi-static"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
@@ -87,6 +88,10 @@ CONTROLLERS = {
                                      "STRAIN_MODEL_SETTINGS), STRAIN_RTI_SETTINGS): the RTI on "
                                      "learned curvature dynamics with exact kinematics, its "
                                      "state measured", model="strain"),
+    STRAIN_DAGGER: ControllerSpec(True, "StrainRTI(STRAIN_RTI_SETTINGS) on the strain model "
+                                        "refined on its own closed loops on the true robot "
+                                        "(refine_by_closed_loop, RECOLLECTION_SETTINGS)",
+                                  model="strain-dagger"),
     NMPC: ControllerSpec(False, "NonlinearMPC(nominal robot, 5 nodes/segment, NMPC_SETTINGS)"),
     RTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, RTI_SETTINGS)"),
     RTI_SHORT: ControllerSpec(False, "RealTimeNMPC(nominal robot, RTI_SHORT_SETTINGS)"),
@@ -103,7 +108,7 @@ CONTROLLERS = {
 """The controllers of a comparison, by name."""
 
 ALIASES = {"koopman": KOOPMAN, "offset-free": OFFSET_FREE, "observer": OBSERVER,
-           "strain-rti": STRAIN_RTI,
+           "strain-rti": STRAIN_RTI, "strain-dagger": STRAIN_DAGGER,
            "nmpc": RTI_MULTI, "nmpc-ipopt": NMPC, "rti": RTI, "rti-short": RTI_SHORT,
            "quasi-static": QUASI_STATIC, "open-loop": OPEN_LOOP, "oracle": ORACLE}
 """Command-line names of the controllers: ``nmpc`` is the refresh-3 real-time iteration, the
@@ -168,7 +173,7 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
         extra = ({"integral": OFFSET_FREE_GAIN} if name == OFFSET_FREE
                  else {"offset_free": OBSERVER_GAIN} if name == OBSERVER else {})
         return LinearMPC(model, q="weighted", **MPC_SETTINGS, **extra)
-    if name == STRAIN_RTI:
+    if name in (STRAIN_RTI, STRAIN_DAGGER):
         from rodocp.learned import StrainRTI
 
         if model is None:
@@ -205,6 +210,7 @@ def settings_record(trajectories: int) -> dict:
             "integral_gain": OFFSET_FREE_GAIN, "observer_gain": OBSERVER_GAIN,
             "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
             "strain_model": STRAIN_MODEL_SETTINGS, "strain_rti": STRAIN_RTI_SETTINGS,
+            "recollection": RECOLLECTION_SETTINGS,
             "rti_short": RTI_SHORT_SETTINGS,
             "controllers": {n: {"data_driven": s.data_driven, "oracle": s.oracle,
                                 "description": s.description}

@@ -16,9 +16,9 @@ from rodocp.control.scenario import Scenario
 from rodocp.koopman.model import KoopmanModel
 from rodocp.robot import Robot
 
-__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_MODEL_SETTINGS", "data_path",
-           "ensure_true_data",
-           "true_model_file", "ensure_true_model", "true_model_descriptions"]
+__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_KINDS", "STRAIN_MODEL_SETTINGS",
+           "RECOLLECTION_SETTINGS", "data_path", "ensure_true_data", "true_model_file",
+           "ensure_true_model", "true_model_descriptions", "strain_model_record"]
 
 DATA_TRAJECTORIES = 160
 """Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
@@ -26,6 +26,12 @@ paper used 480)."""
 DATA_STEPS = 250
 """Steps of 10 ms per trajectory."""
 
+STRAIN_KINDS = ("strain", "strain-dagger")
+"""The kinds of learned strain model of :func:`ensure_true_model`."""
+RECOLLECTION_SETTINGS = {"iterations": 4, "loops": 30, "steps": DATA_STEPS}
+"""The closed-loop re-collection of ``kind="strain-dagger"``: 4 rounds of 30 closed loops of
+the data's length (measured on the exact 2-segment robot: the median final RMS of 6 targets
+went from 137 mm to 26–29 mm in 4–5 rounds, then stayed)."""
 STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
 """The learned strain model (:class:`rodocp.learned.model.StrainModel`): 3 Legendre coefficients
 per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
@@ -84,15 +90,19 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     recorded ones. ``kind="strain"``: the learned strain model
     (:class:`rodocp.learned.model.StrainModel`, :data:`STRAIN_MODEL_SETTINGS`), fitted on the
     first 90 % of the trajectories; the last 10 % give its recorded open-loop errors.
+    ``kind="strain-dagger"``: that model refined on its own closed loops on the true robot
+    (:func:`rodocp.learned.recollect.refine_by_closed_loop`, :data:`RECOLLECTION_SETTINGS`,
+    the world's sensor noise), the same trajectories held out.
     """
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import Lifting
     from rodocp.koopman.quality import KoopmanFitWarning
 
-    if kind == "strain":
-        return _ensure_strain_model(data, plant, w, trajectories, report)
+    if kind in STRAIN_KINDS:
+        return _ensure_strain_model(data, plant, w, trajectories, report, kind)
     if kind != "koopman":
-        raise ValueError(f"kind must be 'koopman' or 'strain', got {kind!r}")
+        raise ValueError(f"kind must be 'koopman' or one of {', '.join(STRAIN_KINDS)}, "
+                         f"got {kind!r}")
     path = true_model_file(data, plant, w, trajectories)
     if path.is_file():
         model = KoopmanModel.load(path)
@@ -115,21 +125,40 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     return model
 
 
-def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, report: bool):
+def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, report: bool,
+                         kind: str):
     from rodocp.dataset import TrajectoryDataset
     from rodocp.learned import StrainModel
 
-    path = true_model_file(data, plant, w, trajectories, "strain")
+    path = true_model_file(data, plant, w, trajectories, kind)
     if path.is_file():
         model = StrainModel.load(path)
         model.check_robot(plant)
         return model
     ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
-    settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
-    model = StrainModel.fit(ds, validation_fraction=0.1, **settings)
+    if kind == "strain":
+        settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
+        model = StrainModel.fit(ds, validation_fraction=0.1, **settings)
+    else:
+        from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
+        from rodocp.learned.recollect import refine_by_closed_loop
+
+        first = _ensure_strain_model(data, plant, w, trajectories, report, "strain")
+        points, tensions = ds.array("points"), ds.array("tensions")
+        train = len(points) - int(first.provenance["validation_trajectories"])
+        if report:
+            print(f"refining the strain model of {plant.name} ({world_key(w)}) on its closed "
+                  f"loops", flush=True)
+        model = refine_by_closed_loop(
+            first, plant, points[:train], tensions[:train],
+            validation=(points[train:], tensions[train:]), noise_mm=w.noise_mm, seed=w.seed,
+            controller_settings=STRAIN_RTI_SETTINGS, progress=report,
+            **RECOLLECTION_SETTINGS)
+        model.provenance.update({k: first.provenance[k] for k in
+                                 ("dataset", "dataset_robot_hash", "robot", "dynamics")})
     model.save(path)
     if report:
-        print(f"fitted the strain model of {plant.name} ({world_key(w)}): "
+        print(f"fitted the {kind} model of {plant.name} ({world_key(w)}): "
               f"{model.describe()}", flush=True)
     return model
 
@@ -149,10 +178,18 @@ def true_model_descriptions(data: str | Path, plants: dict[str, tuple[Robot, Sce
         path = true_model_file(data, plant, w, trajectories)
         if path.is_file():
             out[label] = KoopmanModel.load(path).describe()
-        path = true_model_file(data, plant, w, trajectories, "strain")
-        if path.is_file():
-            model = StrainModel.load(path)
-            out[f"{label}, strain model"] = {
-                "description": model.describe(),
-                "held_out_open_loop": model.provenance.get("validation")}
+        for kind in STRAIN_KINDS:
+            path = true_model_file(data, plant, w, trajectories, kind)
+            if path.is_file():
+                out[f"{label}, {kind} model"] = strain_model_record(StrainModel.load(path))
     return out
+
+
+def strain_model_record(model) -> dict:
+    """What a results file says about a learned strain model: its description, spectral
+    radius, held-out open-loop errors and, when refined on closed loops, their rounds."""
+    record = {"description": model.describe(), "spectral_radius": model.spectral_radius(),
+              "held_out_open_loop": model.provenance.get("validation")}
+    if "recollection" in model.provenance:
+        record["recollection_rounds"] = model.provenance["recollection"]["rounds"]
+    return record

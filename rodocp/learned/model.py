@@ -187,9 +187,12 @@ class StrainModel:
                    num_segments: int, points_per_segment: int, modes: int = 3,
                    delays: tuple[int, int] = (8, 8), ridge: float = 1e-6,
                    validation_fraction: float = 0.2, progress: bool = False,
-                   substeps: int = 2) -> StrainModel:
+                   substeps: int = 2, validation_trajectories: int | None = None
+                   ) -> StrainModel:
         """:meth:`fit` on arrays: measured points (N, T+1, P·S, 3) and the tensions that led
-        to them (N, T+1, m; ``tensions[:, k]`` drove step k − 1 → k), at time step ``dt``."""
+        to them (N, T+1, m; ``tensions[:, k]`` drove step k − 1 → k), at time step ``dt``.
+        ``validation_trajectories`` holds out that many trailing trajectories instead of
+        ``validation_fraction`` of them."""
         t0 = time.perf_counter()
         S, P = int(num_segments), int(points_per_segment)
         points, tensions = np.asarray(points, float), np.asarray(tensions, float)
@@ -202,7 +205,10 @@ class StrainModel:
         lengths = kin.fit_lengths(few[:, 10::10].reshape(-1, P * S * 3), guess,
                                   Z0[:, 10::10].reshape(-1, kin.nz))
         Z, residual = dataset_strains(kin, points, lengths, progress)
-        n_val = int(round(validation_fraction * N)) if N > 1 else 0
+        n_val = (int(validation_trajectories) if validation_trajectories is not None
+                 else int(round(validation_fraction * N)) if N > 1 else 0)
+        if not 0 <= n_val < N:
+            raise ValueError(f"cannot hold out {n_val} of {N} trajectories")
         train = np.arange(N - n_val)
         U = tensions[:, 1:]  # U[:, k] drives step k → k + 1
         na, nb = delays

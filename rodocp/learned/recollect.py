@@ -1,0 +1,157 @@
+"""Data where the controller goes: a learned model refined on its own closed loops (DAgger).
+
+A strain model learned from ramp-and-hold trajectories is accurate where those trajectories
+went, and the closed loop of :class:`~rodocp.learned.controller.StrainRTI` leaves them: on the
+2-segment inertial rod its prediction error along the closed loop is several times its
+held-out open-loop error (docs/learned.md). :func:`refine_by_closed_loop` runs the controller
+on the plant towards tuning targets, adds every closed loop's measured points and applied
+tensions to the training data, fits the model again on all of it and repeats: dataset
+aggregation (DAgger, Ross et al. 2011) with the controller as its own expert-free policy.
+
+The closed loops' targets come from the tuning-target stream and their sensor noise from its
+own stream (:mod:`rodocp.random_streams`): no evaluation target and no evaluation run's noise
+is ever training data. The held-out trajectories of the first fit stay held out, so the
+refined model's recorded open-loop errors are on the same trajectories as the first model's.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rodocp.learned.model import StrainModel
+
+__all__ = ["RecordingSensor", "refine_by_closed_loop"]
+
+
+class RecordingSensor:
+    """A sensor that keeps what it measured: :class:`~rodocp.control.scenario.NoisySensor`'s
+    reading, recorded in ``points`` (one (P·S, 3) array per measurement)."""
+
+    def __init__(self, sensor):
+        self.sensor = sensor
+        self.points_per_segment = sensor.points_per_segment
+        self.points: list[np.ndarray] = []
+
+    def perturb(self, exact):
+        measured = self.sensor.perturb(exact)
+        self.points.append(np.array(measured.points, float))
+        return measured
+
+
+def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tensions: np.ndarray,
+                          *, validation: tuple[np.ndarray, np.ndarray] | None = None,
+                          iterations: int = 4, loops: int = 30, steps: int = 250,
+                          noise_mm: float = 0.0, seed: int = 0,
+                          controller_settings: dict | None = None,
+                          progress: bool = False) -> StrainModel:
+    """Refine ``model`` on closed loops of :class:`~rodocp.learned.StrainRTI` on ``plant``.
+
+    Parameters
+    ----------
+    model
+        The model fitted on (``points``, ``tensions``); its modes, lags, ridge and sub-steps
+        are kept in every refit.
+    plant
+        The robot the closed loops run on (the true robot).
+    points, tensions
+        The training trajectories, (N, T+1, P·S, 3) measured and (N, T+1, m) applied
+        (``tensions[:, k]`` drove step k − 1 → k), as :meth:`StrainModel.fit_arrays`.
+    validation
+        Held-out (points, tensions) on which every refit's open-loop errors are recorded
+        (never trained on); T must be the training data's.
+    iterations
+        Rounds of closed loops and refits.
+    loops
+        Closed loops per round, each towards its own tuning target.
+    steps
+        Steps per closed loop: T, so that its data line up with the training trajectories.
+    noise_mm
+        σ of the sensor noise of the closed loops' measurements (the recorded data are what
+        the controller measured).
+    seed
+        Seed of the closed loops' sensor noise (:data:`Stream.RECOLLECTION_NOISE`); the
+        targets are tuning targets ``round·loops + j`` (``Stream.TUNING_TARGETS``).
+    controller_settings
+        :class:`~rodocp.learned.StrainRTI`'s keyword arguments.
+    progress
+        Print a line per round.
+
+    Returns
+    -------
+    StrainModel
+        The last refit; its ``provenance["recollection"]`` has the settings and, per round,
+        the trajectories trained on, the closed loops that failed and the median final RMS
+        of the round's closed loops (true shape error, mean over the last 20 steps).
+
+    Raises
+    ------
+    ValueError
+        If ``steps`` is not the training trajectories' length, or ``iterations``/``loops``
+        is not positive.
+    """
+    from rodocp.control.closed_loop import run_closed_loop
+    from rodocp.control.scenario import NoisySensor
+    from rodocp.control.targets import random_target
+    from rodocp.learned.controller import StrainRTI
+    from rodocp.random_streams import Stream, generator
+    from rodocp.sim import Simulator
+
+    points, tensions = np.asarray(points, float), np.asarray(tensions, float)
+    if points.shape[1] != steps + 1:
+        raise ValueError(f"steps ({steps}) must be the training trajectories' length "
+                         f"({points.shape[1] - 1}) so that the closed loops line up with them")
+    if int(iterations) < 1 or int(loops) < 1:
+        raise ValueError(f"iterations and loops must be >= 1, got {iterations!r}, {loops!r}")
+    model.check_robot(plant)
+    settings = dict(controller_settings or {})
+    P = model.kinematics.points_per_segment
+    fit = {"dt": model.dt, "num_segments": model.kinematics.num_segments,
+           "points_per_segment": P, "modes": model.provenance.get("modes", 3),
+           "delays": tuple(model.delays), "ridge": model.provenance.get("ridge", 1e-6),
+           "substeps": model.provenance.get("substeps", 2)}
+    val_points, val_tensions = validation if validation is not None else (points[:0],
+                                                                         tensions[:0])
+    sim = Simulator(plant, dt=model.dt)
+    rounds = []
+    for r in range(int(iterations)):
+        t0 = time.perf_counter()
+        new_points, new_tensions, finals, failed = [], [], [], 0
+        for j in range(int(loops)):
+            target_seed = r * int(loops) + j
+            target = random_target(plant, target_seed, points_per_segment=P,
+                                   stream=Stream.TUNING_TARGETS)
+            sensor = RecordingSensor(NoisySensor(
+                P, 1e-3 * noise_mm, generator(Stream.RECOLLECTION_NOISE, seed, target_seed)))
+            res = run_closed_loop(plant, StrainRTI(model, **settings), target, steps,
+                                  simulator=sim, points_per_segment=P, sensor=sensor)
+            if res.error or len(sensor.points) != steps + 1:
+                failed += 1
+                continue
+            new_points.append(np.array(sensor.points))
+            new_tensions.append(np.vstack([np.zeros((1, res.tensions.shape[1])),
+                                           res.tensions]))
+            finals.append(1e3 * float(np.sqrt(np.mean(res.mse[-20:]))))
+        if new_points:
+            points = np.concatenate([points, np.array(new_points)])
+            tensions = np.concatenate([tensions, np.array(new_tensions)])
+        n_val = len(val_points)
+        model = StrainModel.fit_arrays(
+            np.concatenate([points, val_points]), np.concatenate([tensions, val_tensions]),
+            validation_trajectories=n_val, **fit)
+        rounds.append({"trajectories": int(len(points)), "failed_loops": failed,
+                       "closed_loop_final_rms_mm_median":
+                           float(np.median(finals)) if finals else None,
+                       "seconds": round(time.perf_counter() - t0, 1)})
+        if progress:
+            print(f"closed-loop round {r + 1}/{iterations}: {len(finals)} loops, median final "
+                  f"RMS {rounds[-1]['closed_loop_final_rms_mm_median']} mm, refit on "
+                  f"{len(points)} trajectories", flush=True)
+    model.provenance["recollection"] = {
+        "iterations": int(iterations), "loops": int(loops), "steps": int(steps),
+        "noise_mm": float(noise_mm), "seed": int(seed), "controller": settings,
+        "rounds": rounds,
+        "note": "rounds[i] are the closed loops of the model of round i (the first: the "
+                "ramp-and-hold fit) towards tuning targets, and the refit after them"}
+    return model
