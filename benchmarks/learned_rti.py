@@ -8,6 +8,9 @@ strain fit of a measured frame (part of the feedback at a re-plan). Target (issu
 preparation p99 ≤ 20 ms, feedback ≤ 2 ms, at the 0.02 s re-plan period.
 
     python benchmarks/learned_rti.py --robot tendon_1seg --model MODEL.strain.npz
+
+Each robot is timed with every QP solver of ``--solvers`` (OSQP, the comparison's, and
+qpOASES).
 """
 
 from __future__ import annotations
@@ -33,39 +36,52 @@ def main() -> None:
                         help="a strain model (.npz) of that robot")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--targets", type=int, default=3)
+    parser.add_argument("--solvers", default="osqp,qpoases",
+                        help="the feedback's QP solvers to time, comma-separated (the "
+                             "comparison's is OSQP)")
     args = parser.parse_args()
     if len(args.robot) != len(args.model):
         parser.error("give one --model per --robot")
-    print(f"{'robot':12s} {'preparation median / p99':>26s} {'feedback median / p99':>24s} "
-          f"{'strain fit median':>18s}")
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    if not solvers or set(solvers) - {"osqp", "qpoases"}:
+        parser.error(f"--solvers: osqp and/or qpoases, got {args.solvers!r}")
+    print(f"{'robot, solver':22s} {'preparation median / p99':>26s} "
+          f"{'feedback median / p99':>24s} {'strain fit median':>18s}")
     figures, rows = {}, []
     for name, path in zip(args.robot, args.model, strict=True):
         robot = rodocp.load_robot(name)
-        rti = StrainRTI(StrainModel.load(path), **STRAIN_RTI_SETTINGS)
-        prep, fb, fit = [], [], []
-        for seed in range(args.targets):
-            target = random_target(robot, seed, stream=Stream.TUNING_TARGETS)
-            run_closed_loop(robot, rti, target, args.steps)
-            prep += rti.preparation_seconds[1:]  # the first re-plan includes one-time set-up
-            fb += rti.feedback_seconds[1:]
-            fit += rti.observe_seconds[1:]
-        p, f, o = (1e3 * np.asarray(x) for x in (prep, fb, fit))
-        fig = {"preparation_ms_median": float(np.median(p)),
-               "preparation_ms_p99": float(np.percentile(p, 99)),
-               "feedback_ms_median": float(np.median(f)),
-               "feedback_ms_p99": float(np.percentile(f, 99)),
-               "strain_fit_ms_median": float(np.median(o)), "replans": int(p.size)}
-        figures[robot.name] = fig
-        print(f"{robot.name:12s} {fig['preparation_ms_median']:11.2f} / "
-              f"{fig['preparation_ms_p99']:6.2f} ms {fig['feedback_ms_median']:10.2f} / "
-              f"{fig['feedback_ms_p99']:6.2f} ms {fig['strain_fit_ms_median']:15.2f} ms")
-        rows.append(row(f"RTI on the learned strain model, {robot.name}: preparation p99, "
-                        f"feedback median", f"{fig['preparation_ms_p99']:.1f} ms, "
-                        f"{fig['feedback_ms_median']:.2f} ms",
-                        f"≤ 20 ms ({verdict(fig['preparation_ms_p99'], 20.0)}), ≤ 2 ms "
-                        f"({verdict(fig['feedback_ms_median'], 2.0)})"))
+        for solver in solvers:
+            fig = _time(robot, StrainModel.load(path), solver, args.targets, args.steps)
+            label = f"{robot.name}, {solver}"
+            figures[label] = fig
+            print(f"{label:22s} {fig['preparation_ms_median']:11.2f} / "
+                  f"{fig['preparation_ms_p99']:6.2f} ms {fig['feedback_ms_median']:10.2f} / "
+                  f"{fig['feedback_ms_p99']:6.2f} ms {fig['strain_fit_ms_median']:15.2f} ms")
+            rows.append(row(f"RTI on the learned strain model, {label}: preparation p99, "
+                            f"feedback median", f"{fig['preparation_ms_p99']:.1f} ms, "
+                            f"{fig['feedback_ms_median']:.2f} ms",
+                            f"≤ 20 ms ({verdict(fig['preparation_ms_p99'], 20.0)}), ≤ 2 ms "
+                            f"({verdict(fig['feedback_ms_median'], 2.0)})"))
     print("target: preparation p99 ≤ 20 ms, feedback ≤ 2 ms")
     write("learned_rti", rows, figures)
+
+
+def _time(robot, model, solver: str, targets: int, steps: int) -> dict:
+    """Closed loops to ``targets`` tuning targets: the phases' medians and p99, ms."""
+    rti = StrainRTI(model, **STRAIN_RTI_SETTINGS, solver=solver)
+    prep, fb, fit = [], [], []
+    for seed in range(targets):
+        run_closed_loop(robot, rti, random_target(robot, seed, stream=Stream.TUNING_TARGETS),
+                        steps)
+        prep += rti.preparation_seconds[1:]  # the first re-plan includes one-time set-up
+        fb += rti.feedback_seconds[1:]
+        fit += rti.observe_seconds[1:]
+    p, f, o = (1e3 * np.asarray(x) for x in (prep, fb, fit))
+    return {"preparation_ms_median": float(np.median(p)),
+            "preparation_ms_p99": float(np.percentile(p, 99)),
+            "feedback_ms_median": float(np.median(f)),
+            "feedback_ms_p99": float(np.percentile(f, 99)),
+            "strain_fit_ms_median": float(np.median(o)), "replans": int(p.size)}
 
 
 if __name__ == "__main__":

@@ -201,9 +201,9 @@ def test_closed_loop_recollection_trains_on_the_loops_it_measured(tmp_path):
     points, tensions = ds.array("points"), ds.array("tensions")
     train, held_out = (points[:3], tensions[:3]), (points[3:], tensions[3:])
     first = StrainModel.load(FIXTURE)  # the first round's controller
-    refined = refine_by_closed_loop(first, robot, *train, validation=held_out, iterations=1,
-                                    loops=2, steps=steps, noise_mm=0.5, seed=4,
-                                    controller_settings={"dt": 0.02, "horizon": 25})
+    settings = dict(validation=held_out, iterations=1, loops=2, steps=steps, seed=4,
+                    controller_settings={"dt": 0.02, "horizon": 25}, store=tmp_path / "rounds")
+    refined = refine_by_closed_loop(first, robot, *train, noise_mm=0.5, **settings)
     record = refined.provenance["recollection"]
     (only,) = record["rounds"]
     assert only["trajectories"] == 5 and only["failed_loops"] == 0
@@ -217,6 +217,12 @@ def test_closed_loop_recollection_trains_on_the_loops_it_measured(tmp_path):
                                    dt=0.01, num_segments=1, points_per_segment=10,
                                    validation_trajectories=1)
     assert not np.allclose(alone.A_z, refined.A_z)
+    # the stored round is read, not run again: the same model; not with other settings
+    assert (tmp_path / "rounds" / "round_0.npz").is_file()
+    again = refine_by_closed_loop(first, robot, *train, noise_mm=0.5, **settings)
+    np.testing.assert_array_equal(again.A_z, refined.A_z)
+    with pytest.raises(ValueError, match="made with other settings"):
+        refine_by_closed_loop(first, robot, *train, noise_mm=0.0, **settings)
     with pytest.raises(ValueError, match="must be the training trajectories' length"):
         refine_by_closed_loop(first, robot, *train, steps=50)
 

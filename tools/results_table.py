@@ -372,7 +372,8 @@ FRONT_END = "<!-- front-table: end -->"
 FRONT_CONTROLLERS = (("Koopman MPC ◆", "Koopman MPC"),
                      ("offset-free Koopman MPC ◆", "offset-free Koopman MPC"),
                      ("learned strain model, RTI ◆", "learned strain model, RTI"),
-                     ("… with closed-loop data ◆", "learned strain model, closed-loop data, RTI"),
+                     ("learned strain model, closed-loop data, RTI ◆",
+                      "learned strain model, closed-loop data, RTI"),
                      ("NMPC, RTI (refresh 3)", "NMPC, RTI, 5 nodes/segment, refresh 3"),
                      ("NMPC, IPOPT", "NMPC (IPOPT), 5 nodes/segment"),
                      ("inverse statics", "quasi-static"),
@@ -477,7 +478,8 @@ def learned_models_table() -> str:
     robot: the error the model makes by itself, against the closed loop's."""
     lines = [LEARNED_MODELS_BEGIN,
              "| scenario | model | held-out open-loop RMS 0.1 / 0.25 / 0.5 s ahead, mm | "
-             "whole trajectory, mm |", "|---|---|---|---|"]
+             "whole trajectory, mm | its closed loops' median final RMS per round, mm |",
+             "|---|---|---|---|---|"]
     kinds = {", strain model": "", ", strain-dagger model": ", closed-loop data"}
     for scenario, folder, name in (("realistic", "learned", "realistic"),
                                    ("ideal", "learned", "ideal"),
@@ -491,8 +493,16 @@ def learned_models_table() -> str:
                 continue
             lines.append(f"| {scenario} | {label.removesuffix(suffix) + kinds[suffix]} | "
                          f"{fmt(v['h10_rms_mm'])} / {fmt(v['h25_rms_mm'])} / "
-                         f"{fmt(v['h50_rms_mm'])} | {fmt(v['simulation_rms_mm'])} |")
+                         f"{fmt(v['h50_rms_mm'])} | {fmt(v['simulation_rms_mm'])} | "
+                         f"{_rounds(m.get('recollection_rounds'))} |")
     return "\n".join([*lines, LEARNED_MODELS_END])
+
+
+def _rounds(rounds: list | None) -> str:
+    """'a → b → …': the median final RMS of each re-collection round's closed loops."""
+    if not rounds:
+        return "–"
+    return " → ".join(fmt(r["closed_loop_final_rms_mm_median"]) for r in rounds)
 
 
 def _segments(robot: str) -> int:

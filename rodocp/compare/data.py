@@ -153,7 +153,7 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
             first, plant, points[:train], tensions[:train],
             validation=(points[train:], tensions[train:]), noise_mm=w.noise_mm, seed=w.seed,
             controller_settings=STRAIN_RTI_SETTINGS, progress=report,
-            **RECOLLECTION_SETTINGS)
+            store=path.with_suffix(".rounds"), **RECOLLECTION_SETTINGS)
         model.provenance.update({k: first.provenance[k] for k in
                                  ("dataset", "dataset_robot_hash", "robot", "dynamics")})
     model.save(path)

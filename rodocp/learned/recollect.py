@@ -16,7 +16,9 @@ refined model's recorded open-loop errors are on the same trajectories as the fi
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,6 +47,7 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
                           iterations: int = 4, loops: int = 30, steps: int = 250,
                           noise_mm: float = 0.0, seed: int = 0,
                           controller_settings: dict | None = None,
+                          store: str | Path | None = None,
                           progress: bool = False) -> StrainModel:
     """Refine ``model`` on closed loops of :class:`~rodocp.learned.StrainRTI` on ``plant``.
 
@@ -75,6 +78,10 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         targets are tuning targets ``round·loops + j`` (``Stream.TUNING_TARGETS``).
     controller_settings
         :class:`~rodocp.learned.StrainRTI`'s keyword arguments.
+    store
+        A folder for every round's closed loops (``round_<i>.npz``, written as the round
+        ends). A round found there is read instead of run, so an interrupted refinement
+        resumes where it stopped, with the same result (the refits are deterministic).
     progress
         Print a line per round.
 
@@ -91,11 +98,6 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         If ``steps`` is not the training trajectories' length, or ``iterations``/``loops``
         is not positive.
     """
-    from rodocp.control.closed_loop import run_closed_loop
-    from rodocp.control.scenario import NoisySensor
-    from rodocp.control.targets import random_target
-    from rodocp.learned.controller import StrainRTI
-    from rodocp.random_streams import Stream, generator
     from rodocp.sim import Simulator
 
     points, tensions = np.asarray(points, float), np.asarray(tensions, float)
@@ -114,25 +116,29 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
     val_points, val_tensions = validation if validation is not None else (points[:0],
                                                                          tensions[:0])
     sim = Simulator(plant, dt=model.dt)
+    store = Path(store) if store is not None else None
+    made_by = json.dumps({"robot": plant.spec_hash(), "loops": int(loops), "steps": int(steps),
+                          "noise_mm": float(noise_mm), "seed": int(seed),
+                          "controller": settings, "data": len(points)}, sort_keys=True)
     rounds = []
     for r in range(int(iterations)):
         t0 = time.perf_counter()
-        new_points, new_tensions, finals, failed = [], [], [], 0
-        for j in range(int(loops)):
-            target_seed = r * int(loops) + j
-            target = random_target(plant, target_seed, points_per_segment=P,
-                                   stream=Stream.TUNING_TARGETS)
-            sensor = RecordingSensor(NoisySensor(
-                P, 1e-3 * noise_mm, generator(Stream.RECOLLECTION_NOISE, seed, target_seed)))
-            res = run_closed_loop(plant, StrainRTI(model, **settings), target, steps,
-                                  simulator=sim, points_per_segment=P, sensor=sensor)
-            if res.error or len(sensor.points) != steps + 1:
-                failed += 1
-                continue
-            new_points.append(np.array(sensor.points))
-            new_tensions.append(np.vstack([np.zeros((1, res.tensions.shape[1])),
-                                           res.tensions]))
-            finals.append(1e3 * float(np.sqrt(np.mean(res.mse[-20:]))))
+        saved = store / f"round_{r}.npz" if store is not None else None
+        if saved is not None and saved.is_file():
+            with np.load(saved) as f:
+                if str(f["settings"]) != made_by:
+                    raise ValueError(f"{saved} holds closed loops made with other settings "
+                                     f"({f['settings']}, not {made_by}): use another store")
+                new_points, new_tensions = list(f["points"]), list(f["tensions"])
+                finals, failed = list(f["final_rms_mm"]), int(f["failed"])
+        else:
+            new_points, new_tensions, finals, failed = _round(
+                model, plant, sim, r, int(loops), steps, noise_mm, seed, settings)
+            if saved is not None:
+                store.mkdir(parents=True, exist_ok=True)
+                np.savez(saved, points=np.array(new_points).reshape(-1, *points.shape[1:]),
+                         tensions=np.array(new_tensions).reshape(-1, *tensions.shape[1:]),
+                         final_rms_mm=np.array(finals), failed=failed, settings=made_by)
         if new_points:
             points = np.concatenate([points, np.array(new_points)])
             tensions = np.concatenate([tensions, np.array(new_tensions)])
@@ -155,3 +161,32 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         "note": "rounds[i] are the closed loops of the model of round i (the first: the "
                 "ramp-and-hold fit) towards tuning targets, and the refit after them"}
     return model
+
+
+def _round(model: StrainModel, plant, sim, r: int, loops: int, steps: int, noise_mm: float,
+           seed: int, settings: dict) -> tuple[list, list, list, int]:
+    """Round ``r``'s closed loops: what was measured, the tensions (with the zero row before
+    the first step), the final RMS (mm) of each and how many failed."""
+    from rodocp.control.closed_loop import run_closed_loop
+    from rodocp.control.scenario import NoisySensor
+    from rodocp.control.targets import random_target
+    from rodocp.learned.controller import StrainRTI
+    from rodocp.random_streams import Stream, generator
+
+    P = model.kinematics.points_per_segment
+    new_points, new_tensions, finals, failed = [], [], [], 0
+    for j in range(loops):
+        target_seed = r * loops + j
+        target = random_target(plant, target_seed, points_per_segment=P,
+                               stream=Stream.TUNING_TARGETS)
+        sensor = RecordingSensor(NoisySensor(
+            P, 1e-3 * noise_mm, generator(Stream.RECOLLECTION_NOISE, seed, target_seed)))
+        res = run_closed_loop(plant, StrainRTI(model, **settings), target, steps,
+                              simulator=sim, points_per_segment=P, sensor=sensor)
+        if res.error or len(sensor.points) != steps + 1:
+            failed += 1
+            continue
+        new_points.append(np.array(sensor.points))
+        new_tensions.append(np.vstack([np.zeros((1, res.tensions.shape[1])), res.tensions]))
+        finals.append(1e3 * float(np.sqrt(np.mean(res.mse[-20:]))))
+    return new_points, new_tensions, finals, failed
