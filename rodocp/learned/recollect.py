@@ -60,7 +60,8 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         The robot the closed loops run on (the true robot).
     points, tensions
         The training trajectories, (N, T+1, P·S, 3) measured and (N, T+1, m) applied
-        (``tensions[:, k]`` drove step k − 1 → k), as :meth:`StrainModel.fit_arrays`.
+        (``tensions[:, k]`` drove step k − 1 → k), as
+        :meth:`~rodocp.learned.model.StrainModel.fit_arrays`.
     validation
         Held-out (points, tensions) on which every refit's open-loop errors are recorded
         (never trained on); T must be the training data's.
@@ -74,7 +75,8 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         σ of the sensor noise of the closed loops' measurements (the recorded data are what
         the controller measured).
     seed
-        Seed of the closed loops' sensor noise (:data:`Stream.RECOLLECTION_NOISE`); the
+        Seed of the closed loops' sensor noise
+        (:data:`~rodocp.random_streams.Stream.RECOLLECTION_NOISE`); the
         targets are tuning targets ``round·loops + j`` (``Stream.TUNING_TARGETS``).
     controller_settings
         :class:`~rodocp.learned.StrainRTI`'s keyword arguments.
