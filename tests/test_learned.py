@@ -107,6 +107,8 @@ def test_prediction_sensitivities_are_the_finite_differences():
     pred = LearnedPrediction(model, 0.02, [0, 0, 1, 1, 1, 2])
     rng = np.random.default_rng(1)
     pred.sim.reset(rng.uniform(0, 4, 3))
+    pred.sim.step(rng.uniform(0, 4, 3))  # a state whose delayed strains and inputs differ
+    pred.sim.disturbance = rng.normal(0.0, 1e-3, pred.sim.C.shape[0])
     state = pred.sim.save_state()
     V = rng.uniform(1.0, 6.0, pred.nv)
     Y, S = pred.rollout(state, V)
@@ -124,10 +126,11 @@ def test_prediction_sensitivities_are_the_finite_differences():
         up = pred.rollout({"x": state["x"] + dx}, V, sensitivities=False)[0]
         down = pred.rollout({"x": state["x"] - dx}, V, sensitivities=False)[0]
         np.testing.assert_allclose(Sx[:, j], (up - down) / (2 * h), atol=1e-7 * np.abs(Sx).max())
-    # the model's own points and the first predicted step agree with a step of its sim
+    # the rollout (the ARX recursion) is the state-space model stepped by its sim
     pred.sim.restore_state(state)
-    pred.sim.step(V[:3])
-    np.testing.assert_allclose(pred.points(), Y[:pred.ny], atol=1e-12)
+    for k, b in enumerate(pred.block_of_step):
+        pred.sim.step(V[3 * b:3 * b + 3])
+        np.testing.assert_allclose(pred.points(), Y[k * pred.ny:(k + 1) * pred.ny], atol=1e-12)
 
 
 def test_strain_rti_controls_the_inertial_one_segment_rod():

@@ -8,13 +8,17 @@ tensions, and a running copy of the plant in ``sim``), so that
 the plant plus the measured output disturbance, as with the rod model.
 
 The strains are linear in the block tensions, so their sensitivities are propagated through
-the state-space matrices; the points' Jacobian in the strains comes from CasADi (the
-kinematics differentiated symbolically and compiled to C, mapped over the horizon).
+the ARX recursion itself (na strain and nb input lags per model step: a few small products
+instead of the dense state matrix, whose state grows with the lags: 276 states on 4
+segments); the points' Jacobian in the strains comes from CasADi (the kinematics
+differentiated symbolically and compiled to C, mapped over the horizon).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from rodocp._buffered import BufferedFunction
 
 __all__ = ["LearnedPrediction", "LearnedSim"]
 
@@ -37,7 +41,7 @@ class LearnedSim:
         self.A = np.linalg.matrix_power(A, substeps)
         self.B = powers @ B
         self.E = powers @ self.C.T  # w ↦ its effect on the state over one prediction step
-        self.model = model
+        self.model, self.substeps = model, int(substeps)
         self.x = np.zeros(A.shape[0])
         self.disturbance = np.zeros(self.C.shape[0])
         self.globalize = False
@@ -95,7 +99,11 @@ class LearnedPrediction:
         self.nv = self.m * self.num_blocks
         self.ny = kin.ny
         self.compile_info = kin.compile_info
-        self._points_jacobian = kin.mapped("points_jacobian", self.horizon)
+        # on numpy buffers: converting the (ny, H·nz) Jacobian from a DM cost more than the rest
+        # of the rollout (7 ms of 27 on 4 segments)
+        self._points_jacobian = BufferedFunction(
+            kin.mapped("points_jacobian", self.horizon),
+            np.repeat(np.asarray(model.lengths, float)[:, None], self.horizon, axis=1))
         self._points = kin.points
         self.last_rollout = None  # the rod model's Newton starts: nothing to keep here
         self.steps_failed = 0
@@ -109,26 +117,42 @@ class LearnedPrediction:
                 previous=None) -> tuple[np.ndarray, np.ndarray | None]:
         """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
         (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m)."""
-        A, B, C, m = self.sim.A, self.sim.B, self.sim.C, self.m
-        V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
-        x = np.asarray(state["x"], float).copy()
-        drift = self.sim.drift
-        Z = np.empty((self.horizon, C.shape[0]))
-        Sx = np.zeros((x.size, self.nv))
-        SZ = np.empty((self.horizon, C.shape[0], self.nv)) if sensitivities else None
-        for k, b in enumerate(self.block_of_step):
-            x = A @ x + B @ V[b] + drift
-            Z[k] = C @ x
-            if sensitivities:
-                Sx = A @ Sx
-                Sx[:, b * m:(b + 1) * m] += B
-                SZ[k] = C @ Sx
-        Y, J = self._points_jacobian(Z.T, self.model.lengths)
-        Y = np.asarray(Y, float).T  # (H, ny)
+        m, nb_ = self.m, self.num_blocks
+        A_z, B_u = self.model.A_z, self.model.B_u
+        na, nb = A_z.shape[0], B_u.shape[0]
+        nz = A_z.shape[1]
+        V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(nb_, m)
+        x = np.asarray(state["x"], float)
+        T = self.horizon * self.sim.substeps  # model steps
+        block = np.repeat(self.block_of_step, self.sim.substeps)  # the block of each
+        # time-ordered histories: z_t at index t + na − 1, u_t at index t + nb − 1 (t = 0 now)
+        Zh = np.empty((na + T, nz))
+        Zh[:na] = x[:na * nz].reshape(na, nz)[::-1]
+        Uh = np.empty((nb - 1 + T, m))
+        Uh[:nb - 1] = x[na * nz:].reshape(nb - 1, m)[::-1]
+        Uh[nb - 1:] = V[block]
+        A_rev, B_rev = np.hstack(A_z[::-1]), np.hstack(B_u[::-1])
+        w = self.sim.disturbance
+        for t in range(T):  # z_{t+1} = Σ A_i z_{t−i} + Σ B_j u_{t−j} + w
+            Zh[t + na] = A_rev @ Zh[t:t + na].ravel() + B_rev @ Uh[t:t + nb].ravel() + w
+        out = na - 1 + self.sim.substeps * np.arange(1, self.horizon + 1)
+        Z = Zh[out]
+        if sensitivities:
+            # ∂(Σ_j B_j u_{t−j})/∂V: B_j in the columns of the block of step t − j
+            G = np.zeros((T, nb_, nz, m))
+            for j in range(min(nb, T)):
+                G[np.arange(j, T), block[:T - j]] += B_u[j]
+            G = G.transpose(0, 2, 1, 3).reshape(T, nz, self.nv)
+            SZh = np.zeros((na + T, nz, self.nv))
+            for t in range(T):
+                SZh[t + na] = A_rev @ SZh[t:t + na].reshape(na * nz, -1) + G[t]
+            SZ = SZh[out]
+        Y, J = self._points_jacobian(Z.T)
+        Y = Y.T  # (H, ny)
         if not sensitivities:
             return Y.ravel(), None
-        self._J = J = np.asarray(J, float).reshape(self.ny, self.horizon, -1).transpose(1, 0, 2)
-        S = np.einsum("kyz,kzv->kyv", J, SZ)
+        self._J = J = J.reshape(self.ny, self.horizon, -1).transpose(1, 0, 2)
+        S = J @ SZ
         return Y.ravel(), S.reshape(-1, self.nv)
 
     def state_sensitivity(self) -> np.ndarray:
@@ -141,4 +165,4 @@ class LearnedPrediction:
                 P = A @ P
                 powers.append(C @ P)
             self._CA = np.asarray(powers)  # (H, nz, nx)
-        return np.einsum("kyz,kzx->kyx", self._J, self._CA).reshape(self.horizon * self.ny, -1)
+        return (self._J @ self._CA).reshape(self.horizon * self.ny, -1)
