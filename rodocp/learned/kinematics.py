@@ -22,6 +22,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from rodocp._buffered import BufferedFunction
 from rodocp.compile import compiled_functions
 
 __all__ = ["StrainKinematics"]
@@ -141,6 +142,15 @@ class StrainKinematics:
             cache[name, n] = f if n == 1 else f.map(n)
         return cache[name, n]
 
+    def buffered(self, name: str, n: int) -> BufferedFunction:
+        """:meth:`mapped` on numpy buffers (:class:`~rodocp._buffered.BufferedFunction`; the
+        lengths are passed per frame, (S, n)): for the frequent calls, where converting
+        CasADi's results costs more than computing them."""
+        cache = self.__dict__.setdefault("_buffers", {})
+        if (name, n) not in cache:
+            cache[name, n] = BufferedFunction(self.mapped(name, n))
+        return cache[name, n]
+
     def evaluate(self, z: np.ndarray, lengths: np.ndarray) -> np.ndarray:
         """Points of the strains ``z`` (nz,) or (N, nz): (ny,) or (N, ny)."""
         z = np.asarray(z, float)
@@ -176,34 +186,37 @@ class StrainKinematics:
         Y = np.asarray(points, float).reshape(len(points), -1)
         N = Y.shape[0]
         Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
-        f = self.mapped("points_jacobian", N)
-        L = np.asarray(lengths, float)
+        f = self.buffered("points_jacobian", N)
+        L = np.repeat(np.asarray(lengths, float)[:, None], N, axis=1)
+
+        def residual(Z):
+            y, J = f(Z.T, L)
+            return y.T - Y, J.reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+
         lam = np.full(N, 1e-6)
         cost, step = None, np.zeros_like(Z)
         for _ in range(iterations):
-            y, J = f(Z.T, L)
-            r = np.asarray(y, float).T - Y
-            J = np.asarray(J, float).reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+            r, J = residual(Z)
             c = np.sum(r ** 2, axis=1)
             if cost is not None:  # undo the steps that raised the cost, with more damping
                 worse = c > cost
                 Z[worse] -= step[worse]
                 lam = np.where(worse, lam * 10.0, np.maximum(lam / 3.0, 1e-9))
                 if np.any(worse):
-                    y, J2 = f(Z.T, L)
-                    r = np.asarray(y, float).T - Y
-                    J = np.asarray(J2, float).reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+                    r, J = residual(Z)
                     c = np.sum(r ** 2, axis=1)
-            JtJ = np.einsum("nia,nib->nab", J, J)
-            g = np.einsum("nia,ni->na", J, r)
-            scale = np.einsum("naa->na", JtJ).mean(axis=1)
+            Jt = J.transpose(0, 2, 1)
+            JtJ = Jt @ J
+            g = (Jt @ r[..., None])[..., 0]
+            scale = np.diagonal(JtJ, axis1=1, axis2=2).mean(axis=1)
             A = JtJ + (lam * scale + ridge)[:, None, None] * np.eye(self.nz)
             step = -np.linalg.solve(A, g[..., None])[..., 0]
             Z += step
             cost = c
             if np.max(np.abs(step)) < tol:
                 break
-        rms = np.sqrt(np.mean((self.evaluate(Z, L) - Y) ** 2, axis=1) * 3.0)
+        y, = self.buffered("points", N)(Z.T, L)
+        rms = np.sqrt(np.mean((y.T - Y) ** 2, axis=1) * 3.0)
         return Z, rms
 
     def fit_lengths(self, points: np.ndarray, guess: np.ndarray, z0: np.ndarray, *,
