@@ -386,15 +386,16 @@ MAX_CELL = 80
 """No cell of a front-page table is longer (issue #38)."""
 
 
-def front_cell(rows: dict, name: str, floor: float) -> str:
+def front_cell(rows: dict, name: str, floor: float, most: int | None = None) -> str:
     """One number: the median final RMS in mm ("≤ σ" below the sensor's σ), with "[k]" when
-    the controller ran on the first k of the robot's targets only."""
+    the controller ran on the first k of the robot's targets only (of ``most``, default the
+    most any controller of ``rows`` ran on)."""
     row = rows.get(name)
     if row is None:
         return "–"
     if row["final_rms_mm_median"] is None:
         return "failed"
-    most = max(r["runs"] for r in rows.values())
+    most = most if most is not None else max(r["runs"] for r in rows.values())
     return mm(row["final_rms_mm_median"], floor) + (f" [{row['runs']}]"
                                                      if row["runs"] < most else "")
 
@@ -422,7 +423,9 @@ def front_table() -> str:
                     cells.append("–")
                     continue
                 r = max(runs, key=lambda t: t[:2])[2]
-                cells.append(front_cell(r["table"][robot], name, r["floor_rms_mm"]))
+                most = max(row["runs"] for s in sources
+                           for row in s["table"].get(robot, {}).values())
+                cells.append(front_cell(r["table"][robot], name, r["floor_rms_mm"], most))
             lines.append(f"| {label_} | {word} | {' | '.join(cells)} |")
     return "\n".join([*lines, FRONT_END])
 

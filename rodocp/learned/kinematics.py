@@ -142,10 +142,9 @@ class StrainKinematics:
             cache[name, n] = f if n == 1 else f.map(n)
         return cache[name, n]
 
-    def buffered(self, name: str, n: int) -> BufferedFunction:
-        """:meth:`mapped` on numpy buffers (:class:`~rodocp._buffered.BufferedFunction`; the
-        lengths are passed per frame, (S, n)): for the frequent calls, where converting
-        CasADi's results costs more than computing them."""
+    def _buffered(self, name: str, n: int) -> BufferedFunction:
+        """:meth:`mapped` on numpy buffers (the lengths passed per frame, (S, n)): for the
+        frequent calls, where converting CasADi's results costs more than computing them."""
         cache = self.__dict__.setdefault("_buffers", {})
         if (name, n) not in cache:
             cache[name, n] = BufferedFunction(self.mapped(name, n))
@@ -186,7 +185,7 @@ class StrainKinematics:
         Y = np.asarray(points, float).reshape(len(points), -1)
         N = Y.shape[0]
         Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
-        f = self.buffered("points_jacobian", N)
+        f = self._buffered("points_jacobian", N)
         L = np.repeat(np.asarray(lengths, float)[:, None], N, axis=1)
 
         def residual(Z):
@@ -215,7 +214,7 @@ class StrainKinematics:
             cost = c
             if np.max(np.abs(step)) < tol:
                 break
-        y, = self.buffered("points", N)(Z.T, L)
+        y, = self._buffered("points", N)(Z.T, L)
         rms = np.sqrt(np.mean((y.T - Y) ** 2, axis=1) * 3.0)
         return Z, rms
 
