@@ -42,12 +42,12 @@ from common import (  # noqa: E402
 
 from rodocp.compare import controllers as ctl  # noqa: E402
 from rodocp.compare.data import (  # noqa: E402
-    DATA_TRAJECTORIES,
     ensure_true_data,
     ensure_true_model,
     true_model_descriptions,
 )
 from rodocp.compare.runs import run_target  # noqa: E402
+from rodocp.compare.settings import DATA_TRAJECTORIES  # noqa: E402
 from rodocp.compare.summary import summarize  # noqa: E402
 from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key  # noqa: E402
 

@@ -42,7 +42,7 @@ def add_comparison_options(p: argparse.ArgumentParser, *, scenario: str, targets
 def add_parser(sub) -> None:
     """Register the ``compare`` sub-command."""
     from rodocp.compare.controllers import DEFAULT_CONTROLLERS
-    from rodocp.compare.data import DATA_TRAJECTORIES
+    from rodocp.compare.settings import DATA_TRAJECTORIES
 
     p = add_command(sub, "compare", "compare Koopman MPC with nonlinear MPC on a robot, with "
                     "a report", [

@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
 
 
 def _fit_strain(data, args: argparse.Namespace) -> int:
-    from rodocp.compare.data import STRAIN_MODEL_SETTINGS
+    from rodocp.compare.settings import STRAIN_MODEL_SETTINGS
     from rodocp.learned import StrainModel
 
     settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))

@@ -27,7 +27,6 @@ from rodocp.compare.controllers import (
     short_name,
 )
 from rodocp.compare.data import (
-    DATA_TRAJECTORIES,
     data_path,
     ensure_true_data,
     ensure_true_model,
@@ -35,6 +34,7 @@ from rodocp.compare.data import (
     true_model_file,
 )
 from rodocp.compare.runs import read_run_log, run_logged, run_target
+from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.summary import summarize
 from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key
 from rodocp.provenance import code_version

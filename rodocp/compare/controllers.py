@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rodocp.compare.data import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
+from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
@@ -201,7 +201,7 @@ def reusable(name: str) -> bool:
 
 def settings_record(trajectories: int) -> dict:
     """The comparison's settings, as recorded in every results file."""
-    from rodocp.compare.data import DATA_STEPS
+    from rodocp.compare.settings import DATA_STEPS
     from rodocp.compare.world import DT, POINTS_PER_SEGMENT, TRUE_ROBOTS
 
     return {"true_robots": TRUE_ROBOTS, "points_per_segment": POINTS_PER_SEGMENT, "dt": DT,

@@ -11,32 +11,17 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from rodocp.compare.settings import DATA_STEPS, RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.compare.world import POINTS_PER_SEGMENT, world_key
 from rodocp.control.scenario import Scenario
 from rodocp.koopman.model import KoopmanModel
 from rodocp.robot import Robot
 
-__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_KINDS", "STRAIN_MODEL_SETTINGS",
-           "RECOLLECTION_SETTINGS", "data_path", "ensure_true_data", "true_model_file",
+__all__ = ["STRAIN_KINDS", "data_path", "ensure_true_data", "true_model_file",
            "ensure_true_model", "true_model_descriptions", "strain_model_record"]
-
-DATA_TRAJECTORIES = 160
-"""Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
-paper used 480)."""
-DATA_STEPS = 250
-"""Steps of 10 ms per trajectory."""
 
 STRAIN_KINDS = ("strain", "strain-dagger")
 """The kinds of learned strain model of :func:`ensure_true_model`."""
-RECOLLECTION_SETTINGS = {"iterations": 4, "loops": 30, "steps": DATA_STEPS}
-"""The closed-loop re-collection of ``kind="strain-dagger"``: 4 rounds of 30 closed loops of
-the data's length (measured on the exact 2-segment robot: the median final RMS of 6 targets
-went from 137 mm to 26–29 mm in 4–5 rounds, then stayed)."""
-STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
-"""The learned strain model (:class:`rodocp.learned.model.StrainModel`): 3 Legendre coefficients
-per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
-the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
-5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
 
 
 def _stem(plant: Robot) -> str:
@@ -53,8 +38,8 @@ def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: 
                      progress=False) -> Path:
     """Collect (or resume) the true robot's ramp-and-hold data with the world's sensor noise.
 
-    ``trajectories`` of :data:`DATA_STEPS` steps; the schedules' seed is the true robot's
-    number. Returns the data set's path.
+    ``trajectories`` of :data:`~rodocp.compare.settings.DATA_STEPS` steps; the schedules'
+    seed is the true robot's number. Returns the data set's path.
     """
     from rodocp.collect import CollectionSettings, collect
     from rodocp.dataset import TrajectoryDataset
@@ -88,11 +73,13 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     fitted on all the data. With ``report``, a newly fitted model's quality warnings
     (:class:`rodocp.koopman.quality.KoopmanFitWarning`) are printed, and a cached model's
     recorded ones. ``kind="strain"``: the learned strain model
-    (:class:`rodocp.learned.model.StrainModel`, :data:`STRAIN_MODEL_SETTINGS`), fitted on the
-    first 90 % of the trajectories; the last 10 % give its recorded open-loop errors.
+    (:class:`rodocp.learned.model.StrainModel`,
+    :data:`~rodocp.compare.settings.STRAIN_MODEL_SETTINGS`), fitted on the first 90 % of the
+    trajectories; the last 10 % give its recorded open-loop errors.
     ``kind="strain-dagger"``: that model refined on its own closed loops on the true robot
-    (:func:`rodocp.learned.recollect.refine_by_closed_loop`, :data:`RECOLLECTION_SETTINGS`,
-    the world's sensor noise), the same trajectories held out.
+    (:func:`rodocp.learned.recollect.refine_by_closed_loop`,
+    :data:`~rodocp.compare.settings.RECOLLECTION_SETTINGS`, the world's sensor noise), the same
+    trajectories held out.
     """
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import Lifting

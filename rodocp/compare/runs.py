@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from rodocp.compare.controllers import CONTROLLERS, make_controller, reusable
-from rodocp.compare.data import DATA_TRAJECTORIES, ensure_true_model
+from rodocp.compare.data import ensure_true_model
+from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.world import DT, POINTS_PER_SEGMENT, world_key
 from rodocp.control.scenario import Scenario
 from rodocp.provenance import code_version

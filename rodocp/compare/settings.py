@@ -1,0 +1,28 @@
+"""The fixed settings of a comparison's data and learned models.
+
+The data every true robot gives (:data:`DATA_TRAJECTORIES` ramp-and-hold trajectories of
+:data:`DATA_STEPS` steps), the learned strain model's fit and its closed-loop re-collection.
+The controllers' settings are in :mod:`rodocp.compare.controllers`.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_MODEL_SETTINGS", "RECOLLECTION_SETTINGS"]
+
+DATA_TRAJECTORIES = 160
+"""Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
+paper used 480)."""
+DATA_STEPS = 250
+"""Steps of 10 ms per trajectory."""
+
+RECOLLECTION_SETTINGS = {"iterations": 4, "loops": 30, "steps": DATA_STEPS}
+"""The closed-loop re-collection of ``kind="strain-dagger"``: 4 rounds of 30 closed loops of
+the data's length. Chosen on a prototype on the exact 2-segment robot (the median final RMS of 6
+targets went from 137 mm to 26–29 mm in 4–5 rounds, then stayed); in the realistic scenario
+(20 targets) it took the 2-segment median from 105 to 60 mm and the 1-segment one from 0.93 to
+0.74 mm."""
+STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
+"""The learned strain model (:class:`rodocp.learned.model.StrainModel`): 3 Legendre coefficients
+per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
+the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
+5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
