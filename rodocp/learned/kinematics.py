@@ -154,8 +154,8 @@ class StrainKinematics:
         """Points of the strains ``z`` (nz,) or (N, nz): (ny,) or (N, ny)."""
         z = np.asarray(z, float)
         Z = np.atleast_2d(z)
-        Y = np.asarray(self.mapped("points", Z.shape[0])(Z.T, np.asarray(lengths, float)),
-                       float).T
+        L = np.repeat(np.asarray(lengths, float)[:, None], Z.shape[0], axis=1)
+        Y = self._buffered("points", Z.shape[0])(Z.T, L)[0].T
         return Y[0] if z.ndim == 1 else Y
 
     def fit(self, points: np.ndarray, lengths: np.ndarray, z0: np.ndarray | None = None, *,
@@ -214,8 +214,7 @@ class StrainKinematics:
             cost = c
             if np.max(np.abs(step)) < tol:
                 break
-        y, = self._buffered("points", N)(Z.T, L)
-        rms = np.sqrt(np.mean((y.T - Y) ** 2, axis=1) * 3.0)
+        rms = np.sqrt(np.mean((self.evaluate(Z, lengths) - Y) ** 2, axis=1) * 3.0)
         return Z, rms
 
     def fit_lengths(self, points: np.ndarray, guess: np.ndarray, z0: np.ndarray, *,

@@ -101,9 +101,10 @@ class LearnedPrediction:
         self.compile_info = kin.compile_info
         # on numpy buffers: converting the (ny, H·nz) Jacobian from a DM cost more than the rest
         # of the rollout (7 ms of 27 on 4 segments)
-        self._points_jacobian = BufferedFunction(
-            kin.mapped("points_jacobian", self.horizon),
-            np.repeat(np.asarray(model.lengths, float)[:, None], self.horizon, axis=1))
+        lengths = np.repeat(np.asarray(model.lengths, float)[:, None], self.horizon, axis=1)
+        self._points_jacobian = BufferedFunction(kin.mapped("points_jacobian", self.horizon),
+                                                 lengths)
+        self._points_only = BufferedFunction(kin.mapped("points", self.horizon), lengths)
         self._points = kin.points
         self.last_rollout = None  # the rod model's Newton starts: nothing to keep here
         self.steps_failed = 0
@@ -137,20 +138,19 @@ class LearnedPrediction:
             Zh[t + na] = A_rev @ Zh[t:t + na].ravel() + B_rev @ Uh[t:t + nb].ravel() + w
         out = na - 1 + self.sim.substeps * np.arange(1, self.horizon + 1)
         Z = Zh[out]
-        if sensitivities:
-            # ∂(Σ_j B_j u_{t−j})/∂V: B_j in the columns of the block of step t − j
-            G = np.zeros((T, nb_, nz, m))
-            for j in range(min(nb, T)):
-                G[np.arange(j, T), block[:T - j]] += B_u[j]
-            G = G.transpose(0, 2, 1, 3).reshape(T, nz, self.nv)
-            SZh = np.zeros((na + T, nz, self.nv))
-            for t in range(T):
-                SZh[t + na] = A_rev @ SZh[t:t + na].reshape(na * nz, -1) + G[t]
-            SZ = SZh[out]
+        if not sensitivities:  # the points alone: no Jacobian to compute
+            return self._points_only(Z.T)[0].T.ravel(), None
+        # ∂(Σ_j B_j u_{t−j})/∂V: B_j in the columns of the block of step t − j
+        G = np.zeros((T, nb_, nz, m))
+        for j in range(min(nb, T)):
+            G[np.arange(j, T), block[:T - j]] += B_u[j]
+        G = G.transpose(0, 2, 1, 3).reshape(T, nz, self.nv)
+        SZh = np.zeros((na + T, nz, self.nv))
+        for t in range(T):
+            SZh[t + na] = A_rev @ SZh[t:t + na].reshape(na * nz, -1) + G[t]
+        SZ = SZh[out]
         Y, J = self._points_jacobian(Z.T)
         Y = Y.T  # (H, ny)
-        if not sensitivities:
-            return Y.ravel(), None
         self._J = J = J.reshape(self.ny, self.horizon, -1).transpose(1, 0, 2)
         S = J @ SZ
         return Y.ravel(), S.reshape(-1, self.nv)
