@@ -24,3 +24,26 @@ def test_buffered_call_matches_direct_call_with_sparse_and_matrix_results():
     assert np.all(first == 2.0)
     with pytest.raises(TypeError):
         buffered(np.ones(3))
+
+
+def test_sparse_arguments_are_read_at_their_structural_non_zeros():
+    # a lower-triangular argument: the buffered call reads the dense array's triangle only
+    A = ca.MX.sym("A", ca.Sparsity.lower(3))
+    v = ca.MX.sym("v", 3)
+    f = ca.Function("f", [A, v], [ca.mtimes(A, v)])
+    L = np.tril(np.arange(1.0, 10.0).reshape(3, 3))
+    junk = L + np.triu(np.full((3, 3), 100.0), 1)  # entries outside the structure are ignored
+    got = BufferedFunction(f)(junk, np.array([1.0, -2.0, 0.5]))[0].ravel()
+    np.testing.assert_allclose(got, L @ np.array([1.0, -2.0, 0.5]), rtol=1e-15)
+
+
+def test_a_conic_by_name_takes_its_defaults_and_reports_its_stats():
+    # min ½|x|² − x₀  s.t.  x₀ + x₁ ≥ 2: the bounds left out are CasADi's (±inf)
+    qp = ca.conic("qp", "qpoases", {"h": ca.Sparsity.dense(2, 2), "a": ca.Sparsity.dense(1, 2)},
+                  {"printLevel": "none", "error_on_fail": False})
+    buffered = BufferedFunction(qp)
+    sol = buffered.named(h=np.eye(2), g=np.array([-1.0, 0.0]), a=np.ones((1, 2)), lba=[2.0])
+    np.testing.assert_allclose(sol["x"].ravel(), [1.5, 0.5], atol=1e-12)
+    assert buffered.stats()["success"]
+    with pytest.raises(TypeError, match="no free inputs"):
+        buffered.named(hessian=np.eye(2))

@@ -14,6 +14,7 @@ from rodocp.control import (
     target_from_shape,
 )
 from rodocp.control.nmpc import coarse_robot
+from rodocp.control.rti import QP_SOLVERS
 from rodocp.robot import load_robot
 from rodocp.rod.statics import solve_statics
 from rodocp.sim import Simulator
@@ -64,6 +65,33 @@ def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem():
     dV = np.linalg.solve(rti.L, V - np.tile(u_prev, len(rti.blocks)))
     assert np.all(np.abs(dV) < rti.du_max - 1e-3) and 0.05 < V.min() < V.max() < 7.95
     np.testing.assert_allclose(dV, gauss_newton, atol=1e-8 * np.abs(gauss_newton).max())
+
+
+def test_the_qp_solvers_agree_with_bounds_active():
+    # a large output error: the feedback's QP pushes block moves onto |Δu| ≤ du_max and
+    # block tensions onto 0 and u_max; every solver must find the same minimizer
+    plans = {}
+    for solver in QP_SOLVERS:
+        robot, rti = small_rti(solver=solver, r=3.0)
+        u_prev = np.full(robot.num_tendons, 0.5)
+        u_prev[0] = 7.6
+        rti.prediction.sim.reset(u_prev)
+        prepared = rti.prepare(rti.prediction.sim.save_state(), u_prev,
+                               np.tile(u_prev, len(rti.blocks)))
+        offset = np.tile([0.3, -0.2, 0.0], rti.prediction.ny // 3)
+        V, ok, status = rti.feedback(*rti.qp_data(prepared, offset), u_prev)
+        assert ok, (solver, status)
+        plans[solver] = V
+    dV = np.linalg.solve(rti.L, plans["daqp"] - np.tile(u_prev, len(rti.blocks)))
+    assert np.sum(np.abs(np.abs(dV) - rti.du_max) < 1e-9) >= 2  # moves at their bound
+    assert np.any(plans["daqp"] < 1e-9) or np.any(plans["daqp"] > rti.u_max - 1e-9)
+    np.testing.assert_allclose(plans["qpoases"], plans["daqp"], atol=1e-9)
+    np.testing.assert_allclose(plans["osqp"], plans["daqp"], atol=1e-3)  # OSQP's eps 1e-6
+
+
+def test_an_unknown_qp_solver_is_refused():
+    with pytest.raises(ValueError, match="solver must be one of"):
+        small_rti(solver="quadprog")
 
 
 def test_on_a_linear_plant_the_first_move_equals_the_finite_horizon_lqr_gain():

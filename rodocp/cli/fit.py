@@ -42,8 +42,7 @@ def _fit_strain(data, args: argparse.Namespace) -> int:
     from rodocp.compare.settings import STRAIN_MODEL_SETTINGS
     from rodocp.learned import StrainModel
 
-    settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
-    model = StrainModel.fit(data, progress=args.progress, **settings)
+    model = StrainModel.fit(data, progress=args.progress, **STRAIN_MODEL_SETTINGS)
     model.save(args.out)
     print(f"fit {model.describe()} in {model.provenance['fit_seconds']:.1f} s; spectral "
           f"radius {model.spectral_radius():.4f}; wrote {args.out}")

@@ -45,9 +45,12 @@ refreshed every 3 re-plans: the NMPC that ``rodocp demo`` and ``rodocp control -
 nmpc`` run."""
 
 
-STRAIN_RTI_SETTINGS = dict(RTI_SETTINGS, strain_disturbance_gain=0.05)
+STRAIN_RTI_SETTINGS = dict(RTI_SETTINGS, strain_disturbance_gain=0.05, solver="osqp")
 """:class:`rodocp.learned.controller.StrainRTI`: the RTI's problem on the learned model, its state
-measured, with an offset-free estimate of the strain dynamics' disturbance."""
+measured, with an offset-free estimate of the strain dynamics' disturbance. Its QP by OSQP, as
+in the committed learned-control results (StrainRTI's default, DAQP, solves the same QP
+exactly, 2e-5 N from OSQP's solutions, in a twentieth of the time: ``benchmarks/learned_rti.py``
+times both and gives their closed loops' errors)."""
 
 
 @dataclass(frozen=True)

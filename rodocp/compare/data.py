@@ -124,8 +124,7 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
         return model
     ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
     if kind == "strain":
-        settings = dict(STRAIN_MODEL_SETTINGS, delays=tuple(STRAIN_MODEL_SETTINGS["delays"]))
-        model = StrainModel.fit(ds, validation_fraction=0.1, **settings)
+        model = StrainModel.fit(ds, validation_fraction=0.1, **STRAIN_MODEL_SETTINGS)
     else:
         from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
         from rodocp.learned.recollect import refine_by_closed_loop

@@ -21,7 +21,7 @@ the data's length. Chosen on a prototype on the exact 2-segment robot (the media
 targets went from 137 mm to 26–29 mm in 4–5 rounds, then stayed); in the realistic scenario
 (20 targets) it took the 2-segment median from 105 to 60 mm and the 1-segment one from 0.93 to
 0.74 mm."""
-STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": [8, 8], "ridge": 1e-6}
+STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": (8, 8), "ridge": 1e-6}
 """The learned strain model (:class:`rodocp.learned.model.StrainModel`): 3 Legendre coefficients
 per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
 the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from

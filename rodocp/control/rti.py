@@ -32,11 +32,24 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from rodocp._buffered import BufferedFunction
 from rodocp.control.linear_mpc import ControlStep
 from rodocp.control.nmpc import NonlinearMPC, RolloutTrace
 from rodocp.control.targets import Measurement, Target
 
-__all__ = ["Prepared", "RealTimeNMPC"]
+__all__ = ["QP_SOLVERS", "Prepared", "RealTimeNMPC"]
+
+QP_SOLVERS: dict[str, dict] = {
+    "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000,
+             "polish": False},
+    "qpoases": {"printLevel": "none", "sparse": False},
+    "daqp": {},
+}
+"""The feedback QP's CasADi conic plugins and rodocp's default options for each (OSQP's go in
+the plugin's ``osqp`` dict; ``solver_options`` are merged over them). On the
+learned 2-segment RTI's QPs (54 block moves, 54 tension bounds), cold-started: DAQP about
+0.5 ms, qpOASES 1.3–1.7 ms (12 active-set iterations, warm starts from the last re-plan do
+not save any), OSQP 4–5 ms and 2e-5 N from the exact solution."""
 
 
 class Prepared(NamedTuple):
@@ -65,7 +78,9 @@ class RealTimeNMPC(NonlinearMPC):
     Parameters
     ----------
     solver
-        CasADi conic plugin for the QP: ``"osqp"`` (default) or ``"qpoases"``.
+        CasADi conic plugin for the QP, one of :data:`QP_SOLVERS`: ``"osqp"`` (default),
+        ``"qpoases"`` or ``"daqp"`` (a dual active-set method for small dense QPs: the same
+        solution as qpOASES, several times faster on these QPs; ``benchmarks/learned_rti.py``).
     solver_options
         Options of that plugin (merged over rodocp's defaults).
     refresh
@@ -103,6 +118,9 @@ class RealTimeNMPC(NonlinearMPC):
             raise ValueError(f"refresh_threshold must be a positive number or None, "
                              f"got {refresh_threshold!r}")
         self.refresh, self.refresh_threshold = refresh, refresh_threshold
+        if solver not in QP_SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(map(repr, QP_SOLVERS))}, "
+                             f"got {solver!r}")
         self._qp_solver, self._qp_options = solver, dict(solver_options or {})
         super().__init__(robot, **kwargs)
         if hasattr(self.prediction.sim, "newton"):  # a learned model has no Newton
@@ -122,18 +140,14 @@ class RealTimeNMPC(NonlinearMPC):
         # the input-move penalty r/n Σ |Δu_k|², as Hessian of ½ dVᵀ R dV
         self.R_moves = 2.0 * self.r / self.substeps * ML.T @ ML
         nv = nb * m
-        options = {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                            "max_iter": 4000, "polish": False},
-                   "qpoases": {"printLevel": "none", "sparse": False}}.get(self._qp_solver)
-        if options is None:
-            raise ValueError(f"solver must be 'osqp' or 'qpoases', got {self._qp_solver!r}")
-        plugin = {"osqp": {"osqp": dict(options, **self._qp_options),
-                           "warm_start_primal": True, "warm_start_dual": True},
-                  "qpoases": dict(options, **self._qp_options)}[self._qp_solver]
-        self._qp = ca.conic("rti_qp", self._qp_solver,
-                            {"h": ca.Sparsity.dense(nv, nv), "a": ca.DM(self.L).sparsity()},
-                            dict(plugin, error_on_fail=False))
-        self._A = ca.DM(self.L)
+        options = dict(QP_SOLVERS[self._qp_solver], **self._qp_options)
+        plugin = ({"osqp": options, "warm_start_primal": True, "warm_start_dual": True}
+                  if self._qp_solver == "osqp" else options)
+        # called on numpy buffers: the dict call's conversions cost 0.5 ms, DAQP's solve 0.1
+        self._qp = BufferedFunction(ca.conic(
+            "rti_qp", self._qp_solver,
+            {"h": ca.Sparsity.dense(nv, nv), "a": ca.DM(self.L).sparsity()},
+            dict(plugin, error_on_fail=False)))
         self._clear_run()
 
     def reset(self, measurement: Measurement, target: Target,
@@ -229,14 +243,14 @@ class RealTimeNMPC(NonlinearMPC):
         tiled = np.tile(u_prev, len(self.blocks))
         big = 1e20
         du = big if self.du_max is None else self.du_max
-        args = {"h": Hqp, "g": g, "a": self._A, "lba": -tiled, "uba": self.u_max - tiled,
+        args = {"h": Hqp, "g": g, "a": self.L, "lba": -tiled, "uba": self.u_max - tiled,
                 "lbx": np.full(g.size, -du), "ubx": np.full(g.size, du)}
         if self._qp_warm is not None:
             args.update(x0=self._qp_warm[0], lam_x0=self._qp_warm[1], lam_a0=self._qp_warm[2])
-        sol = self._qp(**args)
+        sol = self._qp.named(**args)
         stats = self._qp.stats()
         status = str(stats.get("return_status", ""))
-        dV = np.asarray(sol["x"], float).ravel()
+        dV = sol["x"].ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(dV)):
             self._qp_warm = None
             return np.asarray(u_prev, float).copy(), False, status or "QP failed"

@@ -45,6 +45,9 @@ class StrainRTI(RealTimeNMPC):
         Gain β of the offset-free estimate of a constant disturbance w of the strain update:
         w ← w + β Δw, with Δw what explains the last re-plan's prediction error of the strains
         (0: no estimate).
+    solver
+        The feedback QP's solver (:data:`~rodocp.control.rti.QP_SOLVERS`). Default DAQP: the
+        exact solution in about 0.2 ms on two segments, where OSQP takes 4–5 ms.
     **kwargs
         As :class:`~rodocp.control.RealTimeNMPC` (no robot: the model is the prediction).
 
@@ -60,7 +63,7 @@ class StrainRTI(RealTimeNMPC):
     """
 
     def __init__(self, model: StrainModel, *, ik_iterations: int = 3,
-                 strain_disturbance_gain: float = 0.05, **kwargs):
+                 strain_disturbance_gain: float = 0.05, solver: str = "daqp", **kwargs):
         if not 0 <= strain_disturbance_gain <= 1:
             raise ValueError(f"strain_disturbance_gain must be in [0, 1], got "
                              f"{strain_disturbance_gain!r}")
@@ -68,7 +71,7 @@ class StrainRTI(RealTimeNMPC):
         if abs(model.dt - plant_dt) > 1e-12:
             raise ValueError(f"the model's step ({model.dt}) must be the plant's ({plant_dt}): "
                              f"its state holds the strains of consecutive frames")
-        super().__init__(None, model=model, **kwargs)
+        super().__init__(None, model=model, solver=solver, **kwargs)
         self.strain_model, self.ik_iterations = model, int(ik_iterations)
         self.strain_disturbance_gain = float(strain_disturbance_gain)
         sim = self.prediction.sim

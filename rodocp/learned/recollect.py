@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from rodocp.learned.model import StrainModel
+from rodocp.progress import Progress, progress_bar
 
 __all__ = ["RecordingSensor", "refine_by_closed_loop"]
 
@@ -48,7 +49,7 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
                           noise_mm: float = 0.0, seed: int = 0,
                           controller_settings: dict | None = None,
                           store: str | Path | None = None,
-                          progress: bool = False) -> StrainModel:
+                          progress: Progress = False) -> StrainModel:
     """Refine ``model`` on closed loops of :class:`~rodocp.learned.StrainRTI` on ``plant``.
 
     Parameters
@@ -85,7 +86,8 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         ends). A round found there is read instead of run, so an interrupted refinement
         resumes where it stopped, with the same result (the refits are deterministic).
     progress
-        Print a line per round.
+        A progress report of each round's closed loops (see
+        :func:`rodocp.progress.progress_bar`), and a line per round.
 
     Returns
     -------
@@ -135,7 +137,8 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
                 finals, failed = list(f["final_rms_mm"]), int(f["failed"])
         else:
             new_points, new_tensions, finals, failed = _round(
-                model, plant, sim, r, int(loops), steps, noise_mm, seed, settings)
+                model, plant, sim, r, int(loops), steps, noise_mm, seed, settings,
+                progress=progress, desc=f"closed-loop round {r + 1}/{iterations}")
             if saved is not None:
                 store.mkdir(parents=True, exist_ok=True)
                 np.savez(saved, points=np.array(new_points).reshape(-1, *points.shape[1:]),
@@ -166,7 +169,8 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
 
 
 def _round(model: StrainModel, plant, sim, r: int, loops: int, steps: int, noise_mm: float,
-           seed: int, settings: dict) -> tuple[list, list, list, int]:
+           seed: int, settings: dict, *, progress: Progress = False,
+           desc: str = "") -> tuple[list, list, list, int]:
     """Round ``r``'s closed loops: what was measured, the tensions (with the zero row before
     the first step), the final RMS (mm) of each and how many failed."""
     from rodocp.control.closed_loop import run_closed_loop
@@ -177,7 +181,7 @@ def _round(model: StrainModel, plant, sim, r: int, loops: int, steps: int, noise
 
     P = model.kinematics.points_per_segment
     new_points, new_tensions, finals, failed = [], [], [], 0
-    for j in range(loops):
+    for j in progress_bar(range(loops), desc=desc, unit="loop", progress=progress):
         target_seed = r * loops + j
         target = random_target(plant, target_seed, points_per_segment=P,
                                stream=Stream.TUNING_TARGETS)
