@@ -46,6 +46,24 @@ def test_kinematics_give_analytic_arcs_on_two_segments():
     np.testing.assert_allclose(Y[10:], Y[9] + local @ R.T, atol=1e-14)
 
 
+def test_kinematics_stay_exact_for_strongly_curled_segments():
+    # 60 rad/m on a 1 m segment: 3 rad per constant-curvature step, where the series of the
+    # arc step alone leave the rotations (a diverged 3-segment loop met this)
+    kin = StrainKinematics(1, 10)
+    for kappa in (0.5, 25.0, 60.0):
+        z = np.zeros(kin.nz)
+        z[0] = kappa
+        Y = kin.evaluate(z, [1.0]).reshape(-1, 3)
+        np.testing.assert_allclose(Y, _arc(kappa, np.arange(1, 11) / 10), atol=1e-12)
+        _, J = kin.points_jacobian(z, [1.0])
+        J = np.asarray(J)
+        dz = np.zeros(kin.nz)
+        dz[0] = 1e-6
+        fd = (kin.evaluate(z + dz, [1.0]) - kin.evaluate(z - dz, [1.0])) / 2e-6
+        np.testing.assert_allclose(J[:, 0], fd, atol=1e-7)
+        assert np.abs(J).max() < 2.0  # a point moves at most its arclength per unit strain
+
+
 def test_strain_fit_recovers_strains_and_lengths():
     kin = StrainKinematics(2, 10)
     rng = np.random.default_rng(3)

@@ -239,7 +239,14 @@ class RealTimeNMPC(NonlinearMPC):
 
     def feedback(self, Hqp: np.ndarray, g: np.ndarray, u_prev: np.ndarray
                  ) -> tuple[np.ndarray, bool, str]:
-        """Feedback: one warm-started QP solve; the block tensions (num_blocks·m,)."""
+        """Feedback: one warm-started QP solve; the block tensions (num_blocks·m,).
+
+        A QP that cannot be solved (data not finite, the solver failing or raising, e.g.
+        OSQP's "KKT matrix is not quasidefinite" on a diverged model's sensitivities) holds
+        the input: the re-plan counts as failed, with the reason as its status."""
+        if not (np.all(np.isfinite(Hqp)) and np.all(np.isfinite(g))):
+            self._qp_warm = None
+            return np.asarray(u_prev, float).copy(), False, "QP data not finite"
         tiled = np.tile(u_prev, len(self.blocks))
         big = 1e20
         du = big if self.du_max is None else self.du_max
@@ -247,7 +254,12 @@ class RealTimeNMPC(NonlinearMPC):
                 "lbx": np.full(g.size, -du), "ubx": np.full(g.size, du)}
         if self._qp_warm is not None:
             args.update(x0=self._qp_warm[0], lam_x0=self._qp_warm[1], lam_a0=self._qp_warm[2])
-        sol = self._qp.named(**args)
+        try:
+            sol = self._qp.named(**args)
+        except RuntimeError as exc:  # the solver's memory may be broken: a fresh one
+            self._qp, self._qp_warm = BufferedFunction(self._qp.function), None
+            reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else "raised"
+            return np.asarray(u_prev, float).copy(), False, f"QP solver error: {reason}"
         stats = self._qp.stats()
         status = str(stats.get("return_status", ""))
         dV = sol["x"].ravel()

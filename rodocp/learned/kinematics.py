@@ -42,14 +42,27 @@ _COS = [1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800]
 _REM = [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800]
 
 
+def _arc_coefficients(t):
+    """sin θ/θ, (1 − cos θ)/θ² and (θ − sin θ)/θ³ of t = θ²: the series below θ = 1 (no 0/0),
+    the closed forms above it. The series alone diverge from them beyond θ ≈ 2 (a step of a
+    strongly curled frame: at θ = 3 the frames stop being rotations, and a diverged loop's
+    points' Jacobian reached 1e61)."""
+    theta = ca.sqrt(ca.fmax(t, 1.0))  # the closed forms' argument, never 0
+    exact = (ca.sin(theta) / theta, (1 - ca.cos(theta)) / theta ** 2,
+             (theta - ca.sin(theta)) / theta ** 3)
+    return tuple(ca.if_else(t < 1.0, _series(t, c), e)
+                 for c, e in zip((_SIN, _COS, _REM), exact, strict=True))
+
+
 def _arc_step(R, p, kx, ky, h):
     """Frame (R, p) after an arc of length h with body curvature (kx, ky, 0)."""
     phi = ca.vertcat(kx * h, ky * h, 0)
     t = kx ** 2 * h ** 2 + ky ** 2 * h ** 2
     K = ca.skew(phi)
     K2 = K @ K
-    E = ca.DM.eye(3) + _series(t, _SIN) * K + _series(t, _COS) * K2
-    V = ca.DM.eye(3) + _series(t, _COS) * K + _series(t, _REM) * K2
+    sin_c, cos_c, rem_c = _arc_coefficients(t)
+    E = ca.DM.eye(3) + sin_c * K + cos_c * K2
+    V = ca.DM.eye(3) + cos_c * K + rem_c * K2
     return R @ E, p + h * (R @ V[:, 2])
 
 

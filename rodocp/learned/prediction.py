@@ -105,14 +105,12 @@ class LearnedPrediction:
         self._points_jacobian = BufferedFunction(kin.mapped("points_jacobian", self.horizon),
                                                  lengths)
         self._points_only = BufferedFunction(kin.mapped("points", self.horizon), lengths)
-        self._points = kin.points
         self.last_rollout = None  # the rod model's Newton starts: nothing to keep here
         self.steps_failed = 0
 
     def points(self) -> np.ndarray:
         """Points of the model's current state, flattened (3P,)."""
-        z = self.sim.C @ self.sim.x
-        return np.asarray(self._points(z, self.model.lengths), float).ravel()
+        return self.model.kinematics.evaluate(self.sim.C @ self.sim.x, self.model.lengths)
 
     def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True,
                 previous=None) -> tuple[np.ndarray, np.ndarray | None]:
