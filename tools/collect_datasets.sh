@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Collect the studies' data sets of all five robots: training 480 x 250 (seed 0) and held-out
 # 200 x 200 (seed 1), as <data>/<N>seg.zarr and <data>/<N>seg_test.zarr. Resumable.
-#   bash tools/collect_datasets.sh /work/data_paper paper
-#   bash tools/collect_datasets.sh /work/data full
+#   bash tools/collect_datasets.sh data/paper paper
+#   bash tools/collect_datasets.sh data/full full
 set -euo pipefail
 data=${1:?usage: collect_datasets.sh DATA_FOLDER full|paper [WORKERS]}
 dynamics=${2:?usage: collect_datasets.sh DATA_FOLDER full|paper [WORKERS]}
