@@ -77,6 +77,21 @@ def test_strain_fit_recovers_strains_and_lengths():
     np.testing.assert_allclose(L, [1.0, 0.7], atol=1e-3)
 
 
+def test_gauss_newton_step_solves_the_damped_normal_equations():
+    kin = StrainKinematics(2, 10)
+    rng = np.random.default_rng(5)
+    z, lengths = rng.normal(0.0, 1.0, kin.nz), np.array([1.0, 0.7])
+    y = kin.evaluate(rng.normal(0.0, 1.0, kin.nz), lengths)
+    points, J = (np.asarray(a, float) for a in kin.points_jacobian(z, lengths))
+    r = points.ravel() - y
+    JtJ = J.T @ J
+    A = JtJ + (1e-3 * np.trace(JtJ) / kin.nz + 1e-6) * np.eye(kin.nz)
+    cost, step = kin.gauss_newton_step(z, lengths, y, 1e-3, 1e-6)
+    assert float(cost) == pytest.approx(r @ r, rel=1e-12)
+    np.testing.assert_allclose(np.asarray(step).ravel(), -np.linalg.solve(A, J.T @ r),
+                               rtol=1e-9, atol=1e-12)
+
+
 def _oscillators(rng, S, m, N, T, dt):
     """Trajectories of points of a known linear strain system: damped oscillators per strain
     coordinate, driven through a random input matrix by random ramps."""

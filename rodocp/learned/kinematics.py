@@ -92,6 +92,10 @@ class StrainKinematics:
         (z, lengths) ↦ the points (P·S, 3) flattened row by row (as ``Measurement.points``).
     points_jacobian : casadi.Function
         (z, lengths) ↦ (points, ∂points/∂z).
+    gauss_newton_step : casadi.Function
+        (z, lengths, points, damping, ridge) ↦ (cost, step): the squared point residual at z
+        and the damped Gauss–Newton step towards the measured ``points``, (JᵀJ + (λ·s + ridge)
+        I) step = −Jᵀr with s the mean of diag(JᵀJ), for :meth:`fit`.
 
     The functions are compiled to C once per layout (:func:`rodocp.compile.compiled_functions`).
     """
@@ -117,20 +121,39 @@ class StrainKinematics:
         self.points = funcs["strain_points"]
         self.points_jacobian = funcs["strain_points_jacobian"]
         self.points_length_jacobian = funcs["strain_points_length_jacobian"]
+        self.gauss_newton_step = funcs["strain_gauss_newton_step"]
 
     def _build(self) -> dict[str, ca.Function]:
         z, lengths = ca.SX.sym("z", self.nz), ca.SX.sym("lengths", self.num_segments)
         Y = self._expression(z, lengths)
+        points_jacobian = ca.Function("strain_points_jacobian", [z, lengths],
+                                      [Y, ca.jacobian(Y, z)], ["z", "lengths"],
+                                      ["points", "dpoints_dz"])
         return {
             "strain_points": ca.Function("strain_points", [z, lengths], [Y],
                                          ["z", "lengths"], ["points"]),
-            "strain_points_jacobian": ca.Function(
-                "strain_points_jacobian", [z, lengths], [Y, ca.jacobian(Y, z)],
-                ["z", "lengths"], ["points", "dpoints_dz"]),
+            "strain_points_jacobian": points_jacobian,
+            "strain_gauss_newton_step": self._gauss_newton_step(points_jacobian),
             "strain_points_length_jacobian": ca.Function(
                 "strain_points_length_jacobian", [z, lengths],
                 [Y, ca.jacobian(Y, ca.vertcat(z, lengths))],
                 ["z", "lengths"], ["points", "dpoints"])}
+
+    def _gauss_newton_step(self, points_jacobian: ca.Function) -> ca.Function:
+        # MX over the SX Jacobian: the normal equations and their solve compiled, for the
+        # one-frame fits of a closed loop, where numpy's many small-array calls cost about as
+        # much as the Jacobian itself
+        z, lengths = ca.MX.sym("z", self.nz), ca.MX.sym("lengths", self.num_segments)
+        points, damping, ridge = ca.MX.sym("points", self.ny), ca.MX.sym("damping"), \
+            ca.MX.sym("ridge")
+        Y, J = points_jacobian(z, lengths)
+        r = Y - points
+        JtJ = ca.mtimes(J.T, J)
+        A = JtJ + (damping * ca.trace(JtJ) / self.nz + ridge) * ca.MX.eye(self.nz)
+        step = -ca.solve(A, ca.mtimes(J.T, r), "qr")
+        return ca.Function("strain_gauss_newton_step", [z, lengths, points, damping, ridge],
+                           [ca.sumsqr(r), step],
+                           ["z", "lengths", "points", "damping", "ridge"], ["cost", "step"])
 
     def _expression(self, z, lengths):
         M, P, d = self.modes, self.points_per_segment, self.substeps
@@ -198,31 +221,27 @@ class StrainKinematics:
         Y = np.asarray(points, float).reshape(len(points), -1)
         N = Y.shape[0]
         Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
-        f = self._buffered("points_jacobian", N)
+        f = self._buffered("gauss_newton_step", N)
         L = np.repeat(np.asarray(lengths, float)[:, None], N, axis=1)
+        Yt, ridges = Y.T.copy(), np.full(N, float(ridge))
 
-        def residual(Z):
-            y, J = f(Z.T, L)
-            return y.T - Y, J.reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+        def gauss_newton(Z, lam):
+            c, s = f(Z.T, L, Yt, lam, ridges)
+            return c.ravel(), s.T
 
         lam = np.full(N, 1e-6)
         cost, step = None, np.zeros_like(Z)
         for _ in range(iterations):
-            r, J = residual(Z)
-            c = np.sum(r ** 2, axis=1)
+            before = lam
+            lam = lam if cost is None else np.maximum(lam / 3.0, 1e-9)
+            c, s = gauss_newton(Z, lam)
             if cost is not None:  # undo the steps that raised the cost, with more damping
                 worse = c > cost
-                Z[worse] -= step[worse]
-                lam = np.where(worse, lam * 10.0, np.maximum(lam / 3.0, 1e-9))
                 if np.any(worse):
-                    r, J = residual(Z)
-                    c = np.sum(r ** 2, axis=1)
-            Jt = J.transpose(0, 2, 1)
-            JtJ = Jt @ J
-            g = (Jt @ r[..., None])[..., 0]
-            scale = np.diagonal(JtJ, axis1=1, axis2=2).mean(axis=1)
-            A = JtJ + (lam * scale + ridge)[:, None, None] * np.eye(self.nz)
-            step = -np.linalg.solve(A, g[..., None])[..., 0]
+                    Z[worse] -= step[worse]
+                    lam = np.where(worse, before * 10.0, lam)
+                    c, s = gauss_newton(Z, lam)
+            step = s
             Z += step
             cost = c
             if np.max(np.abs(step)) < tol:
