@@ -90,6 +90,13 @@ def test_gauss_newton_step_solves_the_damped_normal_equations():
     assert float(cost) == pytest.approx(r @ r, rel=1e-12)
     np.testing.assert_allclose(np.asarray(step).ravel(), -np.linalg.solve(A, J.T @ r),
                                rtol=1e-9, atol=1e-12)
+    # a frame fitted alone (the compiled steps) and among others (numpy's batched ones)
+    noisy = y + rng.normal(0.0, 5e-4, y.shape)
+    start = np.stack([z, z + 0.1])
+    alone, alone_rms = kin.fit(noisy[None], lengths, start[:1], iterations=4)
+    batched, batched_rms = kin.fit(np.stack([noisy, noisy]), lengths, start, iterations=4)
+    np.testing.assert_allclose(alone[0], batched[0], rtol=1e-9, atol=1e-12)
+    assert alone_rms[0] == pytest.approx(batched_rms[0], rel=1e-9)
 
 
 def _oscillators(rng, S, m, N, T, dt):

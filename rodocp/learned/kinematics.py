@@ -95,7 +95,7 @@ class StrainKinematics:
     gauss_newton_step : casadi.Function
         (z, lengths, points, damping, ridge) ↦ (cost, step): the squared point residual at z
         and the damped Gauss–Newton step towards the measured ``points``, (JᵀJ + (λ·s + ridge)
-        I) step = −Jᵀr with s the mean of diag(JᵀJ), for :meth:`fit`.
+        I) step = −Jᵀr with s the mean of diag(JᵀJ), for :meth:`fit` of one frame.
 
     The functions are compiled to C once per layout (:func:`rodocp.compile.compiled_functions`).
     """
@@ -221,14 +221,7 @@ class StrainKinematics:
         Y = np.asarray(points, float).reshape(len(points), -1)
         N = Y.shape[0]
         Z = np.zeros((N, self.nz)) if z0 is None else np.array(z0, float).reshape(N, self.nz)
-        f = self._buffered("gauss_newton_step", N)
-        L = np.repeat(np.asarray(lengths, float)[:, None], N, axis=1)
-        Yt, ridges = Y.T.copy(), np.full(N, float(ridge))
-
-        def gauss_newton(Z, lam):
-            c, s = f(Z.T, L, Yt, lam, ridges)
-            return c.ravel(), s.T
-
+        gauss_newton = self._gauss_newton(Y, lengths, ridge)
         lam = np.full(N, 1e-6)
         cost, step = None, np.zeros_like(Z)
         for _ in range(iterations):
@@ -248,6 +241,34 @@ class StrainKinematics:
                 break
         rms = np.sqrt(np.mean((self.evaluate(Z, lengths) - Y) ** 2, axis=1) * 3.0)
         return Z, rms
+
+    def _gauss_newton(self, Y: np.ndarray, lengths: np.ndarray, ridge: float):
+        """(Z, damping) ↦ (cost, step) of every frame towards its measured points Y (N, ny).
+
+        One frame (a closed loop's) takes the compiled step; many take numpy's batched normal
+        equations, whose matrix products beat N compiled ones."""
+        N = Y.shape[0]
+        L = np.repeat(np.asarray(lengths, float)[:, None], N, axis=1)
+        if N == 1:
+            step_function, ridges = self._buffered("gauss_newton_step", 1), np.array([ridge])
+
+            def compiled(Z, lam):
+                c, s = step_function(Z.T, L, Y.T, lam, ridges)
+                return c.ravel(), s.T
+            return compiled
+        f = self._buffered("points_jacobian", N)
+
+        def batched(Z, lam):
+            y, J = f(Z.T, L)
+            r = y.T - Y
+            J = J.reshape(self.ny, N, self.nz).transpose(1, 0, 2)
+            Jt = J.transpose(0, 2, 1)
+            JtJ = Jt @ J
+            scale = np.diagonal(JtJ, axis1=1, axis2=2).mean(axis=1)
+            A = JtJ + (lam * scale + ridge)[:, None, None] * np.eye(self.nz)
+            step = -np.linalg.solve(A, (Jt @ r[..., None]))[..., 0]
+            return np.sum(r ** 2, axis=1), step
+        return batched
 
     def fit_lengths(self, points: np.ndarray, guess: np.ndarray, z0: np.ndarray, *,
                     iterations: int = 30) -> np.ndarray:
