@@ -280,6 +280,25 @@ def test_koopman_vs_nmpc_keeps_the_rows_of_an_earlier_log(monkeypatch):
     assert rti["solve_time_ratio_to_koopman"] == pytest.approx(10.0)
 
 
+def test_strain_model_structure_study_agrees_with_the_models_recorded_errors(tmp_path,
+                                                                          monkeypatch):
+    results = tmp_path / "results"
+    argv = ["--data", str(tmp_path / "data"), *PAPER, "--segments", "1", "--trajectories",
+            "6", "--regions", "2", "--results", str(results)]
+    run_study("strain_model_structure.py", argv, monkeypatch)  # raises if they disagree
+    out = json.loads((results / "strain_model_structure.json").read_text())
+    row = out["table"]["tendon_1seg"]
+    assert row["trajectories"] == 6 and row["held_out"] == 1
+    errors = row["held_out_rms_mm"]
+    assert set(errors) == {"linear ARX", "piecewise ARX, 2 regions",
+                           "piecewise ARX, 2 regions, switching", "ARX + tension × strain"}
+    for e in errors.values():
+        assert list(e) == ["0.10 s", "0.25 s", "0.50 s"] and all(0 < v < 1e3 for v in e.values())
+    assert errors["linear ARX"]["0.10 s"] == pytest.approx(
+        row["model_validation"]["h10_rms_mm"], rel=1e-6)
+    assert (results / "strain_model_structure.png").is_file()
+
+
 def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, monkeypatch):
     data, results = tmp_path / "data", tmp_path / "results"
     argv = ["--data", str(data), *PAPER, "--scenario", "mismatch", "--segments", "1",

@@ -29,7 +29,7 @@ import numpy as np
 from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
-__all__ = ["StrainModel", "dataset_strains"]
+__all__ = ["StrainModel", "arx_regression", "dataset_strains", "ridge_least_squares"]
 
 
 def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarray,
@@ -315,21 +315,32 @@ def _chord_lengths(points: np.ndarray, P: int, S: int) -> np.ndarray:
     return np.median(chords.sum(axis=2), axis=0)
 
 
-def _fit_arx(Z: np.ndarray, U: np.ndarray, na: int, nb: int, ridge: float
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Ridge least squares of z_{k+1} on (z_k … z_{k−na+1}, u_k … u_{k−nb+1})."""
+def arx_regression(Z: np.ndarray, U: np.ndarray, na: int, nb: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The ARX regression of trajectories' strains Z (N, T+1, nz) and inputs U (N, T, m):
+    rows (z_k … z_{k−na+1}, u_k … u_{k−nb+1}) and targets z_{k+1}, step by step (all
+    trajectories' step k, then k + 1, …)."""
     k0 = max(na, nb) - 1
-    T = Z.shape[1] - 1
     rows, targets = [], []
-    for k in range(k0, T):
+    for k in range(k0, Z.shape[1] - 1):
         rows.append(np.concatenate([Z[:, k - i] for i in range(na)]
                                    + [U[:, k - j] for j in range(nb)], axis=1))
         targets.append(Z[:, k + 1])
-    X, Yn = np.concatenate(rows), np.concatenate(targets)
-    nz, m = Z.shape[2], U.shape[2]
+    return np.concatenate(rows), np.concatenate(targets)
+
+
+def ridge_least_squares(X: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
+    """K minimizing ‖X Kᵀ − Y‖² + ridge · mean(diag XᵀX) ‖K‖² (scale-free ridge)."""
     G = X.T @ X
     G += ridge * np.trace(G) / G.shape[0] * np.eye(G.shape[0])
-    K = np.linalg.solve(G, X.T @ Yn).T  # (nz, na·nz + nb·m)
+    return np.linalg.solve(G, X.T @ Y).T
+
+
+def _fit_arx(Z: np.ndarray, U: np.ndarray, na: int, nb: int, ridge: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge least squares of z_{k+1} on (z_k … z_{k−na+1}, u_k … u_{k−nb+1})."""
+    nz, m = Z.shape[2], U.shape[2]
+    K = ridge_least_squares(*arx_regression(Z, U, na, nb), ridge)  # (nz, na·nz + nb·m)
     A_z = K[:, :na * nz].reshape(nz, na, nz).transpose(1, 0, 2)
     B_u = K[:, na * nz:].reshape(nz, nb, m).transpose(1, 0, 2)
     return A_z, B_u
