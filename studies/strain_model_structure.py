@@ -14,7 +14,13 @@ held-out trajectories, the last 10 % of the data set, the data's own tensions):
 * ``piecewise ARX, K regions, switching``: the region chosen again at every step (nonlinear);
 * ``ARX + tension × strain``: the rows gain u_k ⊗ z_k, an input-dependent (bilinear) term.
 
-    python studies/strain_model_structure.py --data DATA --segments 2,3
+With ``--closed-loop-targets N`` the RTI of the comparison (``StrainRTI``,
+``STRAIN_RTI_SETTINGS``) also runs on the true robot, with the scenario's sensor noise, to N
+tuning targets (seeds 100, 101, …; their noise from the runs of the same seeds): on the linear
+ARX, and on each piecewise ARX with the region of the measured strains chosen again at every
+re-plan (fresh sensitivities when it changes).
+
+    python studies/strain_model_structure.py --data DATA --segments 2,3 --closed-loop-targets 6
 
 ``DATA`` is the comparison's data folder (``studies/control_quality.py --data``): true robot
 0's data set and strain model are collected and fitted there if missing. Writes
@@ -24,6 +30,7 @@ strain_model_structure.json and .png to studies/results/learned.
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,10 +38,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import command, random_streams, study_parser, study_robot, write_results  # noqa: E402
 
+from rodocp.learned import StrainRTI  # noqa: E402
+from rodocp.learned.prediction import LearnedSim  # noqa: E402
+
 HORIZONS = (10, 25, 50)
 """Prediction steps of the errors (0.1, 0.25 and 0.5 s at the data's 0.01 s step)."""
 STRIDE = 10
 """Steps between two prediction starts along a held-out trajectory."""
+TUNING_SEED = 100
+"""The first tuning target (and noise run) of the closed loops."""
 
 
 def linear_features(x: np.ndarray, z: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -120,8 +132,79 @@ def held_out_errors(structure: Structure, kin, lengths: np.ndarray, points: np.n
     return {f"{h * dt:.2f} s": 1e3 * float(np.median(v)) for h, v in errors.items()}
 
 
+def region_models(base, structure: Structure) -> list:
+    """The strain models of a piecewise ARX structure's regions (``base`` with their gains)."""
+    na, nb = base.delays
+    nz, m = base.kinematics.nz, base.num_inputs
+    return [replace(base, A_z=G[:, :na * nz].reshape(nz, na, nz).transpose(1, 0, 2),
+                    B_u=G[:, na * nz:].reshape(nz, nb, m).transpose(1, 0, 2))
+            for G in structure.gains]
+
+
+class RegionSwitchingRTI(StrainRTI):
+    """:class:`~rodocp.learned.StrainRTI` on a piecewise ARX structure: at every re-plan its
+    prediction takes the model of the region of the last measured strains."""
+
+    def __init__(self, base, structure: Structure, **settings):
+        self.models, self.structure = region_models(base, structure), structure
+        super().__init__(self.models[0], **settings)
+        self.sims = [LearnedSim(model, self.prediction.sim.substeps) for model in self.models]
+        self.region, self.switches = 0, 0
+
+    def _use(self, region: int) -> None:
+        if region == self.region:
+            return
+        prediction, sim = self.prediction, self.sims[region]
+        prediction.model = prediction.sim.model = self.strain_model = self.models[region]
+        prediction.sim.A, prediction.sim.B, prediction.sim.E = sim.A, sim.B, sim.E
+        prediction.__dict__.pop("_CA", None)  # the state sensitivity's powers of A
+        self._explain = np.linalg.pinv(prediction.sim.C @ prediction.sim.E)
+        self._linearization = None  # new sensitivities at this re-plan
+        self.region, self.switches = region, self.switches + 1
+
+    def control(self, measurement):
+        if self.reference is not None and self._calls % self.substeps == 0 \
+                and self._z is not None:
+            self._use(self.structure.region(self._z))
+        return super().control(measurement)
+
+
+def closed_loops(plant, w, base, structures: list[Structure], targets: int, steps: int
+                 ) -> dict:
+    """Final RMS (mm) of the RTI on the linear ARX and on each frozen-region piecewise ARX
+    (switching at re-plans), on the true robot to ``targets`` tuning targets."""
+    from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
+    from rodocp.compare.world import DT, POINTS_PER_SEGMENT
+    from rodocp.control import random_target, run_closed_loop
+    from rodocp.random_streams import Stream
+    from rodocp.sim import Simulator
+
+    simulator = Simulator(plant, dt=DT)
+    seeds = [TUNING_SEED + j for j in range(targets)]
+    out = {}
+    for s in structures:
+        if s.features is not linear_features or s.switching:
+            continue
+        final, switches = [], []
+        for seed in seeds:
+            ctrl = (StrainRTI(base, **STRAIN_RTI_SETTINGS) if s.centres is None
+                    else RegionSwitchingRTI(base, s, **STRAIN_RTI_SETTINGS))
+            target = random_target(plant, seed, stream=Stream.TUNING_TARGETS,
+                                   random_streams=w.random_streams)
+            res = run_closed_loop(plant, ctrl, target, steps, simulator=simulator,
+                                  sensor=w.sensor(POINTS_PER_SEGMENT, run=seed))
+            final.append(float(res.final_rms_mm()))
+            switches.append(int(getattr(ctrl, "switches", 0)))
+        out[s.name] = {"seeds": seeds, "final_rms_mm": final,
+                       "final_rms_mm_median": float(np.median(final)),
+                       "region_switches": switches}
+        print(f"  closed loop, {s.name:32s} median final RMS "
+              f"{out[s.name]['final_rms_mm_median']:7.1f} mm", flush=True)
+    return out
+
+
 def study(data: Path, segments: int, dynamics: str, trajectories: int, regions: list[int],
-          seed: int) -> dict:
+          seed: int, targets: int = 0, steps: int = 200) -> dict:
     """The structures' held-out errors on true robot 0's data of one robot."""
     from rodocp.compare.data import ensure_true_data, ensure_true_model
     from rodocp.compare.settings import STRAIN_MODEL_SETTINGS
@@ -141,8 +224,9 @@ def study(data: Path, segments: int, dynamics: str, trajectories: int, regions: 
     held = int(model.provenance["validation_trajectories"])
     train, test = slice(0, len(Z) - held), slice(len(Z) - held, len(Z))
     rows = {}
-    for s in fit_structures(Z[train], U[train], delays, STRAIN_MODEL_SETTINGS["ridge"],
-                            regions, seed):
+    structures = fit_structures(Z[train], U[train], delays, STRAIN_MODEL_SETTINGS["ridge"],
+                                regions, seed)
+    for s in structures:
         rows[s.name] = held_out_errors(s, kin, lengths, points[test], Z[test], U[test], delays,
                                        model.dt)
         print(f"tendon_{segments}seg  {s.name:40s} "
@@ -153,9 +237,12 @@ def study(data: Path, segments: int, dynamics: str, trajectories: int, regions: 
         if theirs is not None and not np.isclose(ours, theirs, rtol=1e-6):
             raise RuntimeError(f"the linear ARX's held-out error {h} steps ahead, {ours:.6g} "
                                f"mm, is not the strain model's recorded {theirs:.6g} mm")
-    return {"robot": plant.name, "trajectories": int(len(Z)), "held_out": held,
-            "delays": list(delays), "model_validation": model.provenance.get("validation"),
-            "held_out_rms_mm": rows}
+    out = {"robot": plant.name, "trajectories": int(len(Z)), "held_out": held,
+           "delays": list(delays), "model_validation": model.provenance.get("validation"),
+           "held_out_rms_mm": rows}
+    if targets:
+        out["closed_loop"] = closed_loops(plant, w, model, structures, targets, steps)
+    return out
 
 
 def plot(results: dict, path: Path) -> None:
@@ -167,7 +254,10 @@ def plot(results: dict, path: Path) -> None:
 
     robots = list(results["table"])
     names = list(results["table"][robots[0]]["held_out_rms_mm"])
-    fig, ax = plt.subplots(figsize=(9, 4.2), layout="constrained")
+    looped = [r for r in robots if results["table"][r].get("closed_loop")]
+    fig, axes = plt.subplots(1, 2 if looped else 1, figsize=(14 if looped else 9, 4.2),
+                             squeeze=False, layout="constrained")
+    ax = axes[0, 0]
     width = 0.8 / len(names)
     for i, name in enumerate(names):
         values = [results["table"][r]["held_out_rms_mm"][name]["0.25 s"] for r in robots]
@@ -177,6 +267,20 @@ def plot(results: dict, path: Path) -> None:
     ax.set_title(f"Strain-model structures, {results['dynamics']} dynamics, true robot 0")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7, ncol=2)
+    if looped:
+        ax = axes[0, 1]
+        loop_names = list(results["table"][looped[0]]["closed_loop"])
+        width = 0.8 / len(loop_names)
+        for i, name in enumerate(loop_names):
+            values = [results["table"][r]["closed_loop"][name]["final_rms_mm_median"]
+                      for r in looped]
+            ax.bar(np.arange(len(looped)) + i * width, values, width, label=name)
+        ax.set_xticks(np.arange(len(looped)) + 0.4 - width / 2, looped)
+        ax.set_ylabel("RTI on the model: median final RMS [mm]")
+        ax.set_title(f"Closed loops on the true robot, {results['closed_loop_targets']} "
+                     f"tuning targets, {results['steps']} steps")
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
     fig.savefig(path, dpi=130)
     plt.close(fig)
 
@@ -186,6 +290,9 @@ def main(argv=None) -> int:
     parser.add_argument("--segments", default="2,3")
     parser.add_argument("--regions", default="4,8,16", help="numbers of k-means regions")
     parser.add_argument("--seed", type=int, default=0, help="seed of the k-means start")
+    parser.add_argument("--closed-loop-targets", type=int, default=0,
+                        help="also run the RTI on the linear and piecewise models to this "
+                             "many tuning targets (--steps steps)")
     parser.add_argument("--trajectories", type=int, default=None,
                         help="data trajectories per true robot (default: the comparison's)")
     parser.set_defaults(results="studies/results/learned")
@@ -195,12 +302,14 @@ def main(argv=None) -> int:
     regions = [int(k) for k in args.regions.split(",")]
     trajectories = args.trajectories or DATA_TRAJECTORIES
     table = {f"tendon_{n}seg": study(Path(args.data), int(n), args.dynamics, trajectories,
-                                     regions, args.seed)
+                                     regions, args.seed, args.closed_loop_targets, args.steps)
              for n in args.segments.split(",")}
     results = {"command": command(argv), "dynamics": args.dynamics, "scenario": "realistic",
                "true_robot": 0, "trajectories": trajectories, "horizons_steps": list(HORIZONS),
                "stride": STRIDE,
-               "regions": regions, "kmeans_seed": args.seed, "table": table}
+               "regions": regions, "kmeans_seed": args.seed,
+               "closed_loop_targets": args.closed_loop_targets, "steps": args.steps,
+               "table": table}
     write_results(args.results, "strain_model_structure", results, plot)
     return 0
 

@@ -284,7 +284,8 @@ def test_strain_model_structure_study_agrees_with_the_models_recorded_errors(tmp
                                                                           monkeypatch):
     results = tmp_path / "results"
     argv = ["--data", str(tmp_path / "data"), *PAPER, "--segments", "1", "--trajectories",
-            "6", "--regions", "2", "--results", str(results)]
+            "6", "--regions", "2", "--closed-loop-targets", "1", "--steps", "20",
+            "--results", str(results)]
     run_study("strain_model_structure.py", argv, monkeypatch)  # raises if they disagree
     out = json.loads((results / "strain_model_structure.json").read_text())
     row = out["table"]["tendon_1seg"]
@@ -297,6 +298,11 @@ def test_strain_model_structure_study_agrees_with_the_models_recorded_errors(tmp
     assert errors["linear ARX"]["0.10 s"] == pytest.approx(
         row["model_validation"]["h10_rms_mm"], rel=1e-6)
     assert (results / "strain_model_structure.png").is_file()
+    loops = row["closed_loop"]
+    assert set(loops) == {"linear ARX", "piecewise ARX, 2 regions"}
+    for loop in loops.values():
+        assert loop["seeds"] == [100] and 0 < loop["final_rms_mm_median"] < 1e3
+    assert loops["linear ARX"]["region_switches"] == [0]
 
 
 def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, monkeypatch):
