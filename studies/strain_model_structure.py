@@ -259,14 +259,19 @@ def plot(results: dict, path: Path) -> None:
                              squeeze=False, layout="constrained")
     ax = axes[0, 0]
     width = 0.8 / len(names)
+    colour = {name: f"C{i}" for i, name in enumerate(names)}  # the same in both panels
+    top = 0.0
     for i, name in enumerate(names):
         values = [results["table"][r]["held_out_rms_mm"][name]["0.25 s"] for r in robots]
-        ax.bar(np.arange(len(robots)) + i * width, values, width, label=name)
+        ax.bar(np.arange(len(robots)) + i * width, values, width, label=name,
+               color=colour[name])
+        top = max(top, *values)
+    ax.set_ylim(0, 1.5 * top)  # room for the legend
     ax.set_xticks(np.arange(len(robots)) + 0.4 - width / 2, robots)
     ax.set_ylabel("held-out open-loop RMS 0.25 s ahead [mm]")
     ax.set_title(f"Strain-model structures, {results['dynamics']} dynamics, true robot 0")
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
     if looped:
         ax = axes[0, 1]
         loop_names = list(results["table"][looped[0]]["closed_loop"])
@@ -274,7 +279,8 @@ def plot(results: dict, path: Path) -> None:
         for i, name in enumerate(loop_names):
             values = [results["table"][r]["closed_loop"][name]["final_rms_mm_median"]
                       for r in looped]
-            ax.bar(np.arange(len(looped)) + i * width, values, width, label=name)
+            ax.bar(np.arange(len(looped)) + i * width, values, width, label=name,
+                   color=colour[name])
         ax.set_xticks(np.arange(len(looped)) + 0.4 - width / 2, looped)
         ax.set_ylabel("RTI on the model: median final RMS [mm]")
         ax.set_title(f"Closed loops on the true robot, {results['closed_loop_targets']} "
