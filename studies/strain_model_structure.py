@@ -134,11 +134,13 @@ def held_out_errors(structure: Structure, kin, lengths: np.ndarray, points: np.n
 
 def region_models(base, structure: Structure) -> list:
     """The strain models of a piecewise ARX structure's regions (``base`` with their gains)."""
-    na, nb = base.delays
-    nz, m = base.kinematics.nz, base.num_inputs
-    return [replace(base, A_z=G[:, :na * nz].reshape(nz, na, nz).transpose(1, 0, 2),
-                    B_u=G[:, na * nz:].reshape(nz, nb, m).transpose(1, 0, 2))
-            for G in structure.gains]
+    from rodocp.learned.model import arx_coefficients
+
+    out = []
+    for G in structure.gains:
+        A_z, B_u = arx_coefficients(G, *base.delays)
+        out.append(replace(base, A_z=A_z, B_u=B_u))
+    return out
 
 
 class RegionSwitchingRTI(StrainRTI):

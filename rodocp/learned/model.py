@@ -29,7 +29,8 @@ import numpy as np
 from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
-__all__ = ["StrainModel", "arx_regression", "dataset_strains", "ridge_least_squares"]
+__all__ = ["StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
+           "ridge_least_squares"]
 
 
 def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarray,
@@ -336,11 +337,17 @@ def ridge_least_squares(X: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarra
     return np.linalg.solve(G, X.T @ Y).T
 
 
-def _fit_arx(Z: np.ndarray, U: np.ndarray, na: int, nb: int, ridge: float
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Ridge least squares of z_{k+1} on (z_k … z_{k−na+1}, u_k … u_{k−nb+1})."""
-    nz, m = Z.shape[2], U.shape[2]
-    K = ridge_least_squares(*arx_regression(Z, U, na, nb), ridge)  # (nz, na·nz + nb·m)
+def arx_coefficients(K: np.ndarray, na: int, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A_z (na, nz, nz), B_u (nb, nz, m)) of the gains K (nz, na·nz + nb·m) on the rows of
+    :func:`arx_regression`."""
+    nz = K.shape[0]
+    m = (K.shape[1] - na * nz) // nb
     A_z = K[:, :na * nz].reshape(nz, na, nz).transpose(1, 0, 2)
     B_u = K[:, na * nz:].reshape(nz, nb, m).transpose(1, 0, 2)
     return A_z, B_u
+
+
+def _fit_arx(Z: np.ndarray, U: np.ndarray, na: int, nb: int, ridge: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge least squares of z_{k+1} on (z_k … z_{k−na+1}, u_k … u_{k−nb+1})."""
+    return arx_coefficients(ridge_least_squares(*arx_regression(Z, U, na, nb), ridge), na, nb)
