@@ -161,7 +161,9 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     data, segments = Path(args.data), [int(s) for s in args.segments.split(",")]
     name = cell_name(scenario, mismatch, payload_g, args.exact_sensor)
     data.mkdir(parents=True, exist_ok=True)
-    log = data / f"{name}_{args.dynamics}_runs.jsonl"
+    log = (Path(args.log_dir) / f"{name}_{args.dynamics}_runs.jsonl" if args.log_dir
+           else data / f"{name}_{args.dynamics}_runs.jsonl")
+    log.parent.mkdir(parents=True, exist_ok=True)
     worlds = [world(scenario, k, random_streams=random_streams(), mismatch=mismatch,
                     payload_g=payload_g) for k in range(min(TRUE_ROBOTS, args.targets))]
     done = read_run_log(log)
@@ -292,6 +294,8 @@ def main(argv=None) -> int:
                         help="trajectories collected from each true robot for its model")
     parser.add_argument("--targets-of", action="append", default=[], metavar="NAME=K",
                         help="run controller NAME on the first K targets only")
+    parser.add_argument("--log-dir", help="folder of the run logs (default: --data); a log "
+                        "committed there resumes on another machine")
     add_logged_options(parser)
     args = parser.parse_args(argv)
     controllers = args.controllers.split(";")

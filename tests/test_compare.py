@@ -69,7 +69,7 @@ def test_an_interrupted_comparison_resumes_to_the_uninterrupted_results(robot_to
                                                                         capsys, monkeypatch):
     from rodocp.compare import comparison
 
-    argv = [*TINY, "--controllers", "koopman,open-loop"]
+    argv = [*TINY, "--controllers", "koopman,oracle"]
     code, _, err = run(["compare", robot_toml, "--out", tmp_path / "whole", *argv], capsys)
     assert code == 0, err
     whole = json.loads((tmp_path / "whole" / "results.json").read_text())

@@ -39,9 +39,10 @@ def test_every_run_records_the_controllers_counters():
     target = random_target(robot, 0)
     summary = run_closed_loop(robot, Rescued(robot.num_tendons), target, 3).summary()
     assert {k: summary[k] for k in COUNTERS} == {"cut_short": 3, "model_resets": 1,
-                                                 "model_stalls": 6}
+                                                 "model_stalls": 6, "refits": None}
     plain = run_closed_loop(robot, TargetTensions(robot.num_tendons), target, 2).summary()
-    assert {k: plain[k] for k in COUNTERS} == dict.fromkeys(COUNTERS, 0)  # none: zero
+    # a controller that counts nothing says so: None, never 0
+    assert {k: plain[k] for k in COUNTERS} == dict.fromkeys(COUNTERS)
 
 
 def _result(stalls: int, replans: int = 10) -> ClosedLoopResult:
@@ -50,7 +51,7 @@ def _result(stalls: int, replans: int = 10) -> ClosedLoopResult:
                             0, np.zeros((replans + 1, 10, 3)), None, 0.01,
                             statuses=["ok"] * replans, succeeded=[True] * replans,
                             counters={"cut_short": 0, "model_resets": 0,
-                                      "model_stalls": stalls})
+                                      "model_stalls": stalls, "refits": None})
 
 
 def test_a_run_whose_model_stalled_at_most_re_plans_failed():
@@ -62,14 +63,24 @@ def test_a_run_whose_model_stalled_at_most_re_plans_failed():
 def test_summaries_sum_the_counters_and_never_invent_a_zero():
     from rodocp.compare.summary import counter_totals
 
-    runs = [{"cut_short": 2, "model_resets": 0, "model_stalls": 1, "commit": "abc"},
-            {"cut_short": 3, "model_resets": 1, "model_stalls": 0, "commit": "abc"}]
+    runs = [{"cut_short": 2, "model_resets": 0, "model_stalls": 1, "refits": 0,
+             "replans": 9, "commit": "abc"},
+            {"cut_short": 3, "model_resets": 1, "model_stalls": 0, "refits": 4,
+             "replans": 9, "commit": "abc"}]
     assert counter_totals(runs) == {"cut_short_solves": 5, "model_resets": 1,
-                                    "model_stalls": 1, "commits": ["abc"]}
+                                    "model_stalls": 1, "refits": 4, "commits": ["abc"]}
     older = [runs[0], {"cut_short": 1}]  # logged before it recorded stalls and resets
     totals = counter_totals(older)
     assert totals["cut_short_solves"] == 3 and totals["model_stalls"] is None
-    assert totals["commits"] == ["abc", "before #35 (not recorded)"]
+    assert totals["commits"] == ["abc", "not recorded"]
+    # a run that stopped before its controller ran counted nothing: the others' totals stand
+    from rodocp.compare.runs import failed_record
+
+    stopped = failed_record({"commit": "abc"}, 0.0, "target: no statics", "no target")
+    assert counter_totals([*runs, stopped])["refits"] == 4
+    # a controller that keeps no counter has None, not 0
+    rti = [dict(r, refits=None) for r in runs]
+    assert counter_totals(rti)["refits"] is None and counter_totals(rti)["model_stalls"] == 1
 
 
 def test_the_tables_say_where_runs_stalled_or_were_capped():

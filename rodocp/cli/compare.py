@@ -10,8 +10,9 @@ from rodocp.cli.common import UserError, add_command, add_robot_arguments
 
 
 def add_comparison_options(p: argparse.ArgumentParser, *, scenario: str, targets: int,
-                           trajectories: int, controllers: str) -> None:
-    """The options of a comparison (``compare`` and its preset ``demo``), with defaults."""
+                           trajectories: int, controllers: str, resume: bool = True) -> None:
+    """The options of a comparison (``compare`` and its preset ``demo``), with defaults
+    (``--resume`` unless ``resume`` is False)."""
     from rodocp.compare.controllers import ALIASES
     from rodocp.control.scenario import SCENARIOS
 
@@ -35,8 +36,9 @@ def add_comparison_options(p: argparse.ArgumentParser, *, scenario: str, targets
     p.add_argument("--scheduler",
                    help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) or "
                         "'local' (a local cluster of --workers processes)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run log in --out of an interrupted comparison")
+    if resume:
+        p.add_argument("--resume", action="store_true",
+                       help="continue the run log in --out of an interrupted comparison")
 
 
 def add_parser(sub) -> None:
@@ -90,7 +92,7 @@ def run_comparison(robot, out: str, settings, args: argparse.Namespace, argv_nam
     try:
         result = compare(robot, out, settings, workers=args.workers, scheduler=args.scheduler,
                          resume=args.resume, command=command, progress=True,
-                         restart_on_change=restart_on_change)
+                         restart_on_change=restart_on_change, owner=argv_name)
     except ComparisonError as err:
         raise UserError(str(err)) from None
     rows = table_rows(result.results)

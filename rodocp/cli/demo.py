@@ -33,8 +33,9 @@ def add_parser(sub) -> None:
                    help="robot: a shipped name or a .toml file (default: tendon_2seg)")
     add_dynamics_option(p)
     p.add_argument("--out", default="rodocp-demo", help="report folder (default: rodocp-demo)")
+    # no --resume: a demo always continues its own folder's runs
     add_comparison_options(p, scenario="ideal", targets=3, trajectories=60,
-                           controllers=DEMO_CONTROLLERS)
+                           controllers=DEMO_CONTROLLERS, resume=False)
     p.add_argument("--nmpc", choices=tuple(NMPC_CHOICES), default="rti",
                    help="how the NMPC is solved: the real-time iteration (one Gauss-Newton QP "
                         "per re-plan, sensitivities every 3 re-plans; default) or IPOPT (the "
@@ -50,6 +51,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
     robot = load_robot(args.model, dynamics=args.dynamics)
     # a second demo in the same folder reuses the finished runs (and starts afresh when the
-    # settings changed): a preset, not an experiment to protect
+    # settings changed, if the demo wrote them): a preset, not an experiment to protect
     args.resume = True
     return run_comparison(robot, args.out, settings, args, "demo", restart_on_change=True)

@@ -33,7 +33,7 @@ from rodocp.compare.data import (
     strain_model_record,
     true_model_file,
 )
-from rodocp.compare.runs import read_run_log, run_logged, run_target
+from rodocp.compare.runs import RunLogError, read_run_log, run_logged, run_target
 from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.summary import summarize
 from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key
@@ -41,7 +41,7 @@ from rodocp.provenance import code_version
 from rodocp.random_streams import DISJOINT, check_layout
 from rodocp.robot import Robot
 
-__all__ = ["ComparisonSettings", "Comparison", "compare", "ComparisonError"]
+__all__ = ["ComparisonSettings", "Comparison", "compare", "ComparisonError", "fixed_settings"]
 
 LOG = "runs.jsonl"
 SETTINGS = "settings.json"
@@ -137,36 +137,64 @@ def _describe(r: dict) -> str:
             f"{r['solve_ms_median']:.1f} ms" + (" (failed)" if r.get("diagnosis") else ""))
 
 
+def _flat(record: dict, prefix: str = "") -> dict:
+    """A nested settings record as ``{"a.b": value}``, so that a difference names its key."""
+    out = {}
+    for key, value in record.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def fixed_settings(robot: Robot, settings: ComparisonSettings) -> dict:
+    """Every setting of a comparison that changes one of its numbers, flat: the robot and its
+    hash, the scenario, steps, data and random-stream layout, and every controller's and
+    model's settings (:func:`~rodocp.compare.controllers.settings_record`). The targets and
+    the controllers only add runs: a resume may change them."""
+    record = {"robot": robot.name, "robot_hash": robot.spec_hash(),
+              **{k: v for k, v in settings.record().items()
+                 if k in ("scenario", "steps", "trajectories", "random_streams")},
+              "protocol": settings_record(settings.trajectories)}
+    return json.loads(json.dumps(_flat(record)))  # tuples as lists, as read back
+
+
 def _check_out(out: Path, robot: Robot, settings: ComparisonSettings, resume: bool,
-               restart_on_change: bool) -> None:
-    """A new output folder gets the settings; a resumed one must hold the same (or, with
-    ``restart_on_change``, its run log is cleared)."""
-    fixed = {"robot": robot.name, "robot_hash": robot.spec_hash(),
-             **{k: v for k, v in settings.record().items()
-                if k in ("scenario", "steps", "trajectories", "random_streams")}}
+               restart_on_change: bool, owner: str) -> None:
+    """A new output folder gets the settings; a resumed one must hold the same, each differing
+    setting named (or, with ``restart_on_change``, a run log that ``owner`` wrote is
+    cleared; another's never is)."""
+    fixed = fixed_settings(robot, settings)
     path = out / SETTINGS
     if (out / LOG).is_file() and not resume:
         raise ComparisonError(f"{out} holds a comparison's run log: continue it with --resume, "
                               f"or choose another --out")
+    if resume and (out / LOG).is_file() and not path.is_file():
+        raise ComparisonError(f"--resume: {out} holds a run log without its {SETTINGS}; "
+                              f"choose another --out")
     if resume and path.is_file():
         before = json.loads(path.read_text())
-        changed = {k: (before.get(k), v) for k, v in fixed.items() if before.get(k) != v}
+        written_by = before.pop("written_by", "compare")
+        keys = sorted(set(before) | set(fixed))
+        changed = {k: (before.get(k), fixed.get(k)) for k in keys
+                   if before.get(k) != fixed.get(k)}
         what = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in changed.items())
-        if changed and restart_on_change:
+        if changed and restart_on_change and written_by == owner:
             print(f"{out} was run with other settings ({what}): starting its runs afresh "
                   f"(the collected data are kept)", flush=True)
             (out / LOG).unlink(missing_ok=True)
         elif changed:
-            raise ComparisonError(f"--resume: {out} was run with other settings ({what}); "
-                                  f"choose another --out")
+            raise ComparisonError(f"--resume: {out} was run by 'rodocp {written_by}' with other "
+                                  f"settings ({what}); choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(fixed, indent=1))
+    path.write_text(json.dumps({**fixed, "written_by": owner}, indent=1))
 
 
 def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None = None, *,
             workers: int = 1, scheduler: str | None = None, resume: bool = False,
             restart_on_change: bool = False, command: str | None = None,
-            progress=False) -> Comparison:
+            progress=False, owner: str = "compare") -> Comparison:
     """Compare controllers on ``robot`` in a scenario, as on hardware, and write the report.
 
     Parameters
@@ -184,11 +212,15 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     resume
         Continue the run log of an earlier, interrupted call with the same settings.
     restart_on_change
-        With ``resume``: clear a run log made with other settings instead of refusing it.
+        With ``resume``: clear a run log made with other settings instead of refusing it, if
+        ``owner`` wrote it (a log of another command is never deleted).
     command
         The command line, recorded in the results.
     progress
         Progress bars of the data collection.
+    owner
+        The command that runs the comparison (``"compare"``, ``"demo"``), recorded with its
+        settings.
 
     Returns
     -------
@@ -207,7 +239,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     commit = code_version()  # the code that runs: read before anything else
     t0 = time.perf_counter()
     out = Path(out)
-    _check_out(out, robot, settings, resume, restart_on_change)
+    _check_out(out, robot, settings, resume, restart_on_change, owner)
     data = out / "data"
     worlds = [world(settings.scenario, k, random_streams=settings.random_streams)
               for k in range(min(TRUE_ROBOTS, settings.targets))]
@@ -254,6 +286,8 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         print(f"interrupted: {len(done)} finished runs are kept in {log}; continue with "
               f"--resume", flush=True)
         raise
+    except RunLogError as exc:
+        raise ComparisonError(f"{exc} with --resume") from None
     finally:
         if preparing is not None:
             preparing.terminate()  # done by now, unless the runs stopped early
@@ -262,7 +296,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
             and r["seed"] < settings.targets]
     noise = worlds[0].noise_mm
     table = summarize(runs, noise).get(robot.name, {})
-    failures = _failures(runs, settings.names)
+    failures = _failures(table, settings.names)
     results = {
         "command": command, "robot": robot.name, "robot_hash": robot.spec_hash(),
         "dynamics": robot.dynamics, "settings": settings.record(),
@@ -319,16 +353,15 @@ def _file_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in short_name(name))
 
 
-def _failures(runs: list[dict], names) -> dict:
-    """Per controller: runs, failed runs (stopped, or diagnosed as not controlling the robot)
-    and their diagnoses, by target seed."""
+def _failures(table: dict, names) -> dict:
+    """Per controller: runs, failed runs (:func:`rodocp.compare.summary.failure_reason`) and
+    their reasons, by target seed, from the table's rows."""
     out = {}
     for name in names:
-        rs = sorted((r for r in runs if r["controller"] == name), key=lambda r: r["seed"])
-        bad = [r for r in rs if r.get("error") or r.get("diagnosis")]
-        out[name] = {"runs": len(rs), "failed": len(bad),
-                     "failed_seeds": [r["seed"] for r in bad],
-                     "diagnoses": [r.get("diagnosis") or r["error"] for r in bad]}
+        row = table.get(name, {"runs": 0, "failures": []})
+        out[name] = {"runs": row["runs"], "failed": len(row["failures"]),
+                     "failed_seeds": [f["seed"] for f in row["failures"]],
+                     "diagnoses": [f["reason"] for f in row["failures"]]}
     return out
 
 

@@ -17,7 +17,7 @@ from rodocp.robot import Robot
 __all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
            "NMPC_SETTINGS", "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS",
            "RTI_VARIANTS", "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "STRAIN_MODEL_SETTINGS",
-           "STRAIN_RTI_SETTINGS", "make_controller", "reusable",
+           "STRAIN_RTI_SETTINGS", "make_controller",
            "resolve_controllers", "settings_record"]
 
 MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
@@ -194,12 +194,6 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
     if name == ORACLE:
         return TargetTensions(plant.num_tendons)
     raise ValueError(f"unknown controller {name!r}; known: {list(CONTROLLERS)}")
-
-
-def reusable(name: str) -> bool:
-    """Whether a controller may be reused across runs of one process (its reset starts it
-    afresh); the open loop is made for its target."""
-    return name not in (OPEN_LOOP, ORACLE)
 
 
 def settings_record(trajectories: int) -> dict:

@@ -1,36 +1,93 @@
 """The true robots' data and Koopman models of a comparison, cached per true robot.
 
 A data-driven controller's Koopman model is fitted on data collected from the *true* robot,
-with the scenario's sensor noise in them, as on hardware. Data and model are cached in
-``<data>/<world key>_<N>traj/`` under the true robot's name and spec hash, so that two robots
-(or two versions of one TOML) never share a cache entry.
+with the scenario's sensor noise in them, as on hardware. Data and models are cached in
+``<data>/<world key>/`` under keys that hold everything that made them: a data set's key is the
+true robot's name and spec hash and a hash of its collection settings
+(:meth:`rodocp.collect.CollectionSettings.record`: trajectories, steps, seed, noise and the
+random-stream layout); a model's key is its data set's key and a hash of its kind and every
+setting of its fit (:func:`model_settings`). Two robots, two versions of one TOML, two layouts
+or two settings of a fit never share a cache entry, and a cached data set whose stored
+settings are not the asked ones is refused.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import warnings
 from pathlib import Path
 
-from rodocp.compare.settings import DATA_STEPS, RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
+from rodocp.compare.settings import (
+    DATA_STEPS,
+    KOOPMAN_MODEL_SETTINGS,
+    RECOLLECTION_SETTINGS,
+    STRAIN_MODEL_SETTINGS,
+)
 from rodocp.compare.world import POINTS_PER_SEGMENT, world_key
 from rodocp.control.scenario import Scenario
 from rodocp.koopman.model import KoopmanModel
 from rodocp.robot import Robot
 
-__all__ = ["STRAIN_KINDS", "data_path", "ensure_true_data", "true_model_file",
-           "ensure_true_model", "true_model_descriptions", "strain_model_record"]
+__all__ = ["STRAIN_KINDS", "MODEL_KINDS", "collection_settings", "model_settings", "settings_hash",
+           "data_path", "ensure_true_data", "true_model_file", "ensure_true_model",
+           "true_model_descriptions", "strain_model_record"]
 
 STRAIN_KINDS = ("strain", "strain-dagger")
 """The kinds of learned strain model of :func:`ensure_true_model`."""
+MODEL_KINDS = ("koopman", *STRAIN_KINDS)
+"""Every kind of model of :func:`ensure_true_model`."""
 
 
-def _stem(plant: Robot) -> str:
-    return f"{plant.name}_{plant.dynamics}_{plant.spec_hash()[:12]}"
+def settings_hash(record: dict) -> str:
+    """A short SHA-256 of a JSON-able settings record (its canonical JSON, sorted keys)."""
+    blob = json.dumps(record, sort_keys=True, default=list).encode()
+    return hashlib.sha256(blob).hexdigest()[:10]
+
+
+def collection_settings(w: Scenario, trajectories: int):
+    """The :class:`~rodocp.collect.CollectionSettings` of a world's true-robot data:
+    ``trajectories`` of :data:`~rodocp.compare.settings.DATA_STEPS` steps, the schedules'
+    seed the true robot's number, the world's sensor noise and random-stream layout."""
+    from rodocp.collect import CollectionSettings
+
+    return CollectionSettings(trajectories=trajectories, steps=DATA_STEPS, seed=w.seed,
+                              noise_mm=w.noise_mm, random_streams=w.random_streams)
+
+
+def model_settings(kind: str, w: Scenario) -> dict:
+    """Every setting of a ``kind`` model's fit, as recorded in its cache key.
+
+    ``koopman``: :data:`~rodocp.compare.settings.KOOPMAN_MODEL_SETTINGS`; ``strain``:
+    :data:`~rodocp.compare.settings.STRAIN_MODEL_SETTINGS` and the held-out fraction;
+    ``strain-dagger``: the strain model's, the re-collection's
+    (:data:`~rodocp.compare.settings.RECOLLECTION_SETTINGS`), its controller's
+    (:data:`~rodocp.compare.controllers.STRAIN_RTI_SETTINGS`), noise, seed and random-stream
+    layout.
+    """
+    if kind == "koopman":
+        return {"kind": kind, **KOOPMAN_MODEL_SETTINGS}
+    strain = {"kind": "strain", **STRAIN_MODEL_SETTINGS, "validation_fraction": 0.1}
+    if kind == "strain":
+        return strain
+    if kind == "strain-dagger":
+        from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
+
+        return {**strain, "kind": kind, "recollection": RECOLLECTION_SETTINGS,
+                "controller": STRAIN_RTI_SETTINGS, "noise_mm": w.noise_mm, "seed": w.seed,
+                "random_streams": w.random_streams}
+    raise ValueError(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
+
+
+def _stem(plant: Robot, w: Scenario, trajectories: int) -> str:
+    key = settings_hash(collection_settings(w, trajectories).record())
+    return f"{plant.name}_{plant.dynamics}_{plant.spec_hash()[:12]}_c{key}"
 
 
 def data_path(data: str | Path, plant: Robot, w: Scenario, trajectories: int) -> Path:
-    """The data set of a world's true robot ``plant`` (collected by :func:`ensure_true_data`)."""
-    return Path(data) / f"{world_key(w)}_{trajectories}traj" / f"{_stem(plant)}.zarr"
+    """The data set of a world's true robot ``plant`` (collected by :func:`ensure_true_data`),
+    keyed by the robot and the collection's settings."""
+    return Path(data) / world_key(w) / f"{_stem(plant, w, trajectories)}.zarr"
 
 
 def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
@@ -41,14 +98,17 @@ def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: 
     ``trajectories`` of :data:`~rodocp.compare.settings.DATA_STEPS` steps; the schedules'
     seed is the true robot's number. Returns the data set's path.
     """
-    from rodocp.collect import CollectionSettings, collect
-    from rodocp.dataset import TrajectoryDataset
+    from rodocp.collect import collect
+    from rodocp.dataset import DatasetError, TrajectoryDataset
 
     path = data_path(data, plant, w, trajectories)
-    settings = CollectionSettings(trajectories=trajectories, steps=DATA_STEPS, seed=w.seed,
-                                  noise_mm=w.noise_mm, random_streams=w.random_streams)
+    settings = collection_settings(w, trajectories)
     if path.exists():
         ds = TrajectoryDataset(path, plant)
+        stored = ds.attrs.get("settings")
+        if stored != json.loads(json.dumps(settings.record())):
+            raise DatasetError(f"{path} holds data collected with other settings ({stored}) "
+                               f"than its key's ({settings.record()}): remove it")
         if ds.complete.size + len(ds.failures) >= trajectories:
             return path
     print(f"collecting {trajectories} trajectories of {plant.name} ({plant.dynamics} "
@@ -61,8 +121,10 @@ def ensure_true_data(data: str | Path, plant: Robot, w: Scenario, trajectories: 
 
 def true_model_file(data: str | Path, plant: Robot, w: Scenario, trajectories: int,
                     kind: str = "koopman") -> Path:
-    """The cached model of a world's true robot (:func:`ensure_true_model`)."""
-    return data_path(data, plant, w, trajectories).with_suffix(f".{kind}.npz")
+    """The cached model of a world's true robot (:func:`ensure_true_model`), keyed by its data
+    set's key and every setting of its fit (:func:`model_settings`)."""
+    key = settings_hash(model_settings(kind, w))
+    return data_path(data, plant, w, trajectories).with_suffix(f".{kind}_m{key}.npz")
 
 
 def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
@@ -88,18 +150,18 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     if kind in STRAIN_KINDS:
         return _ensure_strain_model(data, plant, w, trajectories, report, kind)
     if kind != "koopman":
-        raise ValueError(f"kind must be 'koopman' or one of {', '.join(STRAIN_KINDS)}, "
-                         f"got {kind!r}")
+        raise ValueError(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
     path = true_model_file(data, plant, w, trajectories)
     if path.is_file():
         model = KoopmanModel.load(path)
         model.check_robot(plant)
         return model
     ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
-    lifting = Lifting(plant.num_segments, POINTS_PER_SEGMENT, True, 2, "delta")
+    fit = dict(KOOPMAN_MODEL_SETTINGS)
+    lifting = Lifting(plant.num_segments, POINTS_PER_SEGMENT, **fit.pop("lifting"))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", KoopmanFitWarning)
-        model = KoopmanModel.fit(ds, lifting, alpha=0.0, validation_fraction=0.0)
+        model = KoopmanModel.fit(ds, lifting, **fit)
     model.save(path)
     if report:
         print(f"fitted the Koopman model of {plant.name} ({world_key(w)}): "
@@ -124,7 +186,9 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
         return model
     ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
     if kind == "strain":
-        model = StrainModel.fit(ds, validation_fraction=0.1, **STRAIN_MODEL_SETTINGS)
+        settings = model_settings(kind, w)
+        model = StrainModel.fit(ds, validation_fraction=settings["validation_fraction"],
+                                **STRAIN_MODEL_SETTINGS)
     else:
         from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
         from rodocp.learned.recollect import refine_by_closed_loop

@@ -54,7 +54,12 @@ def table_rows(results: dict) -> list[tuple[str, ...]]:
 
 
 def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: str) -> Path:
-    """Median RMS error over time per controller, with its 10–90 % band over the targets."""
+    """Median RMS error over time per controller, with its 10–90 % band over the targets.
+
+    Every run of a controller counts, as in the table: a run that stopped early is the worst
+    after its last step (its curve is padded with inf; a median or band above every finite
+    value is not drawn there).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -62,16 +67,22 @@ def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: 
 
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for name in names:
-        curves = [r["rms_mm"] for r in runs if r["controller"] == name and r["rms_mm"]]
-        if not curves:
+        mine = [np.asarray(r["rms_mm"], float) for r in runs if r["controller"] == name]
+        n = max((c.size for c in mine), default=0)
+        if not n:
             continue
-        n = min(len(c) for c in curves)
-        curves = np.array([c[:n] for c in curves])
+        curves = np.full((len(mine), n), np.inf)
+        for i, c in enumerate(mine):
+            curves[i, :c.size] = c
         t = np.arange(n) * DT
-        (line,) = ax.semilogy(t, np.median(curves, axis=0), label=short_name(name))
+
+        def finite(x):
+            return np.where(np.isfinite(x), x, np.nan)
+
+        (line,) = ax.semilogy(t, finite(np.median(curves, axis=0)), label=short_name(name))
         if len(curves) > 1:
-            ax.fill_between(t, np.percentile(curves, 10, axis=0),
-                            np.percentile(curves, 90, axis=0), color=line.get_color(),
+            ax.fill_between(t, finite(np.percentile(curves, 10, axis=0)),
+                            finite(np.percentile(curves, 90, axis=0)), color=line.get_color(),
                             alpha=0.15, linewidth=0)
     ax.axhline(SETTLE_MM, color="0.5", linestyle=":", linewidth=1)
     ax.set(xlabel="time [s]", ylabel="RMS shape error [mm]", title=title)

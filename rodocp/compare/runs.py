@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from rodocp.compare.controllers import CONTROLLERS, make_controller, reusable
+from rodocp.compare.controllers import CONTROLLERS, make_controller
 from rodocp.compare.data import ensure_true_model
 from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.world import DT, POINTS_PER_SEGMENT, world_key
@@ -25,10 +26,8 @@ from rodocp.provenance import code_version
 from rodocp.random_streams import OVERLAPPING
 from rodocp.robot import Robot
 
-__all__ = ["run_target", "run_key", "read_run_log", "run_logged", "run_layout"]
-
-_CACHE: dict = {}
-"""Simulators and controllers of this process, reused across its runs."""
+__all__ = ["run_target", "failed_record", "run_key", "read_run_log", "run_logged", "run_layout",
+           "RunLogWarning", "RunLogError"]
 
 
 def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: int,
@@ -77,38 +76,46 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     head = {"robot": nominal.name, "segments": nominal.num_segments, "controller": name,
             "seed": seed, "true_robot": w.seed, "world": world_key(w),
             "commit": code_version()}
-    sim_key = ("sim", plant.spec_hash())
-    if sim_key not in _CACHE:
-        _CACHE[sim_key] = Simulator(plant, dt=DT)
     try:
         target = random_target(plant, seed, random_streams=w.random_streams)
     except StaticsError as exc:  # no target to run to: a failed run, with the reason
-        return {**head, "wall_seconds": round(time.perf_counter() - t0, 2),
-                "error": f"target: {exc}", "final_rms_mm": None, "settle_steps": None,
-                "initial_mse": None, "final_mse": None, "failed_solves": 0,
-                "solve_ms_median": 0.0, "rms_mm": [], "solves_seconds": [],
-                "diagnosis": f"no target: {exc}"}
-    # a data-driven controller is its model's: of this true robot (its parameters, not its
-    # name, which the random-stream layouts share) and of this data folder
-    data_driven = CONTROLLERS[name].data_driven
-    key = (name, nominal.spec_hash(), (plant.spec_hash(), str(data)) if data_driven else "")
-    if not reusable(name) or key not in _CACHE:
-        model = (ensure_true_model(data, plant, w, trajectories, kind=CONTROLLERS[name].model)
-                 if data_driven else None)
+        return failed_record(head, t0, f"target: {exc}", f"no target: {exc}")
+    # everything of one run is made afresh (the compiled code is cached): a run's figures do
+    # not depend on which runs this process did before it
+    stage = "model"
+    try:
+        spec = CONTROLLERS[name]
+        model = (ensure_true_model(data, plant, w, trajectories, kind=spec.model)
+                 if spec.data_driven else None)
+        stage = "controller"
         ctrl = make_controller(name, nominal, plant, target, model)
-        if reusable(name):
-            _CACHE[key] = ctrl
-    else:
-        ctrl = _CACHE[key]
-    sensor = None if exact_sensor else w.sensor(POINTS_PER_SEGMENT, run=seed)
-    res = run_closed_loop(plant, ctrl, target, steps, simulator=_CACHE[sim_key], sensor=sensor,
-                          rrd=rrd)
+        stage = "closed loop"
+        sensor = None if exact_sensor else w.sensor(POINTS_PER_SEGMENT, run=seed)
+        res = run_closed_loop(plant, ctrl, target, steps, simulator=Simulator(plant, dt=DT),
+                              sensor=sensor, rrd=rrd)
+    except Exception as exc:  # noqa: BLE001  (one failing run is a record, not the end)
+        reason = f"{stage}: {type(exc).__name__}: {exc}"
+        return failed_record(head, t0, reason, reason)
     rms_mm = 1e3 * np.sqrt(res.mse)
     if hasattr(ctrl, "prediction_errors_mm"):  # the learned model's, along this closed loop
         head["closed_loop_prediction_rms_mm"] = ctrl.prediction_errors_mm()
     return {**head, "wall_seconds": round(time.perf_counter() - t0, 2), **res.summary(),
-            "rms_mm": np.round(rms_mm, 4).tolist(), "solves_seconds": res.solves.tolist(),
+            "rms_mm": np.round(rms_mm, 4).tolist(),
+            "solves_seconds": np.round(res.solves, 7).tolist(),  # 0.1 µs
             "sim_seconds": float(np.sum(res.sim_seconds)), "diagnosis": diagnose(ctrl, res)}
+
+
+def failed_record(head: dict, t0: float, error: str, diagnosis: str) -> dict:
+    """The record of a run that stopped before its closed loop could give a figure: every
+    field of a finished run's record, the figures None, every counter None (nothing was
+    counted), and why."""
+    from rodocp.control.closed_loop import COUNTERS
+
+    return {**head, "wall_seconds": round(time.perf_counter() - t0, 2), "error": error,
+            "final_rms_mm": None, "settle_steps": None, "initial_mse": None,
+            "final_mse": None, "failed_solves": None, "replans": None,
+            "solve_ms_median": None, "solve_ms_p99": None, **dict.fromkeys(COUNTERS),
+            "rms_mm": [], "solves_seconds": [], "diagnosis": diagnosis}
 
 
 def run_layout(run: dict) -> str:
@@ -128,21 +135,45 @@ def read_run_log(path: str | Path, layout: str, key: Callable[[dict], tuple] = r
     """The runs in a JSON-lines log by ``key``; {} if there is none yet.
 
     Runs of another random-stream layout than ``layout`` are left out: their targets and noise
-    differ, so they are run again. A line cut short by a crash is skipped.
+    differ, so they are run again. A line cut short by a crash or a full disk is skipped with
+    a warning (its run is run again).
     """
     done = {}
     path = Path(path)
     if path.is_file():
-        for line in path.read_text().splitlines():
+        for number, line in enumerate(path.read_text().splitlines(), 1):
             if not line.strip():
                 continue
             try:
                 r = json.loads(line)
             except json.JSONDecodeError:  # the last line of a killed process
+                warnings.warn(f"{path}, line {number}: a record cut short (a crash or a full "
+                              f"disk) is skipped; its run is run again", RunLogWarning,
+                              stacklevel=2)
                 continue
             if run_layout(r) == layout:
                 done[key(r)] = r
     return done
+
+
+class RunLogWarning(UserWarning):
+    """A run log's line that could not be read."""
+
+
+class RunLogError(OSError):
+    """The run log could not be written (e.g. a full disk)."""
+
+
+def _append_line(fh, text: str) -> None:
+    """Append one record as a line, after ending a torn last line (a record cut short by a
+    crash or a full disk), so that the new record is not glued to it and lost."""
+    fh.seek(0, 2)
+    if fh.tell():
+        fh.seek(fh.tell() - 1)
+        if fh.read(1) != b"\n":
+            fh.write(b"\n")
+    fh.write(text.encode() + b"\n")
+    fh.flush()
 
 
 def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: str | Path,
@@ -185,12 +216,16 @@ def run_logged(run: Callable[[tuple], dict], items: list[tuple], log: str | Path
     step = every if sys.stdout.isatty() else max(every, len(items) // 10)
     finished = 0
     with _results(run, items, workers, scheduler, remote) as results, \
-            Path(log).open("a") as fh:
+            Path(log).open("a+b") as fh:
         for r in results:
             for field, value in provenance.items():
                 r.setdefault(field, value)
-            fh.write(json.dumps(r) + "\n")
-            fh.flush()
+            try:
+                _append_line(fh, json.dumps(r))
+            except OSError as exc:  # a full disk: what was written is kept, the rest resumes
+                raise RunLogError(f"could not append to the run log {log} ({exc}); its "
+                                  f"{len(done)} finished runs are kept: free space and "
+                                  f"resume") from exc
             finished += 1
             done[key(r)] = r
             if finished % step == 0 or finished == len(items):

@@ -7,7 +7,8 @@ The controllers' settings are in :mod:`rodocp.compare.controllers`.
 
 from __future__ import annotations
 
-__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "STRAIN_MODEL_SETTINGS", "RECOLLECTION_SETTINGS"]
+__all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "KOOPMAN_MODEL_SETTINGS", "STRAIN_MODEL_SETTINGS",
+           "RECOLLECTION_SETTINGS"]
 
 DATA_TRAJECTORIES = 160
 """Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
@@ -15,6 +16,11 @@ paper used 480)."""
 DATA_STEPS = 250
 """Steps of 10 ms per trajectory."""
 
+KOOPMAN_MODEL_SETTINGS = {"lifting": {"projection": True, "delays": 2, "input": "delta"},
+                          "alpha": 0.0, "validation_fraction": 0.0}
+"""The true robots' Koopman model (:class:`rodocp.koopman.model.KoopmanModel`): the paper's
+projected Δu lifting with 2 delays at the comparison's points per segment, least squares
+(no L1 term), fitted on all the data."""
 RECOLLECTION_SETTINGS = {"iterations": 4, "loops": 30, "steps": DATA_STEPS}
 """The closed-loop re-collection of ``kind="strain-dagger"``: 4 rounds of 30 closed loops of
 the data's length. Chosen on a prototype on the exact 2-segment robot (the median final RMS of 6

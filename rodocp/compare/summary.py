@@ -1,103 +1,192 @@
 """A comparison's table: one row per robot and controller, from the runs' records.
 
-The figures are the final RMS shape error in mm (mean over the last 20 steps), the steps until
-it stays within 2 mm, the compute per re-plan, the runs an error stopped and the controllers'
-rescues (capped solves, model resets and stalls); reductions are capped at the floor
-(:func:`~rodocp.compare.world.floor_mse`).
+This module is the only place where runs become table rows: ``rodocp compare`` and every study
+call it. The figures are the final RMS shape error in mm (mean over the last 20 steps), the
+steps until it stays within 2 mm, the compute per re-plan, the failed runs with their reasons
+and the controllers' rescues (capped solves, model resets, stalls, strain refits); reductions
+are capped at the floor (:func:`~rodocp.compare.world.floor_mse`).
+
+**A failed run counts.** A run failed when it stopped with an error (its controller's
+construction and its model's fit included), when it was diagnosed as not controlling the robot
+(:func:`rodocp.control.diagnosis.diagnose`), or when a feedback controller ended farther from
+the target than the open loop did on the same target (where the open loop ran). A failed run
+stays in the median and the p90 as the worst outcome: it ranks above every run that did not
+fail, and a median or p90 that falls on a failed run is None ("failed" in the tables).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from rodocp.compare.controllers import CONTROLLERS
+from rodocp.compare.controllers import CONTROLLERS, OPEN_LOOP, ORACLE
 from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
-__all__ = ["counter_totals", "summarize_runs", "summarize"]
+__all__ = ["FEEDFORWARD", "counter_totals", "failure_reason", "summarize_runs", "summarize"]
 
-NOT_RECORDED = "before #35 (not recorded)"
+NOT_RECORDED = "not recorded"
+FEEDFORWARD = (OPEN_LOOP, ORACLE)
+"""Controllers that hold tensions: the baselines, not judged against the open loop."""
+
+
+def failure_reason(run: dict, open_loop_mm: float | None = None) -> str | None:
+    """Why ``run`` failed, or None.
+
+    Parameters
+    ----------
+    run
+        A run's record (:func:`rodocp.compare.runs.run_target`).
+    open_loop_mm
+        The open loop's final RMS on the same target (mm), when it ran: a feedback controller
+        that ends above it did not control the robot.
+    """
+    if run.get("error"):
+        return run.get("diagnosis") or run["error"]
+    if run.get("diagnosis"):
+        return run["diagnosis"]
+    final = run.get("final_rms_mm")
+    if (open_loop_mm is not None and final is not None and run["controller"] not in FEEDFORWARD
+            and final > open_loop_mm):
+        return (f"ended at {final:.3g} mm, farther than the open loop's {open_loop_mm:.3g} mm "
+                f"on the same target: the controller did not control the robot")
+    return None
 
 
 def counter_totals(runs: list[dict]) -> dict:
     """The controllers' rescues summed over ``runs`` (failed ones too).
 
-    ``cut_short_solves``, ``model_resets``, ``model_stalls``
-    (:data:`rodocp.control.closed_loop.COUNTERS`): None where a run did not record the counter
-    (runs logged before every run recorded all three), never a silent 0; and ``commits``, the
-    commits that made the runs.
+    ``cut_short_solves``, ``model_resets``, ``model_stalls``, ``refits``
+    (:data:`rodocp.control.closed_loop.COUNTERS`): the sum over the runs that counted; None
+    when no run counted (a controller that does not keep the counter, or runs logged before
+    it was recorded), never a silent 0. A run that stopped before its controller ran counts
+    nothing and does not make the total None. ``commits``: the commits that made the runs.
     """
     from rodocp.control.closed_loop import COUNTERS
 
     totals = {}
+    ran = [r for r in runs if r.get("replans") is not None or "replans" not in r]
     for name in COUNTERS:
         key = "cut_short_solves" if name == "cut_short" else name
-        totals[key] = (int(sum(r[name] for r in runs)) if all(name in r for r in runs)
-                       else None)
+        values = [r.get(name) for r in ran]
+        totals[key] = (None if not values or any(v is None for v in values)
+                       else int(sum(values)))
     totals["commits"] = sorted({r.get("commit", NOT_RECORDED) for r in runs})
     return totals
 
 
-def summarize_runs(rs: list[dict], noise_mm: float) -> dict:
+def _order_statistic(values: np.ndarray, q: float) -> float | None:
+    """The ``q``-th percentile of ``values`` (inf: a failed run), None when it is a failed
+    run's."""
+    if values.size == 0:
+        return None
+    with np.errstate(invalid="ignore"):  # inf − inf between two failed runs: nan, a failure
+        x = float(np.percentile(values, q))
+    return x if np.isfinite(x) else None
+
+
+def summarize_runs(rs: list[dict], noise_mm: float,
+                   open_loop_mm: dict[int, float] | None = None) -> dict:
     """One table row from the runs of one controller on one robot.
 
-    Median and p90 over targets of the final RMS error (mm), the median steps to stay within
-    2 mm (None if most runs never do), the compute per re-plan, the failed runs (stopped by an
-    error; their errors are left out of the RMS figures) and :func:`counter_totals`.
+    Parameters
+    ----------
+    rs
+        The runs, in any order.
+    noise_mm
+        The sensor noise σ (the floor of the reductions).
+    open_loop_mm
+        The open loop's final RMS by target seed, where it ran (:func:`failure_reason`).
+
+    Returns
+    -------
+    dict
+        ``runs``, ``failed_runs`` and ``failures`` (seed and reason of each failed run), the
+        median and p90 over targets of the final RMS (mm, a failed run ranked worst; None when
+        it falls on a failed run), the median steps to stay within 2 mm, the median reduction
+        (a failed run's is 0), the compute per re-plan, :func:`counter_totals`, and per seed
+        ``final_rms_mm`` (None where the run stopped) and the median RMS per step
+        (``rms_mm_median``: a run that stopped early counts as worst after its stop, None
+        where the median is such a run).
     """
-    failed = [r for r in rs if r["error"]]
-    ok = [r for r in rs if not r["error"]]
-    if not ok:  # every run failed: nothing to measure
-        return {"runs": len(rs), "failed_runs": len(failed), "seeds": [r["seed"] for r in rs],
-                "final_rms_mm_median": None, "final_rms_mm_p90": None,
-                "settle_steps_median": None, "settled_fraction": 0.0,
-                "median_reduction_capped": None, "solve_ms_median": None,
-                "solve_ms_p99": None, "failed_solves": 0, **counter_totals(rs),
-                "final_rms_mm": [], "rms_mm_median": [],
-                "errors": sorted({r["error"] for r in failed})}
-    final = np.array([r["final_rms_mm"] for r in ok])
-    settle = np.array([np.inf if r["settle_steps"] is None else r["settle_steps"] for r in ok])
-    settle_median = float(np.median(settle))
-    solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
+    rs = sorted(rs, key=lambda r: r["seed"])
+    open_loop_mm = open_loop_mm or {}
+    reasons = [failure_reason(r, open_loop_mm.get(r["seed"])) for r in rs]
+    failed = [r is not None for r in reasons]
+    finished = [r for r in rs if r.get("final_rms_mm") is not None]
+    final = np.array([np.inf if bad or r.get("final_rms_mm") is None else r["final_rms_mm"]
+                      for r, bad in zip(rs, failed, strict=True)])
+    settle = np.array([np.inf if bad or r.get("settle_steps") is None else r["settle_steps"]
+                       for r, bad in zip(rs, failed, strict=True)])
     floor = floor_mse(noise_mm)
-    reductions = [r["initial_mse"] / max(r["final_mse"], floor) for r in ok]
-    rms = np.array([r["rms_mm"] for r in ok if len(r["rms_mm"]) == len(ok[0]["rms_mm"])])
-    phases = {}  # the real-time iterations' two phases, when every run recorded them
-    if all(r.get("preparation_ms_p99") is not None for r in ok):
+    reductions = [0.0 if bad else r["initial_mse"] / max(r["final_mse"], floor)
+                  for r, bad in zip(rs, failed, strict=True)]
+    solves = np.concatenate([np.asarray(r["solves_seconds"], float) for r in rs]) * 1e3
+    settle_median = float(np.median(settle))
+    row = {
+        "runs": len(rs), "failed_runs": int(sum(failed)),
+        "failures": [{"seed": r["seed"], "reason": why}
+                     for r, why in zip(rs, reasons, strict=True) if why],
+        "seeds": [r["seed"] for r in rs],
+        "final_rms_mm_median": _order_statistic(final, 50),
+        "final_rms_mm_p90": _order_statistic(final, 90),
+        "settle_steps_median": settle_median if np.isfinite(settle_median) else None,
+        "settled_fraction": float(np.mean(np.isfinite(settle))),
+        "median_reduction_capped": float(np.median(reductions)),
+        "solve_ms_median": float(np.median(solves)) if solves.size else None,
+        "solve_ms_p99": float(np.percentile(solves, 99)) if solves.size else None,
+        "failed_solves": int(sum(r.get("failed_solves") or 0 for r in rs)),
+        **counter_totals(rs), **_phases(finished),
+        "final_rms_mm": [r.get("final_rms_mm") for r in rs],
+        "rms_mm_median": _median_curve(rs),
+        "errors": sorted({why for why in reasons if why}),
+    }
+    return row
+
+
+def _phases(ok: list[dict]) -> dict:
+    """The real-time iterations' two phases and the learned model's closed-loop prediction
+    errors, when every finished run recorded them."""
+    phases = {}
+    if ok and all(r.get("preparation_ms_p99") is not None for r in ok):
         phases = {"preparation_ms_p99_worst": float(max(r["preparation_ms_p99"] for r in ok)),
                   "feedback_ms_median": float(np.median([r["feedback_ms_median"] for r in ok])),
                   "feedback_ms_p99_worst": float(max(r["feedback_ms_p99"] for r in ok))}
-    if all("closed_loop_prediction_rms_mm" in r for r in ok):
+    if ok and all("closed_loop_prediction_rms_mm" in r for r in ok):
         ahead = ok[0]["closed_loop_prediction_rms_mm"]
         phases["closed_loop_prediction_rms_mm"] = {
             k: float(np.median([r["closed_loop_prediction_rms_mm"][k] for r in ok]))
             for k in ahead}
-    return {
-        "runs": len(rs), "failed_runs": len(failed), "seeds": [r["seed"] for r in rs],
-        "final_rms_mm_median": float(np.median(final)),
-        "final_rms_mm_p90": float(np.percentile(final, 90)),
-        "settle_steps_median": None if not np.isfinite(settle_median) else settle_median,
-        "settled_fraction": float(np.mean(np.isfinite(settle))),
-        "median_reduction_capped": float(np.median(reductions)),
-        "solve_ms_median": float(np.median(solves)),
-        "solve_ms_p99": float(np.percentile(solves, 99)),
-        "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-        **counter_totals(rs), **phases,
-        "final_rms_mm": final.tolist(),
-        "rms_mm_median": np.median(rms, axis=0).round(4).tolist() if rms.size else [],
-    }
+    return phases
+
+
+def _median_curve(rs: list[dict]) -> list[float | None]:
+    """Median RMS over the runs at every step, over all of them: a run shorter than the
+    longest (stopped early) is worst (inf) after its last step; None where the median is."""
+    length = max((len(r.get("rms_mm") or []) for r in rs), default=0)
+    if not length:
+        return []
+    curves = np.full((len(rs), length), np.inf)
+    for i, r in enumerate(rs):
+        rms = np.asarray(r.get("rms_mm") or [], float)
+        curves[i, :rms.size] = rms
+    med = np.median(curves, axis=0)
+    return [round(float(x), 4) if np.isfinite(x) else None for x in med]
 
 
 def summarize(runs: list[dict], noise_mm: float) -> dict:
     """Per robot and controller, the row of :func:`summarize_runs`, with ``data_driven`` and
-    ``oracle`` from :data:`~rodocp.compare.controllers.CONTROLLERS`."""
+    ``oracle`` from :data:`~rodocp.compare.controllers.CONTROLLERS`; each robot's open-loop
+    runs judge its feedback controllers' (:func:`failure_reason`)."""
     table: dict = {}
     for robot in sorted({run_key(r)[0] for r in runs}):
         rows = table.setdefault(robot, {})
+        mine = [r for r in runs if run_key(r)[0] == robot]
+        open_loop = {r["seed"]: r["final_rms_mm"] for r in mine
+                     if r["controller"] == OPEN_LOOP and r.get("final_rms_mm") is not None
+                     and not r.get("error")}
         for name, spec in CONTROLLERS.items():
-            rs = sorted((r for r in runs if run_key(r)[:2] == (robot, name)),
-                        key=lambda r: r["seed"])
+            rs = [r for r in mine if r["controller"] == name]
             if rs:
                 rows[name] = {"data_driven": spec.data_driven, "oracle": spec.oracle,
-                              **summarize_runs(rs, noise_mm)}
+                              **summarize_runs(rs, noise_mm, open_loop)}
     return table

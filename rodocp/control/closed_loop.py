@@ -33,16 +33,20 @@ class Controller(Protocol):
         """Tensions for the next step from the latest measurement."""
 
 
-COUNTERS = ("cut_short", "model_resets", "model_stalls")
-"""What a controller counts of its own rescues, recorded with every run (0 for a controller
-that has none): solves stopped by their iteration or time cap (``cut_short``), re-plans whose
-prediction model was restarted at the static equilibrium of the input (``model_resets``) or
-held at its last converged state (``model_stalls``)."""
+COUNTERS = ("cut_short", "model_resets", "model_stalls", "refits")
+"""What a controller counts of its own rescues, recorded with every run (None for a controller
+that does not count it, never a silent 0): solves stopped by their iteration or time cap
+(``cut_short``), re-plans whose prediction model was restarted at the static equilibrium of
+the input (``model_resets``) or held at its last converged state (``model_stalls``), and
+measured frames whose strain fit was lost and started again from the straight rod
+(``refits``, the learned strain model's)."""
 
 
-def controller_counters(controller) -> dict[str, int]:
-    """The :data:`COUNTERS` of ``controller`` since its last ``reset``."""
-    return {name: int(getattr(controller, name, 0)) for name in COUNTERS}
+def controller_counters(controller) -> dict[str, int | None]:
+    """The :data:`COUNTERS` of ``controller`` since its last ``reset``: None for a counter
+    the controller does not keep."""
+    return {name: None if getattr(controller, name, None) is None
+            else int(getattr(controller, name)) for name in COUNTERS}
 
 
 FINAL_WINDOW = 20
@@ -79,8 +83,8 @@ class ClosedLoopResult:
     """Real-time iteration controllers: preparation-phase wall time per re-plan, s."""
     feedback_seconds: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Real-time iteration controllers: feedback-phase wall time per re-plan, s."""
-    counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTERS, 0))
-    """The controller's :data:`COUNTERS` over the run."""
+    counters: dict[str, int | None] = field(default_factory=lambda: dict.fromkeys(COUNTERS))
+    """The controller's :data:`COUNTERS` over the run (None: not counted)."""
 
     @property
     def replans(self) -> int:

@@ -29,7 +29,7 @@ def diagnose(controller, result: ClosedLoopResult) -> str | None:
     if result.error:
         return f"the simulation stopped: {result.error}"
     replans = result.replans
-    stalls = result.counters.get("model_stalls", 0)
+    stalls = result.counters.get("model_stalls") or 0
     if replans and stalls > FAILED_FRACTION * replans:
         return (f"the prediction model stalled at {stalls} of {replans} re-plans (no step "
                 f"and no static equilibrium of the applied input converged): the controller "
