@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DATA", "ABSOLUTE_PATH", "code_version", "data_folders", "portable",
+__all__ = ["DATA", "ABSOLUTE_PATH", "code_version", "git_version", "data_folders", "portable",
            "portable_path"]
 
 DATA = "DATA"
@@ -36,24 +36,40 @@ def data_folders(text: str) -> list[str]:
 
 @functools.cache
 def code_version() -> str:
-    """The git commit of the rodocp source that runs (``+dirty`` when its Python files have
-    uncommitted changes), or ``rodocp <version>`` for an installed copy outside git.
+    """The git commit of the rodocp source that runs (``+dirty`` when a tracked Python file
+    of its repository, package, studies, benchmarks or tools, has uncommitted changes), or
+    ``rodocp <version>`` for an installed copy that is not tracked by a git repository (a
+    copy inside another project's tree records that project's commit nowhere).
 
     Read once per process, at the first call: a commit made while a long run goes on is not
     the code that run loaded (call it when a run starts)."""
-    try:
-        commit = subprocess.run(["git", "-C", str(_PACKAGE), "rev-parse", "HEAD"],
-                                capture_output=True, text=True, timeout=10, check=True
-                                ).stdout.strip()
-        # code only: a results file that a study rewrites is not a change of its code
-        dirty = subprocess.run(["git", "-C", str(_PACKAGE), "status", "--porcelain",
-                                "--untracked-files=no", "--", "*.py"],
-                               capture_output=True, text=True, timeout=10, check=True
-                               ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
+    version = git_version(_PACKAGE)
+    if version is None:
         from rodocp import __version__
 
         return f"rodocp {__version__}"
+    return version
+
+
+def git_version(package: Path) -> str | None:
+    """``<commit>`` or ``<commit>+dirty`` of the git repository that tracks ``package`` (a
+    folder with an ``__init__.py``); None when no repository tracks it.
+
+    The dirty mark looks at every tracked ``.py`` file from the repository's root (a
+    results file that a study rewrites is not a change of its code)."""
+    def git(*args: str, cwd: Path) -> str:
+        return subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+
+    try:
+        root = Path(git("rev-parse", "--show-toplevel", cwd=package))
+        # the package must be this repository's own, not an untracked copy inside it
+        git("ls-files", "--error-unmatch", str(Path(package).resolve() / "__init__.py"),
+            cwd=root)
+        commit = git("rev-parse", "HEAD", cwd=root)
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", "*.py", cwd=root)
+    except (OSError, subprocess.SubprocessError):
+        return None
     return commit + ("+dirty" if dirty else "")
 
 

@@ -21,6 +21,9 @@ def files(tmp_path):
     (tmp_path / "corrupt.npz").write_bytes(b"garbage")
     (tmp_path / "corrupt.json").write_text("{")
     (tmp_path / "bad.toml").write_text("name = 'x'\n[[segments]]\nlength = -1\n")
+    # issue #45: it loaded, compiled, started collecting and ended in a 51-line traceback
+    (tmp_path / "bare.toml").write_text("name = 'bare'\n[[segments]]\nlength = 0.5\n"
+                                        "nodes = 20\n")
     return tmp_path
 
 
@@ -71,6 +74,14 @@ CASES = [
     (["control", "tendon_2seg", "--controller", "strain-rti", "--strain-model",
       str(STRAIN_MODEL)], "1 segments and 3 tendons, tendon_2seg has 2 and 6"),
     (["demo", "--trajectories", "1"], "--trajectories"),
+    # a robot nothing can control, and a scheduler nobody answers at (issue #45)
+    (["collect", "{tmp}/bare.toml", "--out", "{tmp}/a.zarr"], "has no tendons"),
+    (["control", "{tmp}/bare.toml", "--controller", "rti"], "has no tendons"),
+    (["compare", "{tmp}/bare.toml", "--out", "{tmp}/c"], "has no tendons"),
+    (["compare", "tendon_1seg", "--out", "{tmp}/c", "--scheduler", "tcp://127.0.0.1:1",
+      "--scheduler-timeout", "1"], "cannot reach the Dask scheduler"),
+    (["collect", "tendon_1seg", "--out", "{tmp}/a.zarr", "--scheduler", "tcp://127.0.0.1:1",
+      "--scheduler-timeout", "1"], "cannot reach the Dask scheduler"),
     # every seed option (issue #35: a negative one ended in NumPy's traceback)
     (["collect", "tendon_1seg", "--seed", "-1", "--out", "{tmp}/a.zarr"], "--seed: expected"),
     (["collect", "tendon_1seg", "--scenario-seed", "-1", "--out", "{tmp}/a.zarr"],

@@ -174,7 +174,8 @@ def test_two_robots_never_share_a_cache_entry(robot_toml):
     other = replace(robot, segments=(replace(robot.segments[0], length=0.61),))
     w = world("realistic", 0)
     paths = {data_path("D", w.true_robot(r), w, 6) for r in (robot, other)}
-    assert len(paths) == 2 and all(re.search(r"_[0-9a-f]{12}\.zarr$", str(p)) for p in paths)
+    assert len(paths) == 2 and all(re.search(r"_[0-9a-f]{12}_c[0-9a-f]{10}\.zarr$", str(p))
+                                   for p in paths)
 
 
 def test_compare_runs_its_closed_loops_on_a_dask_cluster(robot_toml, tmp_path, capsys):
@@ -197,6 +198,24 @@ def test_each_learned_controller_names_the_model_it_needs(tmp_path):
     assert [CONTROLLERS[n].model for n in names] == list(STRAIN_KINDS)
     # every data-driven controller's model is a kind ensure_true_model makes
     assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS}
-    with pytest.raises(ValueError, match="kind must be 'koopman' or one of strain, "
+    with pytest.raises(ValueError, match="kind must be one of koopman, strain, "
                                          "strain-dagger, got 'neural'"):
         ensure_true_model(tmp_path, None, world("ideal", 0), 6, kind="neural")
+
+
+def test_the_background_compile_ends_quietly_on_ctrl_c(monkeypatch, capsys):
+    import signal
+
+    from rodocp.compare import comparison
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("rodocp.compare.controllers.make_controller", interrupted)
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        comparison._prepare(None, [ctl.RTI_MULTI])  # returns, no traceback
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert capsys.readouterr().err == ""

@@ -1,5 +1,6 @@
 """Results name the code that made them and hold no path of the machine that ran it (#35)."""
 
+import os
 import json
 import subprocess
 import sys
@@ -96,3 +97,46 @@ def test_every_run_log_line_names_its_commit_and_random_streams(tmp_path, monkey
 
 def _square(item):
     return {"segments": 1, "controller": "x", "seed": item[0], "value": item[0] ** 2}
+
+
+def _git(folder, *args):
+    subprocess.run(["git", "-C", str(folder), *args], check=True, capture_output=True,
+                   env={**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+                        "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"})
+
+
+def test_an_edited_script_anywhere_in_the_repository_marks_the_commit_dirty(tmp_path):
+    from rodocp.provenance import git_version
+
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "__init__.py").write_text("")
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "study.py").write_text("x = 1\n")
+    (tmp_path / "result.json").write_text("{}")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", ".")
+    _git(tmp_path, "commit", "-qm", "first")
+    assert git_version(tmp_path / "pkg") and "+dirty" not in git_version(tmp_path / "pkg")
+    (tmp_path / "result.json").write_text('{"a": 1}')  # results are not code
+    assert "+dirty" not in git_version(tmp_path / "pkg")
+    (tmp_path / "studies" / "study.py").write_text("x = 2\n")  # outside the package
+    assert git_version(tmp_path / "pkg").endswith("+dirty")
+
+
+def test_a_copy_inside_another_projects_repository_records_no_commit(tmp_path, monkeypatch):
+    import rodocp.provenance as provenance
+
+    (tmp_path / "theirs.py").write_text("")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", "theirs.py")
+    _git(tmp_path, "commit", "-qm", "their project")
+    copy = tmp_path / "venv" / "site-packages" / "rodocp"  # untracked there
+    copy.mkdir(parents=True)
+    (copy / "__init__.py").write_text("")
+    assert provenance.git_version(copy) is None
+    monkeypatch.setattr(provenance, "_PACKAGE", copy)
+    provenance.code_version.cache_clear()
+    try:
+        assert provenance.code_version().startswith("rodocp ")
+    finally:
+        provenance.code_version.cache_clear()

@@ -10,6 +10,8 @@ from rodocp.cli.common import (
     add_progress_option,
     add_robot_arguments,
     add_scenario_options,
+    add_scheduler_timeout_option,
+    check_scheduler,
     load_robot_from_args,
     scenario_from_args,
 )
@@ -36,6 +38,7 @@ def add_parser(sub) -> None:
     ex.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a local "
                                         "Dask cluster (its size: --dask-workers)")
     p.add_argument("--dask-workers", type=int, default=2, help="workers of --scheduler local")
+    add_scheduler_timeout_option(p)
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     p.add_argument("--on-failure", choices=("skip", "retry"), default="skip",
                    help="on resume, skip or retry trajectories whose simulation failed")
@@ -49,9 +52,11 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from rodocp.dataset import DatasetError
 
     world = scenario_from_args(args)
-    robot = world.true_robot(load_robot_from_args(args))  # data come from the true robot
+    # data come from the true robot
+    robot = world.true_robot(load_robot_from_args(args, controlled=True))
     if not args.out.endswith(".zarr"):
         raise UserError(f"--out: expected a directory ending in .zarr, got {args.out!r}")
+    check_scheduler(args)
     try:
         settings = CollectionSettings(
             trajectories=args.trajectories, steps=args.steps, seed=args.seed, dt=args.dt,

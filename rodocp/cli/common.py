@@ -94,9 +94,43 @@ def scenario_from_args(args: argparse.Namespace):
     return scenario(args.scenario, args.scenario_seed)
 
 
-def load_robot_from_args(args: argparse.Namespace) -> Robot:
-    """The robot named by ``args.model`` with ``args.dynamics`` applied."""
-    return load_robot(args.model, dynamics=getattr(args, "dynamics", None))
+def load_robot_from_args(args: argparse.Namespace, *, controlled: bool = False) -> Robot:
+    """The robot of ``--model`` / ``--dynamics``; with ``controlled`` (collect, control,
+    compare), a robot with no tendon is refused: nothing could move it."""
+    robot = load_robot(args.model, dynamics=getattr(args, "dynamics", None))
+    if controlled and robot.num_tendons == 0:
+        raise UserError(f"robot {robot.name!r} ({args.model}) has no tendons: nothing can "
+                        f"control it; add [[segments.tendons]] to its segments")
+    return robot
+
+
+def add_scheduler_timeout_option(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler-timeout S``: how long to wait for a ``--scheduler`` address."""
+    parser.add_argument("--scheduler-timeout", type=float, default=30.0, metavar="S",
+                        help="seconds to wait for the Dask scheduler at --scheduler before "
+                             "giving up (default 30)")
+
+
+def check_scheduler(args: argparse.Namespace) -> None:
+    """Reach the Dask scheduler of ``--scheduler`` (an address) within
+    ``--scheduler-timeout`` before any work starts, or say in one line that it cannot be."""
+    address = getattr(args, "scheduler", None)
+    if address in (None, "local"):
+        return
+    timeout = args.scheduler_timeout
+    if not timeout > 0:
+        raise UserError(f"--scheduler-timeout must be > 0 s, got {timeout!r}")
+    import logging
+
+    from dask.distributed import Client
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its retries are not news
+    try:
+        Client(address, timeout=timeout).close()
+    except (OSError, TimeoutError, ValueError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise UserError(f"--scheduler: cannot reach the Dask scheduler at {address!r} within "
+                        f"{timeout:g} s ({reason[:160]})") from None
 
 
 def output_path(path: str | None, suffixes: Sequence[str], option: str) -> Path | None:

@@ -6,7 +6,13 @@ import argparse
 import shlex
 import sys
 
-from rodocp.cli.common import UserError, add_command, add_robot_arguments
+from rodocp.cli.common import (
+    UserError,
+    add_command,
+    add_robot_arguments,
+    add_scheduler_timeout_option,
+    check_scheduler,
+)
 
 
 def add_comparison_options(p: argparse.ArgumentParser, *, scenario: str, targets: int,
@@ -36,6 +42,7 @@ def add_comparison_options(p: argparse.ArgumentParser, *, scenario: str, targets
     p.add_argument("--scheduler",
                    help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) or "
                         "'local' (a local cluster of --workers processes)")
+    add_scheduler_timeout_option(p)
     if resume:
         p.add_argument("--resume", action="store_true",
                        help="continue the run log in --out of an interrupted comparison")
@@ -68,6 +75,7 @@ def settings_from_args(args: argparse.Namespace):
 
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    check_scheduler(args)
     try:
         return ComparisonSettings(scenario=args.scenario, targets=args.targets,
                                   steps=args.steps, trajectories=args.trajectories,
@@ -110,5 +118,5 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from rodocp.cli.common import load_robot_from_args
 
     settings = settings_from_args(args)
-    robot = load_robot_from_args(args)
+    robot = load_robot_from_args(args, controlled=True)
     return run_comparison(robot, args.out or f"compare-{robot.name}", settings, args, "compare")

@@ -321,14 +321,18 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
 
 def _prepare(robot: Robot, names: list[str]) -> None:
     """Build (and so compile) the controllers ``names`` (a process of its own); a failure is
-    left to the runs, which report it."""
+    left to the runs, which report it. Ctrl-C is its parent's to handle: the parent ends this
+    process, which says nothing."""
+    import signal
+
     from rodocp.compare.controllers import make_controller
 
-    for name in names:
-        try:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        for name in names:
             make_controller(name, robot, robot, None)
-        except Exception:  # noqa: BLE001  (the run that builds it again says why)
-            return
+    except (Exception, KeyboardInterrupt):  # noqa: BLE001  (the run that builds it again says why)
+        return
 
 
 def _prepare_in_background(robot: Robot, names: set[str], scheduler: str | None):
