@@ -1,7 +1,7 @@
 """Results name the code that made them and hold no path of the machine that ran it (#35)."""
 
-import os
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path

@@ -142,7 +142,8 @@ def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.rod.statics import solve_statics
     from rodocp.sim import Simulator
 
-    robot = load_robot_from_args(args, controlled=True)  # the nominal robot: what model-based controllers know
+    # the nominal robot: what model-based controllers know
+    robot = load_robot_from_args(args, controlled=True)
     world = scenario_from_args(args)
     plant = world.true_robot(robot)
     save = output_path(args.save, (".rrd",), "--save")
