@@ -103,9 +103,12 @@ def test_collect_into_a_file_writes_no_carriage_returns(tmp_path):
 
 
 @pytest.mark.parametrize("controller, name", [
-    ("rti", "NMPC (real-time iteration, 5 nodes/segment"),
-    ("nmpc", "NMPC (real-time iteration, refresh every 3, 5 nodes/segment"),
-    ("nmpc-ipopt", "NMPC (IPOPT, 5 nodes/segment")])
+    ("rti", "rti: NMPC by the real-time iteration (one Gauss–Newton QP per re-plan, osqp, "
+            "sensitivities at every re-plan) on the nominal 5-node/segment rod model"),
+    ("nmpc", "nmpc: NMPC by the real-time iteration (one Gauss–Newton QP per re-plan, osqp, "
+             "sensitivities every 3 re-plans) on the nominal 5-node/segment rod model"),
+    ("nmpc-ipopt", "nmpc-ipopt: NMPC by IPOPT (at most 10 iterations per re-plan) on the "
+                   "nominal 5-node/segment rod model")])
 def test_control_with_the_nmpc(tmp_path, capsys, controller, name):
     rrd = tmp_path / "nmpc.rrd"
     assert main(["control", "tendon_1seg", "--controller", controller, "--nmpc-nodes", "5",
@@ -142,4 +145,30 @@ def test_control_with_the_learned_strain_model(capsys):
                           "--strain-model", model, "--steps", "60", "--target-seed", "1"],
                          capsys)
     assert code == 0, err
-    assert "RTI on the learned strain model" in out
+    assert "strain-rti: real-time iteration (osqp) on the true robot's learned strain model" in out
+
+
+def test_control_and_compare_build_their_controllers_from_one_table(monkeypatch):
+    """One entry per controller: ``rodocp control`` offers every entry and builds it with the
+    entry's settings (issue #45: the two commands named and tuned them apart)."""
+    from rodocp.cli import build_parser
+    from rodocp.compare import controllers as ctl
+
+    sub = next(a for a in build_parser()._actions if isinstance(a.choices, dict))
+    option = next(a for a in sub.choices["control"]._actions if "--controller" in
+                  a.option_strings)
+    assert tuple(option.choices) == tuple(ctl.ALIASES)
+    built = {}
+
+    def spy(settings, nominal, plant, target, model):
+        built["settings"] = settings
+        raise ValueError("stop here")  # nothing needs to run
+
+    for short in ("nmpc", "nmpc-ipopt", "quasi-static", "rti-short"):
+        e = ctl.entry(short)
+        monkeypatch.setitem(ctl.CONTROLLERS, e.name,
+                            ctl.ControllerEntry(e.short, e.name, e.settings, spy))
+        assert main(["control", "tendon_1seg", "--controller", short, "--steps", "5"]) == 2
+        assert built.pop("settings") == e.settings  # the comparison's, unchanged
+    # an option that the controller has no setting for is refused, not ignored
+    assert main(["control", "tendon_1seg", "--controller", "rti", "--max-iter", "3"]) == 2

@@ -109,20 +109,15 @@ def test_a_controller_that_fails_everywhere_fails_the_command(robot_toml, tmp_pa
     from rodocp.control import TargetTensions
 
     wrong = "wrong tensions"
-    monkeypatch.setitem(ctl.CONTROLLERS, wrong, ctl.ControllerSpec(False, "holds 8 N on the "
-                                                                          "tendon the target "
-                                                                          "needs least"))
-    monkeypatch.setitem(ctl.ALIASES, "wrong", wrong)
-    real = ctl.make_controller
 
-    def make(name, nominal, plant, target, model=None):
-        if name != wrong:
-            return real(name, nominal, plant, target, model)
+    def make(settings, nominal, plant, target, model):  # 8 N on the tendon needed least
         u = np.zeros(nominal.num_tendons)
         u[np.argmin(target.tensions)] = 8.0
         return TargetTensions(nominal.num_tendons, u)
 
-    monkeypatch.setattr("rodocp.compare.runs.make_controller", make)
+    monkeypatch.setitem(ctl.CONTROLLERS, wrong, ctl.ControllerEntry(
+        "wrong", wrong, ctl.HoldSettings(), make, needs_target=True))
+    monkeypatch.setitem(ctl.ALIASES, "wrong", wrong)
     code, text, err = run(["compare", robot_toml, "--out", tmp_path / "cmp", *TINY,
                            "--controllers", "wrong,oracle"], capsys)
     assert code == 1

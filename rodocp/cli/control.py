@@ -19,12 +19,12 @@ from rodocp.cli.common import (
     scenario_from_args,
 )
 
-CONTROLLERS = ("koopman", "nmpc", "rti", "nmpc-ipopt", "strain-rti", "quasistatic")
-NODES = {"nmpc": 5, "rti": 5, "nmpc-ipopt": 10}
-"""The default spatial steps per segment of each NMPC's prediction model."""
-REFRESH = {"nmpc": 3, "rti": 1}
-"""The default re-plans per refresh of each real-time iteration's sensitivities (nmpc: the
-RTI of ``rodocp demo`` and ``rodocp compare``)."""
+OVERRIDES = {"horizon": "horizon", "blocks": "blocks", "nmpc_dt": "dt",
+             "nmpc_nodes": "nodes_per_segment", "nmpc_refresh": "refresh",
+             "max_iter": "max_iter", "q": "q", "r": "r", "u_max": "u_max", "du_max": "du_max",
+             "offset_free": "offset_free", "integral": "integral"}
+"""Options that change a setting of the chosen controller's entry
+(:data:`rodocp.compare.controllers.CONTROLLERS`), by option and setting name."""
 
 
 def add_parser(sub) -> None:
@@ -37,14 +37,18 @@ def add_parser(sub) -> None:
         "rodocp control tendon_2seg --controller nmpc-ipopt --nmpc-nodes 10 --target-seed 3",
         "rodocp control tendon_1seg --controller strain-rti --strain-model strain_1seg.npz"])
     add_robot_arguments(p)
-    p.add_argument("--controller", choices=CONTROLLERS, default="koopman",
-                   help="koopman: Koopman linear MPC (needs --koopman); nmpc: nonlinear MPC on "
-                        "a coarse copy of the rod dynamics by the real-time iteration (one "
-                        "Gauss-Newton QP per re-plan, sensitivities every 3 re-plans); rti: "
-                        "the same with exact sensitivities at every re-plan; nmpc-ipopt: the "
-                        "same problem solved by IPOPT; strain-rti: the real-time iteration on "
-                        "a learned strain model (needs --strain-model); quasistatic: the "
-                        "quasi-static baseline (inverse statics by IPOPT each step)")
+    from rodocp.compare.controllers import ALIASES
+
+    p.add_argument("--controller", choices=tuple(ALIASES), default="koopman",
+                   help="a controller of the comparison's table, with its settings (options "
+                        "below change them): koopman, offset-free, observer: Koopman linear "
+                        "MPC (need --koopman); nmpc: nonlinear MPC on a coarse copy of the rod "
+                        "dynamics by the real-time iteration (one Gauss-Newton QP per re-plan, "
+                        "sensitivities every 3 re-plans); rti: the same with exact "
+                        "sensitivities at every re-plan; nmpc-ipopt: the same problem solved "
+                        "by IPOPT; strain-rti: the real-time iteration on a learned strain "
+                        "model (needs --strain-model); quasi-static: inverse statics by IPOPT "
+                        "each step; open-loop, oracle: tensions held")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     p.add_argument("--strain-model",
                    help="learned strain model (.npz from `rodocp fit --kind strain`)")
@@ -58,25 +62,25 @@ def add_parser(sub) -> None:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--horizon", type=int,
                    help="prediction horizon in steps (default 60 for koopman, 25 for nmpc)")
-    p.add_argument("--blocks", default="auto",
+    p.add_argument("--blocks",
                    help="move-blocking lengths (comma-separated, summing to the horizon), "
                         "'auto' or 'none' (auto: 5,5,10,20,20 for koopman, five 1s then 5s "
                         "for nmpc)")
     p.add_argument("--nmpc-nodes", type=int, default=None,
                    help="nmpc, rti, nmpc-ipopt: spatial steps per segment of the prediction "
-                        "model (default 5; 10 for nmpc-ipopt)")
+                        "model (default 5)")
     p.add_argument("--nmpc-refresh", type=int, default=None,
                    help="nmpc, rti: re-plans per refresh of the model's sensitivities "
                         "(multi-level real-time iteration; default 3 for nmpc, 1 for rti: "
                         "exact sensitivities at every re-plan)")
-    p.add_argument("--nmpc-dt", type=float, default=0.02,
+    p.add_argument("--nmpc-dt", type=float,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
-    p.add_argument("--max-iter", type=int, default=10,
-                   help="nmpc-ipopt: IPOPT iterations per solve")
-    p.add_argument("--q", default="weighted", choices=("weighted", "identity"))
+    p.add_argument("--max-iter", type=int,
+                   help="nmpc-ipopt: IPOPT iterations per solve (default 10)")
+    p.add_argument("--q", choices=("weighted", "identity"), help="default weighted")
     p.add_argument("--r", type=float, help="weight of Δu (default 300 for koopman, 30 for "
                                             "nmpc, 1e-4 for quasistatic)")
-    p.add_argument("--u-max", type=float, default=8.0, help="tension bound in N")
+    p.add_argument("--u-max", type=float, help="tension bound in N (default 8)")
     p.add_argument("--du-max", type=float,
                    help="bound on |Δu| per step in N (default: none for koopman, 1 for nmpc)")
     offset = p.add_mutually_exclusive_group()
@@ -104,41 +108,87 @@ def _blocks(text: str):
         raise UserError(f"--blocks: expected comma-separated integers, got {text!r}") from None
 
 
-def _strain_rti(args: argparse.Namespace, plant, robot):
-    """:class:`~rodocp.learned.controller.StrainRTI` on ``--strain-model``, checked against
-    the plant."""
-    from rodocp.learned import StrainModel, StrainRTI
+def _entry_settings(args: argparse.Namespace):
+    """The chosen controller's entry and its settings with the options applied (checked by
+    the settings' own ``__post_init__``)."""
+    from dataclasses import fields, replace
 
-    if not args.strain_model:
-        raise UserError("--strain-model is required with --controller strain-rti")
-    try:  # its layout first: loading builds (and may compile) its kinematics
-        layout = StrainModel.read_layout(args.strain_model)
-    except (ValueError, KeyError, OSError) as err:
-        raise UserError(f"--strain-model: cannot read {args.strain_model}: {err}") from None
-    if (layout["num_segments"], layout["num_inputs"]) != (robot.num_segments,
-                                                          robot.num_tendons):
-        raise UserError(f"--strain-model: {args.strain_model} models {layout['num_segments']} "
-                        f"segments and {layout['num_inputs']} tendons, {robot.name} has "
-                        f"{robot.num_segments} and {robot.num_tendons}")
-    model = StrainModel.load(args.strain_model)
+    from rodocp.compare.controllers import entry
+
+    e = entry(args.controller)
+    known = {f.name for f in fields(e.settings)}
+    changes = {}
+    for option, setting in OVERRIDES.items():
+        value = getattr(args, option, None)
+        if value is None:
+            continue
+        if setting not in known:
+            raise UserError(f"--{option.replace('_', '-')} does not apply to --controller "
+                            f"{args.controller} (its settings: {', '.join(sorted(known))})")
+        changes[setting] = _blocks(value) if setting == "blocks" else value
     try:
-        model.check_robot(plant)
-        return StrainRTI(model, dt=args.nmpc_dt,
-                         horizon=25 if args.horizon is None else args.horizon,
-                         blocks=_blocks(args.blocks), q=args.q,
-                         r=30.0 if args.r is None else args.r, u_max=args.u_max,
-                         du_max=1.0 if args.du_max is None else args.du_max)
+        return e, replace(e.settings, **changes)
     except ValueError as err:
-        raise UserError(f"--strain-model: {err}") from None
+        raise UserError(str(err)) from None
+
+
+def _load_model(args: argparse.Namespace, kind: str, plant, robot, world):
+    """The data-driven controller's model, from --koopman or --strain-model, checked against
+    the plant and the robot."""
+    from rodocp.koopman import KoopmanModel
+    from rodocp.learned import StrainModel
+
+    option = "--koopman" if kind == "koopman" else "--strain-model"
+    path = args.koopman if kind == "koopman" else args.strain_model
+    if not path:
+        raise UserError(f"{option} is required with --controller {args.controller}")
+    try:  # a strain model's layout first: loading builds (and may compile) its kinematics
+        if kind == "koopman":
+            model = KoopmanModel.load(path)
+            segments, inputs = model.lifting.num_segments, model.num_inputs
+        else:
+            layout = StrainModel.read_layout(path)
+            segments, inputs = layout["num_segments"], layout["num_inputs"]
+    except (ValueError, KeyError, OSError) as err:
+        raise UserError(f"{option}: cannot read {path}: {err}") from None
+    if (segments, inputs) != (robot.num_segments, robot.num_tendons):
+        raise UserError(f"{option}: {path} models {segments} segments and {inputs} tendons, "
+                        f"{robot.name} has {robot.num_segments} and {robot.num_tendons}")
+    if kind != "koopman":
+        model = StrainModel.load(path)
+    try:
+        model.check_robot(plant)  # a data-driven model learns the robot as it is
+    except ValueError as err:
+        hint = (f" (with --scenario {world.name}: collect its data with the same "
+                f"--scenario and --scenario-seed)" if plant is not robot else "")
+        raise UserError(f"{option}: {err}{hint}") from None
+    fitted_for = model.provenance.get("robot")
+    if fitted_for and fitted_for != robot.name:
+        print(f"note: {path} was fitted on data of {fitted_for!r}")
+    return model
+
+
+def _controller(args: argparse.Namespace, robot, plant, world):
+    """(controller, its name, points per segment) of the options; the open loop is built
+    for its target later."""
+    e, settings = _entry_settings(args)
+    model = _load_model(args, e.model, plant, robot, world) if e.data_driven else None
+    points_per_segment = model.lifting.points_per_segment if e.model == "koopman" else 10
+    if e.needs_target:
+        return (e, settings, model), e.short, points_per_segment
+    try:
+        controller = e.build(robot, plant, None, model, settings)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    print(f"{e.short}: {settings.describe()}")
+    return controller, e.short, points_per_segment
 
 
 def cmd_control(args: argparse.Namespace) -> int:
     from rodocp.compile import describe_build
-    from rodocp.control import LinearMPC, random_target, run_closed_loop, target_from_shape
+    from rodocp.control import random_target, run_closed_loop, target_from_shape
     from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
     from rodocp.control.diagnosis import diagnose
-    from rodocp.control.quasi_static import QuasiStaticController
-    from rodocp.koopman import KoopmanModel
     from rodocp.rod.statics import solve_statics
     from rodocp.sim import Simulator
 
@@ -150,6 +200,7 @@ def cmd_control(args: argparse.Namespace) -> int:
     plot = output_path(args.plot, (".png", ".pdf", ".svg"), "--plot")
     if args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
+    _entry_settings(args)  # the controller's settings are checked before anything compiles
     # the target's arguments are checked before anything compiles
     curve_points = tensions = None
     if args.target_curve:
@@ -163,84 +214,21 @@ def cmd_control(args: argparse.Namespace) -> int:
             raise UserError(f"--target-curve: {err}") from None
     elif args.target_tensions:
         tensions = parse_tensions(args.target_tensions, robot)
-        if np.any(tensions > args.u_max):
+        u_max = 8.0 if args.u_max is None else args.u_max
+        if np.any(tensions > u_max):
             # the controllers keep 0 <= u <= u_max: such a target is out of their reach
             raise UserError(f"--target-tensions: {np.round(tensions, 3).tolist()} N exceed "
-                            f"--u-max {args.u_max:g} N (tendon "
-                            f"{int(np.argmax(tensions > args.u_max))}); no controller can "
+                            f"--u-max {u_max:g} N (tendon "
+                            f"{int(np.argmax(tensions > u_max))}); no controller can "
                             f"reach that shape within the bounds: lower them or raise --u-max")
-    points_per_segment = 10
-    if args.controller == "quasistatic":
-        try:
-            controller = QuasiStaticController(robot, r=1e-4 if args.r is None else args.r,
-                                               u_max=args.u_max)
-        except ValueError as err:
-            raise UserError(str(err)) from None
-        name = "quasi-static inverse statics"
-    elif args.controller == "strain-rti":
-        controller = _strain_rti(args, plant, robot)
-        name = "RTI on the learned strain model"
-    elif args.controller in NODES:
-        from rodocp.control import NonlinearMPC, RealTimeNMPC
-
-        blocks = _blocks(args.blocks)
-        nodes = NODES[args.controller] if args.nmpc_nodes is None else args.nmpc_nodes
-        refresh = (REFRESH.get(args.controller, 1) if args.nmpc_refresh is None
-                   else args.nmpc_refresh)
-        settings = dict(nodes_per_segment=nodes, dt=args.nmpc_dt,
-                        horizon=25 if args.horizon is None else args.horizon, blocks=blocks,
-                        q=args.q, r=30.0 if args.r is None else args.r, u_max=args.u_max,
-                        du_max=1.0 if args.du_max is None else args.du_max)
-        try:
-            if args.controller == "nmpc-ipopt":
-                controller = NonlinearMPC(robot, max_iter=args.max_iter, **settings)
-            else:
-                controller = RealTimeNMPC(robot, refresh=refresh, **settings)
-        except ValueError as err:
-            raise UserError(str(err)) from None
-        scheme = ("IPOPT, " if args.controller == "nmpc-ipopt" else "real-time iteration, "
-                  + (f"refresh every {refresh}, " if refresh > 1 else ""))
-        name = f"NMPC ({scheme}{nodes} nodes/segment, dt {args.nmpc_dt} s)"
-    else:
-        if not args.koopman:
-            raise UserError("--koopman is required with --controller koopman")
-        try:
-            model = KoopmanModel.load(args.koopman)
-        except (ValueError, KeyError, OSError) as err:
-            raise UserError(f"--koopman: cannot read {args.koopman}: {err}") from None
-        try:
-            model.check_robot(plant)  # a data-driven model learns the robot as it is
-        except ValueError as err:
-            hint = (f" (with --scenario {world.name}: collect its data with the same "
-                    f"--scenario and --scenario-seed)" if plant is not robot else "")
-            raise UserError(f"--koopman: {err}{hint}") from None
-        lif = model.lifting
-        if lif.num_segments != robot.num_segments or model.num_inputs != robot.num_tendons:
-            raise UserError(f"--koopman: {args.koopman} models {lif.num_segments} segments and "
-                            f"{model.num_inputs} tendons, {robot.name} has "
-                            f"{robot.num_segments} and {robot.num_tendons}")
-        fitted_for = model.provenance.get("robot")
-        if fitted_for and fitted_for != robot.name:
-            print(f"note: {args.koopman} was fitted on data of {fitted_for!r}")
-        try:
-            controller = LinearMPC(model, horizon=60 if args.horizon is None else args.horizon,
-                                   q=args.q,
-                                   r=300.0 if args.r is None else args.r, u_max=args.u_max,
-                                   du_max=args.du_max, blocks=_blocks(args.blocks),
-                                   offset_free=args.offset_free, integral=args.integral)
-        except ValueError as err:
-            raise UserError(str(err)) from None
-        points_per_segment = lif.points_per_segment
-        name = ("offset-free Koopman MPC (observer)" if args.offset_free
-                else "offset-free Koopman MPC (integral action)" if args.integral
-                else "Koopman MPC")
+    controller, name, points_per_segment = _controller(args, robot, plant, world)
     curve = None
     if curve_points is not None:
         from rodocp.control.curves import curve_target
 
         try:
             curve = curve_target(plant, curve_points, points_per_segment=points_per_segment,
-                                 u_max=args.u_max)
+                                 u_max=8.0 if args.u_max is None else args.u_max)
         except ValueError as err:
             raise UserError(f"--target-curve: {err}") from None
         target = curve.target
@@ -251,7 +239,11 @@ def cmd_control(args: argparse.Namespace) -> int:
         target = target_from_shape(solve_statics(plant, tensions), points_per_segment)
     else:  # the targets are the true robot's own static shapes
         target = random_target(plant, args.target_seed, points_per_segment=points_per_segment,
-                               u_max=args.u_max)
+                               u_max=8.0 if args.u_max is None else args.u_max)
+    if isinstance(controller, tuple):  # built for its target (the open loop)
+        e, settings, model = controller
+        controller = e.build(robot, plant, target, model, settings)
+        print(f"{e.short}: {settings.describe()}")
     sim = Simulator(plant, dt=0.01)
     print(f"plant {plant.name}: {describe_build(sim.compile_info)}")
     res = run_closed_loop(plant, controller, target, args.steps, rrd=save, progress=args.progress,

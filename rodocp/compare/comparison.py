@@ -36,7 +36,7 @@ from rodocp.compare.data import (
 from rodocp.compare.runs import RunLogError, read_run_log, run_logged, run_target
 from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.summary import summarize
-from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, world, world_key
+from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, has_true_robots, world, world_key
 from rodocp.provenance import code_version
 from rodocp.random_streams import DISJOINT, check_layout
 from rodocp.robot import Robot
@@ -241,8 +241,10 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
     out = Path(out)
     _check_out(out, robot, settings, resume, restart_on_change, owner)
     data = out / "data"
-    worlds = [world(settings.scenario, k, random_streams=settings.random_streams)
-              for k in range(min(TRUE_ROBOTS, settings.targets))]
+    worlds = list({w.seed: w for w in (world(settings.scenario, k,
+                                             random_streams=settings.random_streams)
+                                       for k in range(min(TRUE_ROBOTS, settings.targets)))
+                   }.values())  # one world of the nominal robot where it has no true robots
     plants = [w.true_robot(robot) for w in worlds]
     log = out / LOG
     done = read_run_log(log, settings.random_streams)
@@ -260,18 +262,24 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         fits = {}
         kinds = sorted({CONTROLLERS[n].model for n in settings.names
                         if CONTROLLERS[n].data_driven})
-        if kinds:
-            for w, plant in zip(worlds, plants, strict=True):
-                ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
-                                 scheduler=scheduler, progress=progress)
-                for kind in kinds:
+        for w, plant in zip(worlds, plants, strict=True) if kinds else ():
+            label = (f"true robot {w.seed} ({plant.name})" if has_true_robots(w)
+                     else f"the nominal robot ({plant.name})")
+            for kind in kinds:
+                name = label if kind == "koopman" else f"{label}, {kind} model"
+                try:  # a failed collection or fit is the failure of its controllers' runs
+                    ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
+                                     scheduler=scheduler, progress=progress)
                     model = ensure_true_model(data, plant, w, settings.trajectories,
                                               report=True, kind=kind)
-                    label = f"true robot {w.seed} ({plant.name})"
-                    fits[label if kind == "koopman" else f"{label}, {kind} model"] = (
-                        _fit_report(model, data, plant, w, settings.trajectories)
-                        if kind == "koopman" else
-                        {"world": world_key(w), **strain_model_record(model)})
+                    fits[name] = (_fit_report(model, data, plant, w, settings.trajectories)
+                                  if kind == "koopman" else
+                                  {"world": world_key(w), **strain_model_record(model)})
+                except Exception as exc:  # noqa: BLE001  (its runs say why, and the rest run)
+                    fits[name] = {"world": world_key(w),
+                                  "error": f"{type(exc).__name__}: {exc}"}
+                    print(f"{name}: its {kind} model could not be made ({exc}); its "
+                          f"controllers' runs fail", flush=True)
         timings = {"data_and_models": round(time.perf_counter() - t0, 1)}
         if items:
             print(f"{len(items)} closed loops of {settings.steps} steps to go "

@@ -1,28 +1,344 @@
-"""The controllers of a comparison: what each is built from, by name.
+"""The table of controllers: one entry per controller, serving ``rodocp control``, ``rodocp
+compare``, the studies and every results file.
 
-Every model-based controller is built from the **nominal** robot (NMPC, RTI, quasi-static, and
-the open loop, whose tensions are the nominal robot's inverse statics of the target); a
-data-driven one from its Koopman model of the **true** robot's data; the oracle holds the true
-robot's own target tensions. Each controller has a long name (the studies' results tables use
-it) and a short one for the command line (:data:`ALIASES`).
+An entry (:class:`ControllerEntry`) holds the controller's short name (the command line's), its
+long name (the results tables'), its settings (a frozen dataclass that checks itself in
+``__post_init__`` and describes itself), what it is built from and its factory. Every
+model-based controller is built from the **nominal** robot (NMPC, RTI, quasi-static, and the
+open loop, whose tensions are the nominal robot's inverse statics of the target); a
+data-driven one from its model of the **true** robot's data; the oracle holds the true robot's
+own target tensions. A new controller is one entry of :data:`CONTROLLERS`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
 
 from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
-__all__ = ["ControllerSpec", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
-           "NMPC_SETTINGS", "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS",
-           "RTI_VARIANTS", "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "STRAIN_MODEL_SETTINGS",
-           "STRAIN_RTI_SETTINGS", "make_controller",
-           "resolve_controllers", "settings_record"]
+__all__ = ["KoopmanMPCSettings", "NMPCSettings", "RTISettings", "IpoptSettings",
+           "StrainRTISettings", "QuasiStaticSettings", "HoldSettings", "ControllerEntry",
+           "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS", "NMPC_SETTINGS",
+           "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS", "RTI_VARIANTS",
+           "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "STRAIN_MODEL_SETTINGS", "STRAIN_RTI_SETTINGS",
+           "entry", "make_controller", "resolve_controllers", "settings_record", "short_name"]
 
-MPC_SETTINGS = {"horizon": 60, "blocks": [5, 5, 10, 20, 20], "r": 300.0, "u_max": 8.0}
-"""Chosen on tuning targets (seeds 1000–1002, disjoint from the studies') of the 1- and
-2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _positive_int(name: str, value: Any) -> None:
+    _check(not isinstance(value, bool) and isinstance(value, int | np.integer) and value >= 1,
+           f"{name} must be an integer >= 1, got {value!r}")
+
+
+def _blocks_text(blocks, horizon: int, dt: float) -> str:
+    if blocks == "auto":
+        return "move blocks 'auto'"
+    if blocks is None:
+        return "no move blocking"
+    return f"move blocks {'/'.join(str(b) for b in blocks)}"
+
+
+@dataclass(frozen=True)
+class KoopmanMPCSettings:
+    """Linear MPC on a Koopman model (:class:`rodocp.control.LinearMPC`)."""
+
+    horizon: int = 60
+    """Prediction steps of the model's 0.01 s."""
+    blocks: tuple[int, ...] | str | None = (5, 5, 10, 20, 20)
+    """Move-blocking lengths summing to the horizon, ``"auto"`` or None."""
+    r: float = 300.0
+    """Weight of the input moves Δu."""
+    u_max: float = 8.0
+    """Tension bound, N."""
+    du_max: float | None = None
+    """Bound on |Δu| per step, N (None: none)."""
+    q: str = "weighted"
+    """Shape-error weights: ``"weighted"`` (distal points more) or ``"identity"``."""
+    integral: float | None = None
+    """Gain of integral action on the measured shape error (offset-free), in (0, 1]."""
+    offset_free: float | None = None
+    """Gain of an input-disturbance observer (offset-free), in (0, 1]."""
+
+    def __post_init__(self) -> None:
+        _positive_int("horizon", self.horizon)
+        _check(np.isfinite(self.r) and self.r >= 0, f"r must be a finite number >= 0, got "
+                                                     f"{self.r!r}")
+        _check(np.isfinite(self.u_max) and self.u_max > 0,
+               f"u_max must be a positive number, got {self.u_max!r}")
+        _check(self.q in ("weighted", "identity"),
+               f"q must be 'weighted' or 'identity', got {self.q!r}")
+        for name in ("integral", "offset_free"):
+            gain = getattr(self, name)
+            _check(gain is None or 0 < gain <= 1, f"{name} must be in (0, 1], got {gain!r}")
+        _check(self.integral is None or self.offset_free is None,
+               "give integral or offset_free, not both")
+
+    def kwargs(self) -> dict:
+        """The arguments of :class:`~rodocp.control.LinearMPC` (besides the model)."""
+        out = {"horizon": self.horizon, "q": self.q, "r": self.r, "u_max": self.u_max,
+               "blocks": list(self.blocks) if isinstance(self.blocks, tuple) else self.blocks}
+        for name in ("du_max", "integral", "offset_free"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        return out
+
+    def describe(self) -> str:
+        extra = (f", integral action (gain {self.integral:g})" if self.integral else
+                 f", input-disturbance observer (gain {self.offset_free:g})" if self.offset_free
+                 else "")
+        return (f"linear MPC (OSQP) on the true robot's Koopman model (projected Δu lifting, "
+                f"2 delays, least squares), {self.horizon} × 0.01 s horizon "
+                f"({self.horizon * 0.01:g} s), {_blocks_text(self.blocks, self.horizon, 0.01)}, "
+                f"r = {self.r:g}, {self.q} Q{extra}")
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """Nonlinear MPC on a coarse copy of the rod model (shared by the RTI and IPOPT)."""
+
+    nodes_per_segment: int = 5
+    """Spatial steps per segment of the prediction model."""
+    dt: float = 0.02
+    """Prediction and re-planning step, s (a multiple of the plant's 0.01 s)."""
+    horizon: int = 25
+    """Prediction steps."""
+    blocks: tuple[int, ...] | str | None = "auto"
+    """Move-blocking lengths summing to the horizon, ``"auto"`` or None."""
+    du_max: float | None = 1.0
+    """Bound on |Δu| per prediction step, N."""
+    r: float = 30.0
+    """Weight of the input moves."""
+    q: str = "weighted"
+    """Shape-error weights."""
+    u_max: float = 8.0
+    """Tension bound, N."""
+
+    def __post_init__(self) -> None:
+        _positive_int("nodes_per_segment", self.nodes_per_segment)
+        _positive_int("horizon", self.horizon)
+        _check(np.isfinite(self.dt) and self.dt > 0, f"dt must be > 0 s, got {self.dt!r}")
+        _check(np.isfinite(self.r) and self.r >= 0,
+               f"r must be a finite number >= 0, got {self.r!r}")
+        _check(self.q in ("weighted", "identity"),
+               f"q must be 'weighted' or 'identity', got {self.q!r}")
+
+    def kwargs(self) -> dict:
+        out = asdict(self)
+        if out["u_max"] == 8.0:  # the controllers' default, as the committed runs passed it
+            del out["u_max"]
+        return out
+
+    def _problem(self) -> str:
+        return (f"{self.nodes_per_segment}-node/segment rod model, {self.horizon} × {self.dt:g} s "
+                f"horizon ({self.horizon * self.dt:g} s), "
+                f"{_blocks_text(self.blocks, self.horizon, self.dt)}, r = {self.r:g}")
+
+
+@dataclass(frozen=True)
+class RTISettings(NMPCSettings):
+    """The real-time iteration (:class:`rodocp.control.RealTimeNMPC`): one QP per re-plan."""
+
+    refresh: int = 1
+    """Re-plans per refresh of the sensitivities (multi-level RTI)."""
+    solver: str = "osqp"
+    """The QP solver (:data:`rodocp.control.rti.QP_SOLVERS`)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive_int("refresh", self.refresh)
+
+    def kwargs(self) -> dict:
+        out = super().kwargs()
+        for name, default in (("refresh", 1), ("solver", "osqp")):
+            if out[name] == default:  # as the committed runs passed them: not at all
+                del out[name]
+        return out
+
+    def describe(self) -> str:
+        refresh = (f"sensitivities every {self.refresh} re-plans" if self.refresh > 1
+                   else "sensitivities at every re-plan")
+        return (f"NMPC by the real-time iteration (one Gauss–Newton QP per re-plan, "
+                f"{self.solver}, {refresh}) on the nominal {self._problem()}")
+
+
+@dataclass(frozen=True)
+class IpoptSettings(NMPCSettings):
+    """The NMPC solved by IPOPT (:class:`rodocp.control.NonlinearMPC`)."""
+
+    max_iter: int = 10
+    """IPOPT iterations per solve."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive_int("max_iter", self.max_iter)
+
+    def describe(self) -> str:
+        return (f"NMPC by IPOPT (at most {self.max_iter} iterations per re-plan) on the "
+                f"nominal {self._problem()}")
+
+
+@dataclass(frozen=True)
+class StrainRTISettings:
+    """The RTI on a learned strain model (:class:`rodocp.learned.StrainRTI`)."""
+
+    dt: float = 0.02
+    horizon: int = 25
+    blocks: tuple[int, ...] | str | None = "auto"
+    du_max: float | None = 1.0
+    r: float = 30.0
+    q: str = "weighted"
+    u_max: float = 8.0
+    strain_disturbance_gain: float = 0.05
+    """Gain of the offset-free estimate of the strain dynamics' disturbance, in [0, 1]."""
+    solver: str = "osqp"
+    """The QP solver."""
+
+    def __post_init__(self) -> None:
+        _positive_int("horizon", self.horizon)
+        _check(0 <= self.strain_disturbance_gain <= 1,
+               f"strain_disturbance_gain must be in [0, 1], got "
+               f"{self.strain_disturbance_gain!r}")
+
+    def kwargs(self) -> dict:
+        out = asdict(self)
+        if out["u_max"] == 8.0:
+            del out["u_max"]
+        return out
+
+    def describe(self) -> str:
+        return (f"real-time iteration ({self.solver}) on the true robot's learned strain model "
+                f"(ARX in 3 Legendre strain modes per direction, 8 + 8 lags, exact "
+                f"kinematics; its state measured), {self.horizon} × {self.dt:g} s horizon "
+                f"({self.horizon * self.dt:g} s), r = {self.r:g}; its design (measured state, "
+                f"8 lags, disturbance gain {self.strain_disturbance_gain:g}) was chosen on "
+                f"evaluation targets 0–2, not on the tuning stream")
+
+
+@dataclass(frozen=True)
+class QuasiStaticSettings:
+    """Inverse statics by IPOPT at every step (:class:`rodocp.control.QuasiStaticController`)."""
+
+    r: float = 1e-4
+    """Weight of the tensions' change."""
+    u_max: float = 8.0
+
+    def __post_init__(self) -> None:
+        _check(np.isfinite(self.r) and self.r >= 0,
+               f"r must be a finite number >= 0, got {self.r!r}")
+
+    def kwargs(self) -> dict:
+        return {} if (self.r, self.u_max) == (1e-4, 8.0) else asdict(self)
+
+    def describe(self) -> str:
+        return ("inverse statics of the nominal robot by IPOPT at every step, feed-forward "
+                "(it never reads the measurement)")
+
+
+@dataclass(frozen=True)
+class HoldSettings:
+    """Tensions held from the first step (no settings)."""
+
+    oracle: bool = False
+    """The true robot's own target tensions (an oracle) instead of the nominal robot's inverse
+    statics of the target."""
+
+    def kwargs(self) -> dict:
+        return {}
+
+    def describe(self) -> str:
+        return ("holds the true robot's own target tensions (an oracle: no real controller "
+                "knows them)" if self.oracle else
+                "holds the nominal robot's inverse statics of the target from the first step")
+
+
+def _koopman(s: KoopmanMPCSettings, nominal, plant, target, model):
+    from rodocp.control import LinearMPC
+
+    return LinearMPC(model, **s.kwargs())
+
+
+def _rti(s: RTISettings, nominal, plant, target, model):
+    from rodocp.control import RealTimeNMPC
+
+    return RealTimeNMPC(nominal, **s.kwargs())
+
+
+def _ipopt(s: IpoptSettings, nominal, plant, target, model):
+    from rodocp.control.nmpc import NonlinearMPC
+
+    return NonlinearMPC(nominal, **s.kwargs())
+
+
+def _strain_rti(s: StrainRTISettings, nominal, plant, target, model):
+    from rodocp.learned import StrainRTI
+
+    return StrainRTI(model, **s.kwargs())
+
+
+def _quasi_static(s: QuasiStaticSettings, nominal, plant, target, model):
+    from rodocp.control import QuasiStaticController
+
+    return QuasiStaticController(nominal, **s.kwargs())
+
+
+def _hold(s: HoldSettings, nominal, plant, target, model):
+    from rodocp.control import TargetTensions
+    from rodocp.control.quasi_static import inverse_statics
+
+    if s.oracle:
+        return TargetTensions(plant.num_tendons)
+    u, _ = inverse_statics(nominal, target.points)
+    return TargetTensions(nominal.num_tendons, u)
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One controller of the table."""
+
+    short: str
+    """Its command-line name."""
+    name: str
+    """Its long name (the results tables')."""
+    settings: Any
+    """Its settings (a frozen dataclass with ``kwargs()`` and ``describe()``)."""
+    factory: Callable = field(repr=False, compare=False)
+    """``factory(settings, nominal, plant, target, model)`` builds it for one run."""
+    data_driven: bool = False
+    """Built from a model of the true robot's data."""
+    oracle: bool = False
+    """Knows the true robot (no real controller does)."""
+    model: str | None = None
+    """The kind of model a data-driven controller needs (``"koopman"`` or a kind of
+    :data:`~rodocp.compare.data.STRAIN_KINDS`)."""
+    needs_target: bool = False
+    """Built for its run's target (the open loop)."""
+
+    @property
+    def description(self) -> str:
+        """What the controller is: its model, horizon, nodes and solver, from its settings."""
+        return self.settings.describe()
+
+    def build(self, nominal: Robot, plant: Robot, target, model=None, settings=None):
+        """The controller for one run (``settings`` replace the entry's)."""
+        if self.data_driven and model is None:
+            raise ValueError(f"{self.name!r} needs the true robot's {self.model} model")
+        return self.factory(settings or self.settings, nominal, plant, target, model)
+
+    def record(self) -> dict:
+        """What a results file says of it."""
+        return {"short": self.short, "data_driven": self.data_driven, "oracle": self.oracle,
+                "description": self.description, "settings": asdict(self.settings)}
+
+
 OFFSET_FREE_GAIN = 0.03
 """Gain β of the offset-free Koopman MPC's integral action (``LinearMPC(integral=β)``). Tried:
 0.01, 0.03, 0.1 on 1 segment (5 targets of true robot 0: 4.7, 0.42, 2.4 mm median final RMS)
@@ -30,40 +346,14 @@ and 0.03, 0.06 on 2 segments (4 targets: 1.3, 0.96 mm); those targets are among 
 control-quality study's, so its figures are tuned in-sample (the docs say so)."""
 OBSERVER_GAIN = 0.02
 """Gain of the input-disturbance observer (``LinearMPC(offset_free=β)``)."""
-NMPC_SETTINGS = {"dt": 0.02, "horizon": 25, "blocks": "auto", "du_max": 1.0, "r": 30.0,
-                 "q": "weighted", "max_iter": 10}
-"""NonlinearMPC's defaults, written out so the results record them: 0.5 s horizon of 0.02 s
-steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5, ``|Δu| ≤ 1`` N per step, r = 30."""
-RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
-"""The real-time iteration's settings: the NMPC's problem, one QP per re-plan (OSQP)."""
-RTI_SHORT_SETTINGS = dict(RTI_SETTINGS, horizon=15, nodes_per_segment=3, solver="qpoases")
-"""A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s) and its QP by
-qpOASES (the fastest setting of ``benchmarks/nmpc.py``'s sweep)."""
-RTI_MULTI_SETTINGS = dict(RTI_SETTINGS, refresh=3)
-"""The multi-level real-time iteration (issue #29): the RTI's problem with the sensitivities
-refreshed every 3 re-plans: the NMPC that ``rodocp demo`` and ``rodocp control --controller
-nmpc`` run."""
-
-
-STRAIN_RTI_SETTINGS = dict(RTI_SETTINGS, strain_disturbance_gain=0.05, solver="osqp")
-""":class:`rodocp.learned.controller.StrainRTI`: the RTI's problem on the learned model, its state
-measured, with an offset-free estimate of the strain dynamics' disturbance. Its QP by OSQP, as
-in the committed learned-control results (StrainRTI's default, DAQP, solves the same QP
-exactly, 2e-5 N from OSQP's solutions, in a twentieth of the time: ``benchmarks/learned_rti.py``
-times both and gives their closed loops' errors)."""
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A comparison's controller: whether it is data-driven, what it is, and whether it is an
-    oracle (knows the true robot); ``model`` is the kind of model a data-driven one is built
-    from: ``"koopman"`` or a kind of :data:`~rodocp.compare.data.STRAIN_KINDS`."""
-
-    data_driven: bool
-    description: str
-    oracle: bool = False
-    model: str = "koopman"
-
+_KOOPMAN = KoopmanMPCSettings()
+"""Chosen on tuning targets (seeds 1000–1002, disjoint from the studies') of the 1- and
+2-segment robots; see the module docstring of rodocp.control.linear_mpc."""
+_RTI = RTISettings()
+_STRAIN_RTI = StrainRTISettings()
+"""StrainRTI's QP by OSQP, as in the committed learned-control results (StrainRTI's default,
+DAQP, solves the same QP exactly, 2e-5 N from OSQP's solutions, in a twentieth of the time:
+``benchmarks/learned_rti.py`` times both and gives their closed loops' errors)."""
 
 KOOPMAN = "Koopman MPC"
 OFFSET_FREE = "offset-free Koopman MPC"
@@ -72,54 +362,73 @@ NMPC = "NMPC (IPOPT), 5 nodes/segment"
 RTI = "NMPC, RTI, 5 nodes/segment"
 RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
-RTI_VARIANTS = {RTI: dict(RTI_SETTINGS, nodes_per_segment=5), RTI_SHORT: RTI_SHORT_SETTINGS,
-                RTI_MULTI: dict(RTI_MULTI_SETTINGS, nodes_per_segment=5)}
-"""``RealTimeNMPC``'s arguments (besides the robot) of every real-time iteration named here."""
 STRAIN_RTI = "learned strain model, RTI"
 STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
 QUASI_STATIC = "quasi-static"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
-CONTROLLERS = {
-    KOOPMAN: ControllerSpec(True, "projected Δu Koopman model (2 delays, least squares), "
-                                  "weighted Q, LinearMPC(MPC_SETTINGS)"),
-    OFFSET_FREE: ControllerSpec(True, f"the Koopman MPC with integral action on the measured "
-                                      f"shape error (integral={OFFSET_FREE_GAIN})"),
-    OBSERVER: ControllerSpec(True, f"the Koopman MPC with an input-disturbance observer "
-                                   f"(offset_free={OBSERVER_GAIN})"),
-    STRAIN_RTI: ControllerSpec(True, "StrainRTI(the true robot's StrainModel("
-                                     "STRAIN_MODEL_SETTINGS), STRAIN_RTI_SETTINGS): the RTI on "
-                                     "learned curvature dynamics with exact kinematics, its "
-                                     "state measured", model="strain"),
-    STRAIN_DAGGER: ControllerSpec(True, "StrainRTI(STRAIN_RTI_SETTINGS) on the strain model "
-                                        "refined on its own closed loops on the true robot "
-                                        "(refine_by_closed_loop, RECOLLECTION_SETTINGS)",
-                                  model="strain-dagger"),
-    NMPC: ControllerSpec(False, "NonlinearMPC(nominal robot, 5 nodes/segment, NMPC_SETTINGS)"),
-    RTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, RTI_SETTINGS)"),
-    RTI_SHORT: ControllerSpec(False, "RealTimeNMPC(nominal robot, RTI_SHORT_SETTINGS)"),
-    RTI_MULTI: ControllerSpec(False, "RealTimeNMPC(nominal robot, 5 nodes/segment, "
-                                     "RTI_MULTI_SETTINGS): sensitivities every 3 re-plans"),
-    QUASI_STATIC: ControllerSpec(False, "QuasiStaticController(nominal robot): inverse "
-                                        "statics by IPOPT every step, feed-forward (it "
-                                        "never reads the measurement)"),
-    OPEN_LOOP: ControllerSpec(False, "holds the nominal robot's inverse statics of the "
-                                     "target from the first step"),
-    ORACLE: ControllerSpec(False, "holds the true robot's own target tensions (an oracle: "
-                                  "no real controller knows them)", oracle=True),
-}
-"""The controllers of a comparison, by name."""
 
-ALIASES = {"koopman": KOOPMAN, "offset-free": OFFSET_FREE, "observer": OBSERVER,
-           "strain-rti": STRAIN_RTI, "strain-dagger": STRAIN_DAGGER,
-           "nmpc": RTI_MULTI, "nmpc-ipopt": NMPC, "rti": RTI, "rti-short": RTI_SHORT,
-           "quasi-static": QUASI_STATIC, "open-loop": OPEN_LOOP, "oracle": ORACLE}
+_ENTRIES = [
+    ControllerEntry("koopman", KOOPMAN, _KOOPMAN, _koopman, data_driven=True, model="koopman"),
+    ControllerEntry("offset-free", OFFSET_FREE, replace(_KOOPMAN, integral=OFFSET_FREE_GAIN),
+                    _koopman, data_driven=True, model="koopman"),
+    ControllerEntry("observer", OBSERVER, replace(_KOOPMAN, offset_free=OBSERVER_GAIN),
+                    _koopman, data_driven=True, model="koopman"),
+    ControllerEntry("strain-rti", STRAIN_RTI, _STRAIN_RTI, _strain_rti, data_driven=True,
+                    model="strain"),
+    ControllerEntry("strain-dagger", STRAIN_DAGGER, _STRAIN_RTI, _strain_rti, data_driven=True,
+                    model="strain-dagger"),
+    ControllerEntry("nmpc-ipopt", NMPC, IpoptSettings(), _ipopt),
+    ControllerEntry("rti", RTI, _RTI, _rti),
+    ControllerEntry("rti-short", RTI_SHORT,
+                    replace(_RTI, horizon=15, nodes_per_segment=3, solver="qpoases"), _rti),
+    ControllerEntry("nmpc", RTI_MULTI, replace(_RTI, refresh=3), _rti),
+    ControllerEntry("quasi-static", QUASI_STATIC, QuasiStaticSettings(), _quasi_static),
+    ControllerEntry("open-loop", OPEN_LOOP, HoldSettings(), _hold, needs_target=True),
+    ControllerEntry("oracle", ORACLE, HoldSettings(oracle=True), _hold, oracle=True),
+]
+CONTROLLERS: dict[str, ControllerEntry] = {e.name: e for e in _ENTRIES}
+"""The controllers, by long name."""
+ALIASES: dict[str, str] = {e.short: e.name for e in _ENTRIES}
 """Command-line names of the controllers: ``nmpc`` is the refresh-3 real-time iteration, the
 NMPC users meet first; ``nmpc-ipopt`` solves the same problem by IPOPT."""
 DEFAULT_CONTROLLERS = ("koopman", "offset-free", "nmpc", "open-loop", "oracle")
 """What ``rodocp compare`` runs unless told otherwise: the data-driven controllers, the NMPC
 and the two feed-forward baselines (the quasi-static controller and IPOPT cost one IPOPT solve
 per step: ask for them with ``--controllers``)."""
+
+# the settings as keyword dictionaries, for the studies and benchmarks that pass them on
+MPC_SETTINGS = {k: v for k, v in CONTROLLERS[KOOPMAN].settings.kwargs().items()
+                if k in ("horizon", "blocks", "r", "u_max")}
+"""The Koopman MPC's horizon, blocks, r and u_max (:class:`KoopmanMPCSettings`)."""
+NMPC_SETTINGS = {k: v for k, v in CONTROLLERS[NMPC].settings.kwargs().items()
+                 if k != "nodes_per_segment"}
+"""NonlinearMPC's problem: 0.5 s horizon of 0.02 s steps in blocks 1, 1, 1, 1, 1, 5, 5, 5, 5,
+``|Δu| ≤ 1`` N per step, r = 30, and IPOPT's 10 iterations."""
+RTI_SETTINGS = {k: v for k, v in NMPC_SETTINGS.items() if k != "max_iter"}
+"""The real-time iteration's problem (the NMPC's), one QP per re-plan (OSQP)."""
+RTI_SHORT_SETTINGS = CONTROLLERS[RTI_SHORT].settings.kwargs()
+"""A smaller real-time iteration: a 3-node model, 15 prediction steps (0.3 s), qpOASES."""
+RTI_MULTI_SETTINGS = dict(RTI_SETTINGS, refresh=3)
+"""The multi-level real-time iteration (issue #29): sensitivities every 3 re-plans."""
+RTI_VARIANTS = {name: CONTROLLERS[name].settings.kwargs() for name in (RTI, RTI_SHORT, RTI_MULTI)}
+"""``RealTimeNMPC``'s arguments (besides the robot) of every real-time iteration named here."""
+STRAIN_RTI_SETTINGS = _STRAIN_RTI.kwargs()
+""":class:`rodocp.learned.controller.StrainRTI`'s arguments in a comparison."""
+
+
+def entry(name: str) -> ControllerEntry:
+    """The entry of a short or long controller name.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, listing the known short names.
+    """
+    long = ALIASES.get(name, name)
+    if long not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; known: {', '.join(ALIASES)}")
+    return CONTROLLERS[long]
 
 
 def resolve_controllers(text: str | list[str]) -> list[str]:
@@ -135,9 +444,7 @@ def resolve_controllers(text: str | list[str]) -> list[str]:
     for name in names:
         if not name:
             continue
-        long = ALIASES.get(name, name)
-        if long not in CONTROLLERS:
-            raise ValueError(f"unknown controller {name!r}; known: {', '.join(ALIASES)}")
+        long = entry(name).name
         if long in out:
             raise ValueError(f"controller {name!r} is listed twice")
         out.append(long)
@@ -148,7 +455,7 @@ def resolve_controllers(text: str | list[str]) -> list[str]:
 
 def short_name(name: str) -> str:
     """The command-line name of a controller (its long name when it has none)."""
-    return {v: k for k, v in ALIASES.items()}.get(name, name)
+    return CONTROLLERS[name].short if name in CONTROLLERS else name
 
 
 def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None):
@@ -157,7 +464,7 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
     Parameters
     ----------
     name
-        A long name of :data:`CONTROLLERS`.
+        A long or short name of :data:`CONTROLLERS`.
     nominal, plant
         The nominal robot (what the model-based controllers know) and the true robot.
     target
@@ -166,49 +473,21 @@ def make_controller(name: str, nominal: Robot, plant: Robot, target, model=None)
         The true robot's model (:func:`rodocp.compare.data.ensure_true_model`) of the kind
         the data-driven controller names.
     """
-    from rodocp.control import LinearMPC, QuasiStaticController, RealTimeNMPC, TargetTensions
-    from rodocp.control.nmpc import NonlinearMPC
-    from rodocp.control.quasi_static import inverse_statics
-
-    if name in (KOOPMAN, OFFSET_FREE, OBSERVER):
-        if model is None:
-            raise ValueError(f"{name!r} needs the true robot's Koopman model")
-        extra = ({"integral": OFFSET_FREE_GAIN} if name == OFFSET_FREE
-                 else {"offset_free": OBSERVER_GAIN} if name == OBSERVER else {})
-        return LinearMPC(model, q="weighted", **MPC_SETTINGS, **extra)
-    if name in (STRAIN_RTI, STRAIN_DAGGER):
-        from rodocp.learned import StrainRTI
-
-        if model is None:
-            raise ValueError(f"{name!r} needs the true robot's strain model")
-        return StrainRTI(model, **STRAIN_RTI_SETTINGS)
-    if name == NMPC:
-        return NonlinearMPC(nominal, nodes_per_segment=5, **NMPC_SETTINGS)
-    if name in RTI_VARIANTS:
-        return RealTimeNMPC(nominal, **RTI_VARIANTS[name])
-    if name == QUASI_STATIC:
-        return QuasiStaticController(nominal)
-    if name == OPEN_LOOP:
-        u, _ = inverse_statics(nominal, target.points)
-        return TargetTensions(nominal.num_tendons, u)
-    if name == ORACLE:
-        return TargetTensions(plant.num_tendons)
-    raise ValueError(f"unknown controller {name!r}; known: {list(CONTROLLERS)}")
+    return entry(name).build(nominal, plant, target, model)
 
 
 def settings_record(trajectories: int) -> dict:
     """The comparison's settings, as recorded in every results file."""
-    from rodocp.compare.settings import DATA_STEPS
+    from rodocp.compare.settings import DATA_STEPS, KOOPMAN_MODEL_SETTINGS
     from rodocp.compare.world import DT, POINTS_PER_SEGMENT, TRUE_ROBOTS
 
     return {"true_robots": TRUE_ROBOTS, "points_per_segment": POINTS_PER_SEGMENT, "dt": DT,
             "data": {"trajectories": trajectories, "steps": DATA_STEPS},
+            "koopman_model": KOOPMAN_MODEL_SETTINGS,
             "koopman_mpc": MPC_SETTINGS,
             "integral_gain": OFFSET_FREE_GAIN, "observer_gain": OBSERVER_GAIN,
             "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
             "strain_model": STRAIN_MODEL_SETTINGS, "strain_rti": STRAIN_RTI_SETTINGS,
             "recollection": RECOLLECTION_SETTINGS,
             "rti_short": RTI_SHORT_SETTINGS,
-            "controllers": {n: {"data_driven": s.data_driven, "oracle": s.oracle,
-                                "description": s.description}
-                            for n, s in CONTROLLERS.items()}}
+            "controllers": {n: e.record() for n, e in CONTROLLERS.items()}}

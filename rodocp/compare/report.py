@@ -26,7 +26,7 @@ FIGURE = "error_over_time.png"
 
 
 def _mm(x: float | None) -> str:
-    return "—" if x is None else f"{x:.3g}"
+    return "failed" if x is None else f"{x:.3g}"
 
 
 def table_rows(results: dict) -> list[tuple[str, ...]]:
@@ -42,6 +42,8 @@ def table_rows(results: dict) -> list[tuple[str, ...]]:
                                                                      else "")
         settle = ("—" if row["settle_steps_median"] is None
                   else f"{row['settle_steps_median']:.0f}")
+        if row["final_rms_mm_median"] is None:  # most runs failed: it did not control it
+            marks += " ✗"
         rows.append((
             f"{short_name(name)}{marks}",
             f"{_mm(row['final_rms_mm_median'])} ({_mm(row['final_rms_mm_p90'])})",
@@ -98,28 +100,41 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
     ``out``."""
     s = results["settings"]
     sc = results["scenario"]
-    title = (f"{results['robot']}, {sc['name']} scenario, {len(sc['true_robot_seeds'])} true "
-             f"robots, {s['targets']} targets")
+    one_robot = sc["mismatch"] == 0 and sc["payload_g"] == 0
+    robots = ("the nominal robot" if one_robot
+              else f"{len(sc['true_robot_seeds'])} true robots")
+    title = f"{results['robot']}, {sc['name']} scenario, {robots}, {s['targets']} targets"
     plot_error_over_time(runs, s["controllers"], out / FIGURE, title)
+    where = ("on the nominal robot itself" if one_robot
+             else f"on true robots {sc['true_robot_seeds']} (the nominal robot with seeded "
+                  f"parameter errors ×{sc['mismatch']:g}, payload {sc['payload_g']:g} g)")
     lines = [f"# rodocp compare: {results['robot']}", "",
              f"`{results['command']}`" if results.get("command") else "", "",
              f"{results['dynamics']} dynamics; scenario **{sc['name']}** (sensor noise "
-             f"{sc['noise_mm']:g} mm, parameter errors ×{sc['mismatch']:g}, payload "
-             f"{sc['payload_g']:g} g); {s['targets']} seeded targets of {s['steps']} steps "
-             f"({s['steps'] * DT:g} s), on true robots {sc['true_robot_seeds']}; commit "
+             f"{sc['noise_mm']:g} mm); {s['targets']} seeded targets of {s['steps']} steps "
+             f"({s['steps'] * DT:g} s), {where}; commit "
              f"{results['commit']}" + ("" if results["commits"] == [results["commit"]] else
                                        f" (its runs: {', '.join(results['commits'])})")
              + f"; {results['wall_seconds']:.0f} s.", "",
-             f"Final RMS: the mean over the last {FINAL_WINDOW} steps. Settle: steps until the "
-             f"error stays within {SETTLE_MM:g} mm (median; — if most runs never do). Failed: "
-             f"runs stopped by an error or diagnosed as not controlling the robot. Stalled: "
-             f"re-plans at which the NMPC's prediction model held its last state. Capped: "
-             f"solves cut short by an iteration or time cap. The error floor is the sensor "
-             f"noise, {results['floor_rms_mm']:g} mm.", "",
+             f"Final RMS: the mean over the last {FINAL_WINDOW} steps, median (p90) over the "
+             f"targets, a failed run counted as the worst ('failed': the median or p90 is a "
+             f"failed run; ✗: the controller did not control the robot). Settle: steps until "
+             f"the error stays within {SETTLE_MM:g} mm (median; — if most runs never do). "
+             f"Failed: runs stopped by an error, diagnosed as not controlling the robot, or "
+             f"ending farther from the target than the open loop on the same target. "
+             f"Stalled: re-plans at which the NMPC's prediction model held its last state. "
+             f"Capped: solves cut short by an iteration or time cap (—: the controller does "
+             f"not count it). The error floor is the sensor noise, "
+             f"{results['floor_rms_mm']:g} mm.", "",
              "| " + " | ".join(TABLE_HEADER) + " |",
              "|" + "---|" * len(TABLE_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
     lines += ["", f"![RMS error over time]({FIGURE})", ""]
+    described = results.get("protocol", {}).get("controllers", {})
+    lines += ["## What each controller is", ""]
+    lines += [f"- **{short_name(n)}** ({n}): {described[n]['description']}"
+              for n in s["controllers"] if n in described]
+    lines.append("")
     if results["failing_controllers"]:
         lines += ["## Controllers that failed on every target", ""]
         lines += [f"- **{short_name(n)}**: {d}" for n, d in
@@ -128,13 +143,17 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
     partial = {n: f for n, f in results["failures"].items()
                if 0 < f["failed"] < f["runs"]}
     if partial:
-        lines += ["## Failed runs", ""]
-        lines += [f"- {short_name(n)}: targets {f['failed_seeds']}: {f['diagnoses'][0]}"
-                  for n, f in partial.items()]
+        lines += ["## Failed runs (each counted as its controller's worst)", ""]
+        for n, f in partial.items():
+            lines += [f"- {short_name(n)}, target {seed}: {why}"
+                      for seed, why in zip(f["failed_seeds"], f["diagnoses"], strict=True)]
         lines.append("")
     if results["models"]:
-        lines += ["## Models (one per true robot)", ""]
+        lines += ["## Models" + ("" if one_robot else " (one per true robot)"), ""]
         for label, m in results["models"].items():
+            if "error" in m:  # its controllers' runs failed
+                lines.append(f"- {label}: could not be made: {m['error']}")
+                continue
             if "held_out_open_loop" in m:  # a learned strain model
                 lines.append(f"- {label}: {m['description']}; spectral radius "
                              f"{m['spectral_radius']:.4f}")

@@ -3,8 +3,10 @@
 A comparison runs in a named scenario (``ideal``, ``noisy``, ``mismatch``, ``realistic``,
 :mod:`rodocp.control.scenario`) with :data:`TRUE_ROBOTS` seeded true robots per nominal robot:
 target seed ``s`` is run on true robot ``s mod TRUE_ROBOTS``, so that a result is not one lucky
-draw. Targets are the true robot's own static shapes at tensions U(0, 8) N seeded by the target
-seed (:func:`rodocp.control.random_target`).
+draw. A world without parameter errors or payload (``ideal``, ``noisy``) has one robot, the
+nominal one, and one data set and model of it (world seed 0). Targets are the true robot's own
+static shapes at tensions U(0, 8) N seeded by the target seed
+(:func:`rodocp.control.random_target`).
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ from dataclasses import replace
 from rodocp.control.scenario import Scenario, scenario
 from rodocp.random_streams import DISJOINT
 
-__all__ = ["TRUE_ROBOTS", "POINTS_PER_SEGMENT", "DT", "world", "world_key", "floor_rms_mm",
-           "floor_mse", "FLOOR_RMS_MM_IDEAL"]
+__all__ = ["has_true_robots", "TRUE_ROBOTS", "POINTS_PER_SEGMENT", "DT", "world", "world_key",
+           "floor_rms_mm", "floor_mse", "FLOOR_RMS_MM_IDEAL"]
 
 TRUE_ROBOTS = 3
 """True robots per nominal robot (seeds 0, 1, 2 of the scenario)."""
@@ -49,7 +51,16 @@ def world(scenario_name: str, target_seed: int, *, random_streams: str = DISJOIN
         w = replace(w, mismatch=float(mismatch))
     if payload_g is not None:
         w = replace(w, payload_g=float(payload_g))
+    if not has_true_robots(w):  # one robot, the nominal one: one data set, one model
+        w = replace(w, seed=0)
     return w
+
+
+def has_true_robots(w: Scenario) -> bool:
+    """Whether the world's plant differs from the nominal robot (parameter errors or a
+    payload): then each of its :data:`TRUE_ROBOTS` seeds is a robot of its own; else every
+    target runs on the nominal robot, world seed 0."""
+    return w.mismatch > 0 or w.payload_g > 0
 
 
 def world_key(w: Scenario) -> str:
