@@ -51,6 +51,7 @@ from common import (  # noqa: E402
     write_results,
 )
 
+from rodocp.compare import summary  # noqa: E402
 from rodocp.compare.controllers import (  # noqa: E402
     MPC_SETTINGS,
     NMPC_SETTINGS,
@@ -127,41 +128,44 @@ def _run(item: tuple[str, int, str, int, int, str]) -> dict:
 
 
 def summarize_runs(rs: list[dict]) -> dict:
-    """One results-table row from the runs of one controller on one robot (final errors and
-    reductions over the runs no SimulationError stopped: those are counted apart)."""
+    """One results-table row from the runs of one controller on one robot: a failed run
+    (stopped by an error, or diagnosed as not controlling the robot) stays in every median as
+    the worst outcome (:func:`rodocp.compare.summary.ranked`)."""
+    bad = summary.failed(rs)
     errors = sum(1 for r in rs if r["error"])
-    all_runs, rs = rs, [r for r in rs if not r["error"]] or rs
     length = max(len(r["mse"]) for r in rs)
     mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
-    solves = np.concatenate([r["solves_seconds"] for r in all_runs]) * 1e3
-    final = np.array([r["mse"][-1] for r in rs])
+    solves = np.concatenate([r["solves_seconds"] for r in rs]) * 1e3
+    final = [r["mse"][-1] for r in rs]
 
     def reached(key):
-        t = [r[key] for r in rs if r[key] is not None]
+        t = [r[key] for r, b in zip(rs, bad, strict=True) if r[key] is not None and not b]
         return {"fraction": len(t) / len(rs), "median_s": float(np.median(t)) if t else None}
 
     return {
-        "runs": len(all_runs), "completed_runs": len(all_runs) - errors,
-        "seeds": [r["seed"] for r in all_runs],
+        "runs": len(rs), "completed_runs": len(rs) - errors, "failed_runs": int(bad.sum()),
+        "seeds": [r["seed"] for r in rs],
         "median_initial_mse": float(np.median(mse[:, 0])),
-        "median_final_mse": float(np.median(final)),
-        "median_min_mse": float(np.median(np.nanmin(mse, axis=1))),
+        "median_final_mse": summary.ranked(final, bad),
+        "median_min_mse": summary.ranked(np.nanmin(mse, axis=1), bad),
         # the lightly damped rod still oscillates at the end: the final value depends on the
         # phase, the mean over the last 0.5 s does not
-        "median_last_50_steps_mse": float(np.median(np.nanmean(mse[:, -50:], axis=1))),
-        "median_reduction": float(np.median([r["reduction"] for r in rs])),
-        "fraction_reduced_100x": float(np.mean([r["reduction"] >= 100 for r in rs])),
+        "median_last_50_steps_mse": summary.ranked(np.nanmean(mse[:, -50:], axis=1), bad),
+        "median_reduction": summary.ranked([r["reduction"] for r in rs], bad,
+                                           higher_is_worse=False),
+        "fraction_reduced_100x": float(np.mean([not b and r["reduction"] >= 100
+                                                for r, b in zip(rs, bad, strict=True)])),
         "reach_10x": reached("time_to_10x"), "reach_100x": reached("time_to_100x"),
         "solve_ms_median": float(np.median(solves)),
         "solve_ms_p99": float(np.percentile(solves, 99)),
         "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-        **counter_totals(all_runs),
+        **counter_totals(rs),
         "simulation_errors": errors,
         "median_real_time_factor": float(np.median([r["real_time_factor"] for r in rs])),
-        "final_mse": final.tolist(),
+        "final_mse": final,
         "solve_ms_median_per_run": [1e3 * float(np.median(r["solves_seconds"])) for r in rs],
         "mse_median": np.nanmedian(mse, axis=0).tolist(),
-        **phase_times(all_runs),
+        **phase_times(rs),
     }
 
 
@@ -180,11 +184,14 @@ def phase_times(rs: list[dict]) -> dict:
 
 def ratios_to(base: dict, row: dict) -> dict:
     """A row's final MSE, last-0.5-s MSE and solve time over those of ``base`` (a Koopman MPC
-    row on the same seeds)."""
-    return {"final_mse_ratio_to_koopman": row["median_final_mse"] / base["median_final_mse"],
-            "last_50_steps_mse_ratio_to_koopman": (
-                row["median_last_50_steps_mse"] / base["median_last_50_steps_mse"]),
-            "solve_time_ratio_to_koopman": row["solve_ms_median"] / base["solve_ms_median"]}
+    row on the same seeds); None where either median is a failed run's."""
+    def ratio(key):
+        a, b = row[key], base[key]
+        return None if a is None or b is None else a / b
+
+    return {"final_mse_ratio_to_koopman": ratio("median_final_mse"),
+            "last_50_steps_mse_ratio_to_koopman": ratio("median_last_50_steps_mse"),
+            "solve_time_ratio_to_koopman": ratio("solve_ms_median")}
 
 
 def summarize(runs: list[dict]) -> dict:

@@ -51,6 +51,7 @@ from common import (  # noqa: E402
     write_results,
 )
 
+from rodocp.compare import summary  # noqa: E402
 from rodocp.compare.controllers import MPC_SETTINGS  # noqa: E402
 from rodocp.compare.paper import (  # noqa: E402
     FEEDFORWARD,
@@ -105,10 +106,6 @@ def model_descriptions(data: Path, segments: list[int], dynamics: str) -> dict:
     return out
 
 
-def _median(values: np.ndarray) -> float:
-    return float(np.median(values)) if values.size else float("nan")
-
-
 def summarize(runs: list[dict]) -> dict:
     """The results table and the mean/±0.25 std curves from the per-run records."""
     table = {}
@@ -121,21 +118,25 @@ def summarize(runs: list[dict]) -> dict:
             length = max(len(r["mse"]) for r in rs)
             # a run stopped by a simulation error ends early: NaN after its last good step
             mse = np.array([r["mse"] + [np.nan] * (length - len(r["mse"])) for r in rs])
-            # runs a SimulationError stopped have no final MSE: counted apart, not medianed
-            ok = np.array([not r["error"] for r in rs])
-            red = np.array([r["reduction"] for r in rs])[ok]
+            # a failed run (stopped by an error or diagnosed) counts as the worst outcome
+            bad = summary.failed(rs)
+            red = [r["reduction"] for r in rs]
             solve = np.concatenate([r["solve_seconds"] for r in rs]) * 1e3
-            final = np.array([r["mse"][-1] for r in rs])[ok]
-            minimum = np.nanmin(mse, axis=1)[ok]
+            final = [r["mse"][-1] for r in rs]
+            minimum = np.nanmin(mse, axis=1)
+            ok = ~bad
             table.setdefault(f"tendon_{segments}seg", {})[controller] = {
                 "runs": len(rs),
                 "completed_runs": int(ok.sum()),
+                "failed_runs": int(bad.sum()),
                 "median_initial_mse": float(np.median(mse[:, 0])),
-                "median_final_mse": _median(final),
-                "median_min_mse": _median(minimum),
-                "median_reduction": _median(red),
-                "fraction_reduced_100x": float(np.mean(red >= 100)) if red.size else np.nan,
-                "median_final_over_min": _median(final / np.maximum(minimum, 1e-300)),
+                "median_final_mse": summary.ranked(final, bad),
+                "median_min_mse": summary.ranked(minimum, bad),
+                "median_reduction": summary.ranked(red, bad, higher_is_worse=False),
+                "fraction_reduced_100x": float(np.mean([not b and x >= 100
+                                                         for x, b in zip(red, bad, strict=True)])),
+                "median_final_over_min": summary.ranked(
+                    np.array(final) / np.maximum(minimum, 1e-300), bad),
                 "solve_ms_median": float(np.median(solve)),
                 "solve_ms_p99": float(np.percentile(solve, 99)),
                 "failed_solves": int(sum(r["failed_solves"] for r in rs)),

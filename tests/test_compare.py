@@ -214,3 +214,93 @@ def test_the_background_compile_ends_quietly_on_ctrl_c(monkeypatch, capsys):
     finally:
         signal.signal(signal.SIGINT, before)
     assert capsys.readouterr().err == ""
+
+
+def test_a_controller_that_raises_on_one_target_is_one_failed_run(robot_toml, tmp_path,
+                                                                  capsys, monkeypatch):
+    """Issue #45: one exception ended the whole comparison with a traceback and no report."""
+    real = ctl.CONTROLLERS[ctl.ORACLE]
+
+    def flaky(settings, nominal, plant, target, model):
+        if np.allclose(target.tensions, ref_tensions[1]):
+            raise RuntimeError("broken on this target")
+        return real.factory(settings, nominal, plant, target, model)
+
+    from rodocp.control import random_target
+
+    ref_tensions = {s: random_target(world("realistic", s).true_robot(
+        __import__("rodocp").load_robot(robot_toml)), s).tensions for s in (0, 1, 2)}
+    monkeypatch.setitem(ctl.CONTROLLERS, ctl.ORACLE, ctl.ControllerEntry(
+        real.short, real.name, real.settings, flaky, oracle=True))
+    out = tmp_path / "cmp"
+    code, text, err = run(["compare", robot_toml, "--out", out, *TINY[:2], "--targets", "3",
+                           *TINY[4:], "--controllers", "oracle"], capsys)
+    assert code == 0, err
+    results = json.loads((out / "results.json").read_text())
+    row = results["table"][ctl.ORACLE]
+    assert row["runs"] == 3 and row["failed_runs"] == 1
+    assert row["failures"] == [{"seed": 1, "reason": "controller: RuntimeError: broken on "
+                                                     "this target"}]
+    finished = sorted(x for x in row["final_rms_mm"] if x is not None)
+    # the failed run is the worst: the median of the three is the larger finished one
+    assert row["final_rms_mm_median"] == finished[1] and row["final_rms_mm_p90"] is None
+    assert "oracle, target 1: controller: RuntimeError: broken" in (out / "report.md").read_text()
+
+
+def test_failed_runs_rank_worst_in_the_median_and_the_p90():
+    def rec(seed, final, error=None, diagnosis=None, controller=ctl.RTI_MULTI):
+        return {"seed": seed, "controller": controller, "error": error, "diagnosis": diagnosis,
+                "final_rms_mm": final, "initial_mse": 1e-2,
+                "final_mse": None if final is None else (1e-3 * final) ** 2,
+                "settle_steps": None, "solves_seconds": [1e-3], "failed_solves": 0,
+                "rms_mm": [] if final is None else [100.0, final]}
+
+    runs = [rec(0, 1.0), rec(1, 2.0), rec(2, None, error="SimulationError: x",
+                                          diagnosis="the simulation stopped: x")]
+    row = summarize_runs(runs, 0.5)
+    assert row["failed_runs"] == 1 and row["final_rms_mm_median"] == 2.0
+    assert row["final_rms_mm_p90"] is None  # the p90 is the failed run
+    # two of three failed: the median is a failed run's
+    row = summarize_runs([*runs[:1], rec(1, 50.0, diagnosis="did not"), runs[2]], 0.5)
+    assert row["final_rms_mm_median"] is None and row["failed_runs"] == 2
+    # ending above the open loop on the same target is failing
+    row = summarize_runs(runs[:2], 0.5, open_loop_mm={0: 3.0, 1: 1.5})
+    assert row["failed_runs"] == 1 and "farther than the open loop" in row["failures"][0][
+        "reason"] and row["failures"][0]["seed"] == 1
+    # the median curve counts the stopped run as worst after its stop
+    assert summarize_runs(runs, 0.5)["rms_mm_median"] == [100.0, 2.0]
+
+
+def test_a_runs_figures_do_not_depend_on_the_runs_before_it(robot_toml, tmp_path):
+    """Issue #45: a reused controller carried state, so a resumed comparison's NMPC runs
+    differed from an uninterrupted one's by 1e-12."""
+    import rodocp
+    from rodocp.compare.runs import run_target
+
+    robot = rodocp.load_robot(robot_toml)
+
+    def runs(order):
+        out = {}
+        for seed in order:
+            r = run_target(tmp_path, robot, ctl.RTI_MULTI, seed, 12, world("ideal", seed))
+            out[seed] = (r["rms_mm"], r["solves_seconds"] and r["final_rms_mm"])
+        return out
+
+    assert runs([0, 1]) == runs([1, 0])
+
+
+def test_a_torn_last_line_is_skipped_with_a_warning_and_never_eats_the_next(tmp_path):
+    from rodocp.compare.runs import RunLogWarning, read_run_log, run_logged
+
+    log = tmp_path / "runs.jsonl"
+    log.write_text(json.dumps({"robot": "r", "controller": "c", "seed": 0,
+                               "random_streams": "disjoint"}) + "\n"
+                   + '{"robot": "r", "controller": "c", "se')  # a full disk cut it
+    with pytest.warns(RunLogWarning, match="line 2: a record cut short"):
+        done = read_run_log(log, "disjoint")
+    assert list(done) == [("r", "c", 0)]
+    run_logged(lambda item: {"robot": "r", "controller": "c", "seed": item[0]}, [(1,)], log,
+               done, workers=1, describe=str, provenance={"random_streams": "disjoint"})
+    with pytest.warns(RunLogWarning):
+        again = read_run_log(log, "disjoint")
+    assert sorted(again) == [("r", "c", 0), ("r", "c", 1)]

@@ -41,8 +41,8 @@ def test_the_verdict_says_whether_the_koopman_mpc_controls_the_robot():
 
     def row(median, failures=()):
         return {"final_rms_mm_median": median, "failed_runs": len(failures), "runs": 3,
-                "failures": [{"seed": s, "reason": f"ended at 9 mm, farther: the controller "
-                                                  f"did not control the robot"}
+                "failures": [{"seed": s, "reason": "ended at 9 mm, farther: the controller "
+                                                  "did not control the robot"}
                              for s in failures]}
 
     works = {"table": {ctl.KOOPMAN: row(2.0), ctl.OPEN_LOOP: row(8.0), ctl.RTI_MULTI: row(0.1)}}

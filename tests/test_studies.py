@@ -318,8 +318,15 @@ def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, m
     assert out["protocol"]["data"] == {"trajectories": 6, "steps": 250}
     rows = out["table"]["tendon_1seg"]
     for row in rows.values():
-        assert row["runs"] == 2 and row["failed_runs"] == 0 and len(row["final_rms_mm"]) == 2
-        assert row["final_rms_mm_median"] <= row["final_rms_mm_p90"]
+        assert row["runs"] == 2 and len(row["final_rms_mm"]) == 2
+    for name in ("open loop", "oracle: true target tensions"):
+        assert rows[name]["failed_runs"] == 0
+        assert rows[name]["final_rms_mm_median"] <= rows[name]["final_rms_mm_p90"]
+    # a 30-step Koopman MPC on 6 trajectories ends farther than the open loop: failed, and
+    # its median is a failed run's (issue #45)
+    koopman = rows["Koopman MPC"]
+    assert koopman["failed_runs"] == 2 and koopman["final_rms_mm_median"] is None
+    assert all("farther than the open loop" in f["reason"] for f in koopman["failures"])
     assert rows["Koopman MPC"]["data_driven"] and not rows["open loop"]["data_driven"]
     oracle = rows["oracle: true target tensions"]
     assert oracle["oracle"] and not rows["open loop"]["oracle"]

@@ -22,7 +22,8 @@ from rodocp.compare.controllers import CONTROLLERS, OPEN_LOOP, ORACLE
 from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
-__all__ = ["FEEDFORWARD", "counter_totals", "failure_reason", "summarize_runs", "summarize"]
+__all__ = ["FEEDFORWARD", "counter_totals", "failure_reason", "failed", "ranked",
+           "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
 FEEDFORWARD = (OPEN_LOOP, ORACLE)
@@ -52,6 +53,36 @@ def failure_reason(run: dict, open_loop_mm: float | None = None) -> str | None:
     return None
 
 
+def failed(runs: list[dict], open_loop_mm: dict[int, float] | None = None) -> np.ndarray:
+    """Per run, whether it failed (:func:`failure_reason`)."""
+    open_loop_mm = open_loop_mm or {}
+    return np.array([failure_reason(r, open_loop_mm.get(r["seed"])) is not None for r in runs],
+                    dtype=bool)
+
+
+def ranked(values, failures: np.ndarray, q: float = 50.0, *, higher_is_worse: bool = True
+           ) -> float | None:
+    """The ``q``-th percentile of per-run ``values`` with every failed run ranked as the worst
+    outcome (above every other where higher is worse, below every other for a reduction);
+    None when it falls on a failed run, or when there are no runs.
+
+    Every table's medians and percentiles count failed runs this way.
+    """
+    x = np.array([np.nan if bad or v is None else v for v, bad in zip(values, failures,
+                                                                      strict=True)], float)
+    if x.size == 0:
+        return None
+    # rank: failed runs last (NaN sorts last), and for a reduction the order is reversed
+    order = np.sort(x) if higher_is_worse else -np.sort(-x)
+    if not higher_is_worse:  # -sort(-x) puts NaN first: move the failed runs to the end
+        order = np.concatenate([order[np.isfinite(order)], order[~np.isfinite(order)]])
+    h = (x.size - 1) * q / 100.0  # the linear interpolation of numpy's default percentile
+    lo, hi = int(np.floor(h)), int(np.ceil(h))
+    if not (np.isfinite(order[lo]) and np.isfinite(order[hi])):
+        return None
+    return float(order[lo] + (h - lo) * (order[hi] - order[lo]))
+
+
 def counter_totals(runs: list[dict]) -> dict:
     """The controllers' rescues summed over ``runs`` (failed ones too).
 
@@ -74,16 +105,6 @@ def counter_totals(runs: list[dict]) -> dict:
     return totals
 
 
-def _order_statistic(values: np.ndarray, q: float) -> float | None:
-    """The ``q``-th percentile of ``values`` (inf: a failed run), None when it is a failed
-    run's."""
-    if values.size == 0:
-        return None
-    with np.errstate(invalid="ignore"):  # inf − inf between two failed runs: nan, a failure
-        x = float(np.percentile(values, q))
-    return x if np.isfinite(x) else None
-
-
 def summarize_runs(rs: list[dict], noise_mm: float,
                    open_loop_mm: dict[int, float] | None = None) -> dict:
     """One table row from the runs of one controller on one robot.
@@ -103,7 +124,7 @@ def summarize_runs(rs: list[dict], noise_mm: float,
         ``runs``, ``failed_runs`` and ``failures`` (seed and reason of each failed run), the
         median and p90 over targets of the final RMS (mm, a failed run ranked worst; None when
         it falls on a failed run), the median steps to stay within 2 mm, the median reduction
-        (a failed run's is 0), the compute per re-plan, :func:`counter_totals`, and per seed
+        (a failed run's the lowest), the compute per re-plan, :func:`counter_totals`, and per seed
         ``final_rms_mm`` (None where the run stopped) and the median RMS per step
         (``rms_mm_median``: a run that stopped early counts as worst after its stop, None
         where the median is such a run).
@@ -111,27 +132,26 @@ def summarize_runs(rs: list[dict], noise_mm: float,
     rs = sorted(rs, key=lambda r: r["seed"])
     open_loop_mm = open_loop_mm or {}
     reasons = [failure_reason(r, open_loop_mm.get(r["seed"])) for r in rs]
-    failed = [r is not None for r in reasons]
+    bad = np.array([r is not None for r in reasons], dtype=bool)
     finished = [r for r in rs if r.get("final_rms_mm") is not None]
-    final = np.array([np.inf if bad or r.get("final_rms_mm") is None else r["final_rms_mm"]
-                      for r, bad in zip(rs, failed, strict=True)])
-    settle = np.array([np.inf if bad or r.get("settle_steps") is None else r["settle_steps"]
-                       for r, bad in zip(rs, failed, strict=True)])
+    final = [r.get("final_rms_mm") for r in rs]
+    settle = np.array([np.inf if b or r.get("settle_steps") is None else r["settle_steps"]
+                       for r, b in zip(rs, bad, strict=True)])
     floor = floor_mse(noise_mm)
-    reductions = [0.0 if bad else r["initial_mse"] / max(r["final_mse"], floor)
-                  for r, bad in zip(rs, failed, strict=True)]
+    reductions = [None if r.get("final_mse") is None
+                  else r["initial_mse"] / max(r["final_mse"], floor) for r in rs]
     solves = np.concatenate([np.asarray(r["solves_seconds"], float) for r in rs]) * 1e3
     settle_median = float(np.median(settle))
     row = {
-        "runs": len(rs), "failed_runs": int(sum(failed)),
+        "runs": len(rs), "failed_runs": int(bad.sum()),
         "failures": [{"seed": r["seed"], "reason": why}
                      for r, why in zip(rs, reasons, strict=True) if why],
         "seeds": [r["seed"] for r in rs],
-        "final_rms_mm_median": _order_statistic(final, 50),
-        "final_rms_mm_p90": _order_statistic(final, 90),
+        "final_rms_mm_median": ranked(final, bad, 50),
+        "final_rms_mm_p90": ranked(final, bad, 90),
         "settle_steps_median": settle_median if np.isfinite(settle_median) else None,
         "settled_fraction": float(np.mean(np.isfinite(settle))),
-        "median_reduction_capped": float(np.median(reductions)),
+        "median_reduction_capped": ranked(reductions, bad, 50, higher_is_worse=False),
         "solve_ms_median": float(np.median(solves)) if solves.size else None,
         "solve_ms_p99": float(np.percentile(solves, 99)) if solves.size else None,
         "failed_solves": int(sum(r.get("failed_solves") or 0 for r in rs)),

@@ -22,7 +22,8 @@ class StaticsError(RuntimeError):
 
 
 class StaticsSolver:
-    """Compiled static solver of one robot; keeps its last Jacobian for warm starts.
+    """Compiled static solver of one robot (each solve starts from a fresh Jacobian, so that
+    its solution depends on its arguments only).
 
     Parameters
     ----------
@@ -77,13 +78,12 @@ class StaticsSolver:
         """Shooting unknowns of the equilibrium, with continuation in tension as fallback."""
         tau = self.robot.check_tensions(tensions)
         x_start = self.problem.curvature_guess(tau) if x0 is None else np.asarray(x0, float)
+        # a fresh Jacobian every solve: the one kept from an earlier solve made the solution
+        # depend, to the tolerance, on what this process solved before (a comparison's runs
+        # differed by 1e-9 with the order of their targets), and it could lead Newton astray
+        # (a 50 g tip payload: 10 iterations fresh, 92 without convergence after a reset)
+        self.newton.forget_jacobian()
         result = self._newton(x_start, tau)
-        if not result.converged:
-            # a fresh Jacobian from the same start: the one kept from an earlier solve (e.g. a
-            # simulator's reset at zero tension) can lead Newton astray where a fresh one
-            # converges (a 50 g tip payload: 10 iterations fresh, 92 without convergence after)
-            self.newton.forget_jacobian()
-            result = self._newton(x_start, tau)
         if not result.converged:
             result = self._continuation(tau)
         self.last_result = result
