@@ -29,7 +29,7 @@ def report_table(path) -> dict[str, list[str]]:
     for line in path.read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if line.startswith("| ") and not line.startswith("| controller") and len(cells) == 7:
-            rows[cells[0].split(" (")[0]] = cells
+            rows[cells[0].split(" (")[0].removesuffix(" ✗")] = cells
     return rows
 
 
@@ -124,7 +124,9 @@ def test_a_controller_that_fails_everywhere_fails_the_command(robot_toml, tmp_pa
     assert "FAILED on every target: wrong tensions: the shape ended farther from the target" in err
     report = (tmp_path / "cmp" / "report.md").read_text()
     assert "## Controllers that failed on every target" in report
-    assert report_table(tmp_path / "cmp" / "report.md")["wrong"][4] == "2 / 2"
+    table = report_table(tmp_path / "cmp" / "report.md")
+    assert table["wrong"][4] == "2 / 2" and table["wrong"][1] == "failed (failed)"
+    assert "| wrong ✗ |" in report
 
 
 @pytest.mark.parametrize(("argv", "message"), [

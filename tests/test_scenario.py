@@ -3,6 +3,8 @@ closed loop's errors in millimetres."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -107,3 +109,30 @@ def test_control_cli_integral_action_in_the_noisy_scenario(tmp_path, capsys):
     assert main(["control", "tendon_1seg", "--dynamics", "paper", "--koopman", str(model),
                  "--scenario", "noisy", "--integral", "--steps", "5", "--target-seed", "1"]) == 0
     assert "offset-free Koopman MPC (integral action) solve median" in capsys.readouterr().out
+
+
+def test_a_custom_routed_tendon_gets_the_true_robots_geometry_error():
+    """Issue #45: true robots perturbed the offset, which a custom routing ignores."""
+    import casadi as ca
+
+    import rodocp
+    from rodocp.control.scenario import scenario
+
+    def routing(s):
+        return ca.vertcat(0.02 + 0.01 * s, 0, 0)
+
+    nominal = rodocp.load_robot("tendon_1seg")
+    seg = nominal.segments[0]
+    custom = replace(nominal, segments=(replace(seg, tendons=(
+        rodocp.Tendon(offset=0.02, routing=routing), *seg.tendons[1:])),))
+    plant = scenario("realistic", 0).true_robot(custom)
+    t0, t1 = custom.segments[0].tendons[0], plant.segments[0].tendons[0]
+    s = ca.SX.sym("s")
+    f = ca.Function("r", [s], [ca.reshape(ca.SX(t1.routing(s)), 3, 1)])
+    factor = t1.offset / t0.offset
+    assert factor != 1.0
+    assert np.allclose(np.asarray(f(0.5)).ravel(), [factor * 0.025, 0.0, 0.0], rtol=1e-12)
+    assert plant.spec_hash() != custom.spec_hash()
+    # the same draw as a straight tendon's offset
+    straight = scenario("realistic", 0).true_robot(nominal).segments[0].tendons[0]
+    assert t1.offset - t0.offset == pytest.approx(straight.offset - seg.tendons[0].offset)

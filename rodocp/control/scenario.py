@@ -95,7 +95,7 @@ class Scenario:
             material = replace(
                 mat, youngs_modulus=mat.youngs_modulus * (1.0 + 0.1 * s * rng.uniform(-1, 1)),
                 bending_damping=mat.bending_damping * 2.0 ** (s * rng.uniform(-1, 1)))
-            tendons = tuple(replace(t, offset=max(1e-4, t.offset + 1e-3 * s * rng.uniform(-1, 1)))
+            tendons = tuple(_perturbed_tendon(t, 1e-3 * s * rng.uniform(-1, 1))
                             for t in seg.tendons)
             segments.append(replace(seg, material=material, tendons=tendons,
                                     length=seg.length * (1.0 + 0.01 * s * rng.uniform(-1, 1))))
@@ -114,6 +114,32 @@ class Scenario:
         return NoisySensor(points_per_segment, 1e-3 * self.noise_mm,
                            generator(Stream.RUN_NOISE, self.seed, *keys,
                                      layout=self.random_streams))
+
+
+def _perturbed_tendon(tendon, error: float):
+    """``tendon`` with its distance from the backbone off by ``error`` m: the offset of a
+    named routing; a custom routing's distance scaled by (offset + error) / offset, so that a
+    custom-routed tendon gets the same geometry error (its offset alone is not its path)."""
+    offset = max(1e-4, tendon.offset + error)
+    if not callable(tendon.routing):
+        return replace(tendon, offset=offset)
+    return replace(tendon, offset=offset,
+                   routing=ScaledRouting(tendon.routing, offset / tendon.offset))
+
+
+class ScaledRouting:
+    """A custom tendon routing whose distance from the backbone is scaled (a true robot's
+    geometry error): ``r(s) = (f·x(s), f·y(s), z(s))`` of the routing ``x, y, z``."""
+
+    def __init__(self, routing, factor: float):
+        self.routing, self.factor = routing, float(factor)
+
+    def __call__(self, s):
+        import casadi as ca
+
+        r = ca.reshape(ca.SX(self.routing(s)), 3, 1) if isinstance(s, ca.SX) else \
+            ca.reshape(self.routing(s), 3, 1)
+        return ca.vertcat(self.factor * r[0], self.factor * r[1], r[2])
 
 
 class NoisySensor:
