@@ -26,7 +26,9 @@ def robot():
 @pytest.fixture(scope="module")
 def reference(robot, tmp_path_factory):
     path = tmp_path_factory.mktemp("ref") / "ref.zarr"
-    collect(robot, path, SETTINGS, workers=1, progress=False)
+    # fresh worker processes: bit-for-bit comparisons must not depend on what this test
+    # process ran before (its in-process simulator and compiled functions are shared)
+    collect(robot, path, SETTINGS, workers=2, progress=False)
     return TrajectoryDataset(path, robot)
 
 

@@ -108,7 +108,8 @@ def test_control_cli_integral_action_in_the_noisy_scenario(tmp_path, capsys):
     # 0.976×, which the command reports as a failed run)
     assert main(["control", "tendon_1seg", "--dynamics", "paper", "--koopman", str(model),
                  "--scenario", "noisy", "--integral", "--steps", "5", "--target-seed", "1"]) == 0
-    assert "offset-free Koopman MPC (integral action) solve median" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "koopman: linear MPC" in out and "integral action (gain 0.03)" in out
 
 
 def test_a_custom_routed_tendon_gets_the_true_robots_geometry_error():

@@ -21,8 +21,9 @@ import numpy as np
 from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
-__all__ = ["KoopmanMPCSettings", "NMPCSettings", "RTISettings", "IpoptSettings",
-           "StrainRTISettings", "QuasiStaticSettings", "HoldSettings", "ControllerEntry",
+__all__ = ["KoopmanMPCSettings", "PredictiveSettings", "NMPCSettings", "RTISettings",
+           "IpoptSettings", "StrainRTISettings", "QuasiStaticSettings", "HoldSettings",
+           "ControllerEntry",
            "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS", "NMPC_SETTINGS",
            "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS", "RTI_VARIANTS",
            "OFFSET_FREE_GAIN", "OBSERVER_GAIN", "STRAIN_MODEL_SETTINGS", "STRAIN_RTI_SETTINGS",
@@ -40,8 +41,10 @@ def _positive_int(name: str, value: Any) -> None:
 
 
 def _blocks_text(blocks, horizon: int, dt: float) -> str:
-    if blocks == "auto":
-        return "move blocks 'auto'"
+    if blocks == "auto":  # the NMPC's default blocking of its horizon
+        from rodocp.control.nmpc import nmpc_blocks
+
+        blocks = nmpc_blocks(int(horizon))
     if blocks is None:
         return "no move blocking"
     return f"move blocks {'/'.join(str(b) for b in blocks)}"
@@ -60,7 +63,7 @@ class KoopmanMPCSettings:
     u_max: float = 8.0
     """Tension bound, N."""
     du_max: float | None = None
-    """Bound on |Δu| per step, N (None: none)."""
+    """Bound on the input move per step, N (None: none)."""
     q: str = "weighted"
     """Shape-error weights: ``"weighted"`` (distal points more) or ``"identity"``."""
     integral: float | None = None
@@ -102,11 +105,10 @@ class KoopmanMPCSettings:
 
 
 @dataclass(frozen=True)
-class NMPCSettings:
-    """Nonlinear MPC on a coarse copy of the rod model (shared by the RTI and IPOPT)."""
+class PredictiveSettings:
+    """The tracking problem of a model-predictive controller on a nonlinear model (the rod's
+    or a learned one): its horizon, moves, weights and bounds."""
 
-    nodes_per_segment: int = 5
-    """Spatial steps per segment of the prediction model."""
     dt: float = 0.02
     """Prediction and re-planning step, s (a multiple of the plant's 0.01 s)."""
     horizon: int = 25
@@ -114,7 +116,7 @@ class NMPCSettings:
     blocks: tuple[int, ...] | str | None = "auto"
     """Move-blocking lengths summing to the horizon, ``"auto"`` or None."""
     du_max: float | None = 1.0
-    """Bound on |Δu| per prediction step, N."""
+    """Bound on the input move per prediction step, N."""
     r: float = 30.0
     """Weight of the input moves."""
     q: str = "weighted"
@@ -123,7 +125,6 @@ class NMPCSettings:
     """Tension bound, N."""
 
     def __post_init__(self) -> None:
-        _positive_int("nodes_per_segment", self.nodes_per_segment)
         _positive_int("horizon", self.horizon)
         _check(np.isfinite(self.dt) and self.dt > 0, f"dt must be > 0 s, got {self.dt!r}")
         _check(np.isfinite(self.r) and self.r >= 0,
@@ -132,15 +133,30 @@ class NMPCSettings:
                f"q must be 'weighted' or 'identity', got {self.q!r}")
 
     def kwargs(self) -> dict:
+        """The controller's keyword arguments (besides its robot or model)."""
         out = asdict(self)
         if out["u_max"] == 8.0:  # the controllers' default, as the committed runs passed it
             del out["u_max"]
         return out
 
-    def _problem(self) -> str:
-        return (f"{self.nodes_per_segment}-node/segment rod model, {self.horizon} × {self.dt:g} s "
-                f"horizon ({self.horizon * self.dt:g} s), "
+    def _horizon(self) -> str:
+        return (f"{self.horizon} × {self.dt:g} s horizon ({self.horizon * self.dt:g} s), "
                 f"{_blocks_text(self.blocks, self.horizon, self.dt)}, r = {self.r:g}")
+
+
+@dataclass(frozen=True)
+class NMPCSettings(PredictiveSettings):
+    """Nonlinear MPC on a coarse copy of the rod model (shared by the RTI and IPOPT)."""
+
+    nodes_per_segment: int = 5
+    """Spatial steps per segment of the prediction model."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive_int("nodes_per_segment", self.nodes_per_segment)
+
+    def _problem(self) -> str:
+        return f"{self.nodes_per_segment}-node/segment rod model, {self._horizon()}"
 
 
 @dataclass(frozen=True)
@@ -187,40 +203,26 @@ class IpoptSettings(NMPCSettings):
 
 
 @dataclass(frozen=True)
-class StrainRTISettings:
+class StrainRTISettings(PredictiveSettings):
     """The RTI on a learned strain model (:class:`rodocp.learned.StrainRTI`)."""
 
-    dt: float = 0.02
-    horizon: int = 25
-    blocks: tuple[int, ...] | str | None = "auto"
-    du_max: float | None = 1.0
-    r: float = 30.0
-    q: str = "weighted"
-    u_max: float = 8.0
     strain_disturbance_gain: float = 0.05
     """Gain of the offset-free estimate of the strain dynamics' disturbance, in [0, 1]."""
     solver: str = "osqp"
     """The QP solver."""
 
     def __post_init__(self) -> None:
-        _positive_int("horizon", self.horizon)
+        super().__post_init__()
         _check(0 <= self.strain_disturbance_gain <= 1,
                f"strain_disturbance_gain must be in [0, 1], got "
                f"{self.strain_disturbance_gain!r}")
 
-    def kwargs(self) -> dict:
-        out = asdict(self)
-        if out["u_max"] == 8.0:
-            del out["u_max"]
-        return out
-
     def describe(self) -> str:
         return (f"real-time iteration ({self.solver}) on the true robot's learned strain model "
                 f"(ARX in 3 Legendre strain modes per direction, 8 + 8 lags, exact "
-                f"kinematics; its state measured), {self.horizon} × {self.dt:g} s horizon "
-                f"({self.horizon * self.dt:g} s), r = {self.r:g}; its design (measured state, "
-                f"8 lags, disturbance gain {self.strain_disturbance_gain:g}) was chosen on "
-                f"evaluation targets 0–2, not on the tuning stream")
+                f"kinematics; its state measured), {self._horizon()}; its design (measured "
+                f"state, 8 lags, disturbance gain {self.strain_disturbance_gain:g}) was chosen "
+                f"on evaluation targets 0–2, not on the tuning stream")
 
 
 @dataclass(frozen=True)
