@@ -306,3 +306,63 @@ def test_a_torn_last_line_is_skipped_with_a_warning_and_never_eats_the_next(tmp_
     with pytest.warns(RunLogWarning):
         again = read_run_log(log, "disjoint")
     assert sorted(again) == [("r", "c", 0), ("r", "c", 1)]
+
+
+def test_a_failed_fit_fails_its_controllers_runs_and_the_rest_run(robot_toml, tmp_path, capsys,
+                                                                  monkeypatch):
+    from rodocp.compare import comparison, runs
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no model today")
+
+    monkeypatch.setattr(comparison, "ensure_true_model", broken)
+    monkeypatch.setattr(runs, "ensure_true_model", broken)
+    out = tmp_path / "cmp"
+    code, text, err = run(["compare", robot_toml, "--out", out, *TINY,
+                           "--controllers", "koopman,oracle"], capsys)
+    assert code == 1  # the Koopman MPC failed on every target; the oracle ran
+    results = json.loads((out / "results.json").read_text())
+    assert results["table"][ctl.KOOPMAN]["failures"][0]["reason"] == (
+        "model: RuntimeError: no model today")
+    assert results["table"][ctl.ORACLE]["failed_runs"] == 0
+    assert all(m["error"] == "RuntimeError: no model today" for m in results["models"].values())
+    assert "could not be made: RuntimeError: no model today" in (out / "report.md").read_text()
+
+
+def test_a_full_disk_ends_the_comparison_in_one_line(robot_toml, tmp_path, capsys, monkeypatch):
+    from rodocp.compare import runs
+
+    def full(fh, text):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runs, "_append_line", full)
+    code, _, err = run(["compare", robot_toml, "--out", tmp_path / "cmp", *TINY,
+                        "--controllers", "oracle"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "could not append to the run log" in err and "No space left" in err
+
+
+def test_an_ideal_comparison_speaks_of_one_robot_and_says_what_each_controller_is(
+        robot_toml, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    code, _, err = run(["compare", robot_toml, "--out", out, "--scenario", "ideal",
+                        "--targets", "3", "--steps", "10", "--trajectories", "6",
+                        "--workers", "1", "--controllers", "koopman,oracle"], capsys)
+    results = json.loads((out / "results.json").read_text())
+    assert results["scenario"]["true_robot_seeds"] == [0]
+    assert list(results["models"]) == ["the nominal robot (nitinol_1seg)"]
+    report = (out / "report.md").read_text()
+    assert "scenario **ideal**" in report and "on the nominal robot itself" in report
+    assert "## What each controller is" in report
+    assert f"- **koopman** ({ctl.KOOPMAN}): linear MPC (OSQP) on the true robot's Koopman" in report
+    # the learned controller's in-sample tuning is said wherever its settings are recorded
+    described = results["protocol"]["controllers"][ctl.STRAIN_RTI]["description"]
+    assert "chosen on evaluation targets 0–2" in described
+
+
+def test_the_demo_has_no_resume_option(capsys):
+    from rodocp.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["demo", "--resume"])
+    assert stop.value.code == 2 and "unrecognized arguments: --resume" in capsys.readouterr().err

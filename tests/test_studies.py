@@ -366,3 +366,20 @@ def test_mismatch_sweep_finds_the_open_loop_error_growing_with_the_mismatch(tmp_
     # the oracle knows the true robot: it lands on its target in every cell
     assert max(e["final_rms_mm_median"] for e in cells["oracle: true target tensions"]) < 1e-3
     assert (results / "mismatch_sweep.png").stat().st_size > 1000
+
+
+def test_the_paper_studies_count_a_failed_run_as_their_worst(monkeypatch):
+    """Issue #45: koopman_vs_nmpc and shape_control had their own summaries, which left
+    failed runs out of the medians."""
+    monkeypatch.syspath_prepend(str(STUDIES))
+    import koopman_vs_nmpc
+
+    def rec(seed, final, error=None):
+        return {"seed": seed, "controller": "x", "error": error, "diagnosis": None,
+                "mse": [1e-2, final], "reduction": 1e-2 / final, "solves_seconds": [1e-3],
+                "failed_solves": 0, "time_to_10x": None, "time_to_100x": None,
+                "real_time_factor": 1.0}
+
+    row = koopman_vs_nmpc.summarize_runs([rec(0, 1e-4), rec(1, 2e-4), rec(2, 1e-6, "stopped")])
+    assert row["failed_runs"] == 1 and row["median_final_mse"] == 2e-4  # not 1e-4
+    assert row["median_reduction"] == pytest.approx(50.0)
