@@ -22,7 +22,8 @@ from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["KoopmanMPCSettings", "PredictiveSettings", "NMPCSettings", "RTISettings",
-           "IpoptSettings", "StrainRTISettings", "QuasiStaticSettings", "HoldSettings",
+           "IpoptSettings", "StrainRTISettings", "OptimumSettings", "OracleOptimumSettings",
+           "QuasiStaticSettings", "HoldSettings",
            "ControllerEntry",
            "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS", "NMPC_SETTINGS",
            "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS", "RTI_VARIANTS",
@@ -226,6 +227,58 @@ class StrainRTISettings(PredictiveSettings):
 
 
 @dataclass(frozen=True)
+class OptimumSettings:
+    """The window's optimal open-loop plan (:class:`rodocp.control.optimum.OptimalPlan`)."""
+
+    window_s: float = 2.0
+    """The plan's length, s (the comparison's default 200 steps)."""
+    nodes_per_segment: int = 5
+    """Spatial steps per segment of the model it is solved on (the NMPC's)."""
+    dt: float = 0.02
+    """Its prediction step, s."""
+    block: int = 5
+    """Prediction steps per input block."""
+    du_max: float | None = 1.0
+    """Bound on the input move per prediction step, N."""
+    r: float = 30.0
+    """Weight of the input moves (the NMPC's)."""
+    q: str = "weighted"
+    """Shape-error weights."""
+    u_max: float = 8.0
+    """Tension bound, N."""
+    final_s: float = 0.2
+    """The last seconds of the window, weighted up ..."""
+    final_weight: float = 10.0
+    """... by this factor, so that the plan aims at the final error the tables report."""
+    max_iter: int = 200
+    """IPOPT's iterations for the one solve."""
+
+    def __post_init__(self) -> None:
+        _positive_int("nodes_per_segment", self.nodes_per_segment)
+        _positive_int("block", self.block)
+        _positive_int("max_iter", self.max_iter)
+
+    def kwargs(self) -> dict:
+        return asdict(self)
+
+    def describe(self) -> str:
+        steps = int(round(self.window_s / self.dt))
+        return (f"the best open-loop plan over the whole {self.window_s:g} s window: IPOPT (at "
+                f"most {self.max_iter} iterations, to convergence) on the {{robot}} "
+                f"{self.nodes_per_segment}-node/segment rod model, {steps} × {self.dt:g} s in "
+                f"blocks of {self.block}, r = {self.r:g}, the last {self.final_s:g} s weighted "
+                f"{self.final_weight:g}×; solved once from rest and played with no feedback")
+
+
+@dataclass(frozen=True)
+class OracleOptimumSettings(OptimumSettings):
+    """The optimal plan solved on the true robot (an oracle)."""
+
+    def describe(self) -> str:
+        return super().describe().replace("{robot}", "true robot's") + " (an oracle)"
+
+
+@dataclass(frozen=True)
 class QuasiStaticSettings:
     """Inverse statics by IPOPT at every step (:class:`rodocp.control.QuasiStaticController`)."""
 
@@ -286,6 +339,13 @@ def _strain_rti(s: StrainRTISettings, nominal, plant, target, model):
     return StrainRTI(model, **s.kwargs())
 
 
+def _optimum(s: OptimumSettings, nominal, plant, target, model):
+    from rodocp.control.optimum import OptimalPlan
+
+    return OptimalPlan(plant if isinstance(s, OracleOptimumSettings) else nominal,
+                       **s.kwargs())
+
+
 def _quasi_static(s: QuasiStaticSettings, nominal, plant, target, model):
     from rodocp.control import QuasiStaticController
 
@@ -327,7 +387,7 @@ class ControllerEntry:
     @property
     def description(self) -> str:
         """What the controller is: its model, horizon, nodes and solver, from its settings."""
-        return self.settings.describe()
+        return self.settings.describe().replace("{robot}", "nominal")
 
     def build(self, nominal: Robot, plant: Robot, target, model=None, settings=None):
         """The controller for one run (``settings`` replace the entry's)."""
@@ -367,6 +427,8 @@ RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
 STRAIN_RTI = "learned strain model, RTI"
 STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
 QUASI_STATIC = "quasi-static"
+OPTIMUM = "optimum: open-loop plan over the window"
+OPTIMUM_ORACLE = "optimum on the true robot (oracle)"
 OPEN_LOOP = "open loop"
 ORACLE = "oracle: true target tensions"
 
@@ -385,6 +447,9 @@ _ENTRIES = [
     ControllerEntry("rti-short", RTI_SHORT,
                     replace(_RTI, horizon=15, nodes_per_segment=3, solver="qpoases"), _rti),
     ControllerEntry("nmpc", RTI_MULTI, replace(_RTI, refresh=3), _rti),
+    ControllerEntry("optimum", OPTIMUM, OptimumSettings(), _optimum),
+    ControllerEntry("optimum-oracle", OPTIMUM_ORACLE, OracleOptimumSettings(), _optimum,
+                    oracle=True),
     ControllerEntry("quasi-static", QUASI_STATIC, QuasiStaticSettings(), _quasi_static),
     ControllerEntry("open-loop", OPEN_LOOP, HoldSettings(), _hold, needs_target=True),
     ControllerEntry("oracle", ORACLE, HoldSettings(oracle=True), _hold, oracle=True),

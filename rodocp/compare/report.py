@@ -130,6 +130,26 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
              "|" + "---|" * len(TABLE_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
     lines += ["", f"![RMS error over time]({FIGURE})", ""]
+    reference = next((row["reference"] for row in results["table"].values()
+                      if "reference" in row), None)
+    if reference is not None:
+        ref_row = results["table"][reference]
+        lines += [f"## Against the optimum ({short_name(reference)})", "",
+                  "Each controller's final RMS over the optimum's on the same target, median "
+                  "over the targets (a failed run counted as the worst):", ""]
+        for n in s["controllers"]:
+            row = results["table"].get(n)
+            if row is None or n == reference:
+                continue
+            ratio = row["ratio_to_optimum_median"]
+            lines.append(f"- {short_name(n)}: "
+                         + ("failed" if ratio is None else f"{ratio:.3g}×")
+                         + f" ({row['ratio_to_optimum_targets']} targets)")
+        if ref_row.get("plans_not_converged"):
+            lines.append(f"- the optimum's solve did not converge on "
+                         f"{ref_row['plans_not_converged']} of {ref_row['runs']} targets "
+                         f"(cut short: its plan is not the optimum there)")
+        lines.append("")
     described = results.get("protocol", {}).get("controllers", {})
     lines += ["## What each controller is", ""]
     lines += [f"- **{short_name(n)}** ({n}): {described[n]['description']}"

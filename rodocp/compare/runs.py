@@ -99,6 +99,8 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     rms_mm = 1e3 * np.sqrt(res.mse)
     if hasattr(ctrl, "prediction_errors_mm"):  # the learned model's, along this closed loop
         head["closed_loop_prediction_rms_mm"] = ctrl.prediction_errors_mm()
+    if hasattr(ctrl, "run_record"):  # what the controller itself reports (the plan's solve)
+        head.update(ctrl.run_record())
     return {**head, "wall_seconds": round(time.perf_counter() - t0, 2), **res.summary(),
             "rms_mm": np.round(rms_mm, 4).tolist(),
             "solves_seconds": np.round(res.solves, 7).tolist(),  # 0.1 µs

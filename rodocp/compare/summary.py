@@ -18,7 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodocp.compare.controllers import CONTROLLERS, OPEN_LOOP, ORACLE
+from rodocp.compare.controllers import (
+    CONTROLLERS,
+    OPEN_LOOP,
+    OPTIMUM,
+    OPTIMUM_ORACLE,
+    ORACLE,
+)
 from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
@@ -26,8 +32,11 @@ __all__ = ["FEEDFORWARD", "counter_totals", "failure_reason", "failed", "ranked"
            "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
-FEEDFORWARD = (OPEN_LOOP, ORACLE)
-"""Controllers that hold tensions: the baselines, not judged against the open loop."""
+FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE)
+"""Controllers that play tensions without feedback: the baselines and the reference, not
+judged against the open loop."""
+REFERENCES = (OPTIMUM_ORACLE, OPTIMUM)
+"""The reference of every row's ratio, the first of these that ran (:func:`summarize`)."""
 
 
 def failure_reason(run: dict, open_loop_mm: float | None = None) -> str | None:
@@ -193,10 +202,26 @@ def _median_curve(rs: list[dict]) -> list[float | None]:
     return [round(float(x), 4) if np.isfinite(x) else None for x in med]
 
 
+def ratios_to_reference(row: dict, reference: dict) -> dict:
+    """A row's final RMS as a ratio to the reference's (the optimum) on the same targets:
+    the median of the per-target ratios (a failed run ranked worst), and on how many targets.
+    Targets where the reference failed are left out."""
+    ref = {s: x for s, x, in zip(reference["seeds"], reference["final_rms_mm"], strict=True)}
+    bad_ref = {f["seed"] for f in reference["failures"]}
+    failed_seeds = {f["seed"] for f in row["failures"]}
+    pairs = [(s, x) for s, x in zip(row["seeds"], row["final_rms_mm"], strict=True)
+             if s in ref and s not in bad_ref and ref[s] is not None]
+    ratios = [None if x is None else x / max(ref[s], 1e-300) for s, x in pairs]
+    bad = np.array([s in failed_seeds for s, _ in pairs], dtype=bool)
+    return {"ratio_to_optimum_median": ranked(ratios, bad), "ratio_to_optimum_targets":
+            len(pairs)}
+
+
 def summarize(runs: list[dict], noise_mm: float) -> dict:
     """Per robot and controller, the row of :func:`summarize_runs`, with ``data_driven`` and
     ``oracle`` from :data:`~rodocp.compare.controllers.CONTROLLERS`; each robot's open-loop
-    runs judge its feedback controllers' (:func:`failure_reason`)."""
+    runs judge its feedback controllers' (:func:`failure_reason`), and where an optimum ran
+    (:data:`REFERENCES`) every row gets its ratio to it (:func:`ratios_to_reference`)."""
     table: dict = {}
     for robot in sorted({run_key(r)[0] for r in runs}):
         rows = table.setdefault(robot, {})
@@ -209,4 +234,11 @@ def summarize(runs: list[dict], noise_mm: float) -> dict:
             if rs:
                 rows[name] = {"data_driven": spec.data_driven, "oracle": spec.oracle,
                               **summarize_runs(rs, noise_mm, open_loop)}
+                if name in REFERENCES:
+                    rows[name]["plans_not_converged"] = sum(
+                        1 for r in rs if r.get("plan_converged") is False)
+        reference = next((n for n in REFERENCES if n in rows), None)
+        if reference is not None:
+            for row in rows.values():
+                row.update(reference=reference, **ratios_to_reference(row, rows[reference]))
     return table

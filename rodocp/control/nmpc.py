@@ -255,10 +255,13 @@ class _TrackingCost(ca.Callback):
     ~50 ms per gradient or Hessian call and ~15 s to set up on 3 segments.
     """
 
-    def __init__(self, prediction: RodPrediction, q: np.ndarray, substeps: int):
+    def __init__(self, prediction: RodPrediction, q: np.ndarray, substeps: int,
+                 step_weights: np.ndarray | None = None):
         ca.Callback.__init__(self)
         self.prediction = prediction
-        self.weights = 2.0 * substeps * np.tile(q, prediction.horizon)  # of (y + d − r)², twice
+        steps = np.ones(prediction.horizon) if step_weights is None else step_weights
+        # of (y + d − r)², twice
+        self.weights = 2.0 * substeps * np.kron(np.asarray(steps, float), q)
         self.state: dict | None = None
         self.offset: np.ndarray | None = None  # d − r (3P,), held over the horizon
         self._cache: tuple | None = None
@@ -409,6 +412,12 @@ class NonlinearMPC:
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
         latest difference).
+    step_weights
+        A factor of Q per prediction step, (horizon,) (e.g. the last steps weighted up, so that
+        a plan aims at the final error); default 1 at every step.
+    ipopt_options
+        IPOPT options that replace the defaults (e.g. ``{"acceptable_iter": 15}``: by default
+        2 acceptable iterations end a solve, enough for a warm-started re-plan).
     model
         A learned prediction model (:class:`~rodocp.learned.model.StrainModel`, or anything
         whose ``prediction(dt, block_of_step, points_per_segment=…)`` returns an object with
@@ -424,7 +433,8 @@ class NonlinearMPC:
                  du_max: float | None = 1.0,
                  points_per_segment: int = 10, max_iter: int = 10,
                  max_seconds: float | None = None, intervals_per_segment: int | None = None,
-                 disturbance_gain: float = 1.0, tol: float = 1e-5, model=None):
+                 disturbance_gain: float = 1.0, tol: float = 1e-5, model=None,
+                 step_weights: np.ndarray | None = None, ipopt_options: dict | None = None):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise ValueError(f"dt ({dt!r}) must be a positive multiple of plant_dt ({plant_dt!r})")
@@ -470,19 +480,24 @@ class NonlinearMPC:
                                             intervals_per_segment=intervals_per_segment)
         P = self.prediction.ny // 3
         self.q = q_weights(q, P)
-        self._cost = _TrackingCost(self.prediction, self.q, self.substeps)
+        if step_weights is not None:
+            step_weights = np.asarray(step_weights, float)
+            if step_weights.shape != (self.horizon,) or not np.all(step_weights >= 0):
+                raise ValueError(f"step_weights must be {self.horizon} numbers >= 0 (one per "
+                                 f"prediction step), got shape {step_weights.shape}")
+        self._cost = _TrackingCost(self.prediction, self.q, self.substeps, step_weights)
         self.du_max = None if du_max is None else float(du_max)
         if self.du_max is not None and not (np.isfinite(self.du_max) and self.du_max > 0):
             raise ValueError(f"du_max must be a positive number, got {du_max!r}")
         self.r = float(r)
         self._build_solver(block_of_step, tol=tol, max_iter=int(max_iter),
-                           max_seconds=max_seconds)
+                           max_seconds=max_seconds, options=ipopt_options or {})
         self.cut_short = self.failed = self.model_resets = self.model_stalls = 0
         self.solve_seconds: list[float] = []
         self.reference: np.ndarray | None = None
 
     def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
-                      max_seconds: float | None) -> None:
+                      max_seconds: float | None, options: dict) -> None:
         """The NLP over the block moves, as a CasADi Opti problem for IPOPT."""
         m, nb, r = self.num_inputs, len(self.blocks), self.r
         opti = ca.Opti()
@@ -504,6 +519,7 @@ class NonlinearMPC:
                  "mu_strategy": "adaptive", "warm_start_init_point": "yes"}
         if max_seconds is not None:
             ipopt["max_wall_time"] = float(max_seconds)
+        ipopt.update(options)
         opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False,
                               "detect_simple_bounds": True}, ipopt)
         self._opti, self._dV, self._V, self._u_prev = opti, dV, V, u_prev

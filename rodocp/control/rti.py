@@ -127,7 +127,7 @@ class RealTimeNMPC(NonlinearMPC):
             self.prediction.sim.newton.tol = float(model_tol)
 
     def _build_solver(self, block_of_step: list[int], *, tol: float, max_iter: int,
-                      max_seconds: float | None) -> None:
+                      max_seconds: float | None, options: dict) -> None:
         """The condensed QP's constant parts: the maps from block moves to block tensions (L)
         and to the moves of every prediction step (M L), and the conic solver."""
         m, nb, H = self.num_inputs, len(self.blocks), self.horizon
