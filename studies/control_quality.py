@@ -110,7 +110,7 @@ def plot(results: dict, path: Path) -> None:
                              squeeze=False)
     for ax, (robot, rows) in zip(axes[0], table.items(), strict=False):
         for name, row in rows.items():
-            med = np.array(row["rms_mm_median"])
+            med = np.array(row["rms_mm_median"], dtype=float)  # None (a failed run's): NaN
             ax.semilogy(np.arange(med.size) * results["protocol"]["dt"], med,
                         color=colors[name], label=f"{name} ({row['runs']})")
         ax.axhline(floor, color="k", lw=0.8, ls=":")
@@ -126,7 +126,11 @@ def plot(results: dict, path: Path) -> None:
         robots = [r for r in table if table[r].get(name, {}).get("final_rms_mm_median")]
         xs = [segs[r] + 0.08 * (i - len(names) / 2) for r in robots]
         med = [table[r][name]["final_rms_mm_median"] for r in robots]
-        p90 = [table[r][name]["final_rms_mm_p90"] for r in robots]
+        # a p90 that is a failed run's: the bar goes to the top of the axes
+        top = 10 * max((row.get("final_rms_mm_p90") or row["final_rms_mm_median"] or 1.0)
+                       for rows in table.values() for row in rows.values()
+                       if row["final_rms_mm_median"] is not None)
+        p90 = [table[r][name]["final_rms_mm_p90"] or top for r in robots]
         if xs:
             ax.errorbar(xs, med, yerr=[np.zeros(len(med)), np.subtract(p90, med)], fmt="o",
                         color=colors[name], ms=4, capsize=2, label=name)
@@ -213,15 +217,18 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
     for robot, rows in results["table"].items():
         for c, row in rows.items():
             settle = row["settle_steps_median"]
-            if row["final_rms_mm_median"] is None:
-                print(f"{robot:12s} {c:52s} runs {row['runs']:3d}, all failed: "
-                      f"{'; '.join(row['errors'])[:200]}")
-                continue
+
+            def mm(x):
+                return "failed" if x is None else f"{x:7.3f} mm"
+
+            solve = ("—" if row["solve_ms_median"] is None
+                     else f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
             print(f"{robot:12s} {c:52s} runs {row['runs']:3d} (failed {row['failed_runs']})  "
-                  f"final RMS median {row['final_rms_mm_median']:7.3f} mm, p90 "
-                  f"{row['final_rms_mm_p90']:7.3f} mm, settle "
-                  f"{'never' if settle is None else f'{settle:.0f} steps'}, solve "
-                  f"{row['solve_ms_median']:.1f}/{row['solve_ms_p99']:.1f} ms")
+                  f"final RMS median {mm(row['final_rms_mm_median'])}, p90 "
+                  f"{mm(row['final_rms_mm_p90'])}, settle "
+                  f"{'never' if settle is None else f'{settle:.0f} steps'}, solve {solve}")
+            if row["failed_runs"]:
+                print(f"{'':12s}   failed: {'; '.join(row['errors'])[:300]}")
     return results, interrupted
 
 
