@@ -36,7 +36,14 @@ from rodocp.compare.data import (
 from rodocp.compare.runs import RunLogError, read_run_log, run_logged, run_target
 from rodocp.compare.settings import DATA_TRAJECTORIES
 from rodocp.compare.summary import summarize
-from rodocp.compare.world import TRUE_ROBOTS, floor_rms_mm, has_true_robots, world, world_key
+from rodocp.compare.world import (
+    DT,
+    TRUE_ROBOTS,
+    floor_rms_mm,
+    has_true_robots,
+    world,
+    world_key,
+)
 from rodocp.provenance import code_version
 from rodocp.random_streams import DISJOINT, check_layout
 from rodocp.robot import Robot
@@ -302,6 +309,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
             preparing.join()
     runs = [r for r in done.values() if r["controller"] in settings.names
             and r["seed"] < settings.targets]
+    modes = _modes(robot, settings.steps * DT)
     noise = worlds[0].noise_mm
     table = summarize(runs, noise).get(robot.name, {})
     failures = _failures(table, settings.names)
@@ -313,7 +321,7 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
         "true_robots": {f"true robot {w.seed}": {"name": p.name, "hash": p.spec_hash()}
                         for w, p in zip(worlds, plants, strict=True)},
         "floor_rms_mm": floor_rms_mm(noise), "protocol": settings_record(settings.trajectories),
-        "models": fits, "table": table,
+        "models": fits, "modes": modes, "table": table,
         "failures": failures,
         "failing_controllers": {n: f["diagnoses"][0] for n, f in failures.items()
                                 if f["failed"] == f["runs"] > 0},
@@ -363,6 +371,24 @@ def _prepare_in_background(robot: Robot, names: set[str], scheduler: str | None)
 def _file_name(name: str) -> str:
     """A controller's rollout file name (its short name, file-safe)."""
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in short_name(name))
+
+
+def _modes(robot: Robot, window_s: float) -> dict:
+    """The nominal robot's first natural modes at the straight shape (the NMPC's 5-node model,
+    :func:`rodocp.modes.natural_modes`) against the window; an error is recorded, not
+    raised."""
+    from rodocp.modes import natural_modes
+
+    try:
+        m = natural_modes(robot, nodes_per_segment=5)
+    except Exception as exc:  # noqa: BLE001  (a fact of the report, not a reason to stop)
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return {"description": m.describe(), "first_period_s": m.first_period_s,
+            "periods_s": [x.period_s for x in m.modes],
+            "damping_ratios": [x.damping_ratio for x in m.modes],
+            "nodes_per_segment": m.nodes_per_segment, "window_s": window_s,
+            "window_shorter_than_first_period": bool(m.first_period_s
+                                                     and window_s < m.first_period_s)}
 
 
 def _failures(table: dict, names) -> dict:

@@ -95,6 +95,21 @@ def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: 
     return path
 
 
+def _modes_lines(modes: dict | None) -> list[str]:
+    """The robot's first natural periods, and a warning when the window is shorter than the
+    first."""
+    if not modes or "error" in modes:
+        return []
+    lines = [f"First natural periods of the nominal robot at the straight shape (its "
+             f"{modes['nodes_per_segment']}-node/segment model, impulse responses): "
+             f"{modes['description']}.", ""]
+    if modes["window_shorter_than_first_period"]:
+        lines += [f"**Warning:** the {modes['window_s']:g} s window is shorter than the first "
+                  f"period ({modes['first_period_s']:.3g} s): every controller is judged "
+                  f"before the rod has swung once.", ""]
+    return lines
+
+
 def write_report(results: dict, runs: list[dict], out: Path) -> Path:
     """Write ``report.md`` and its figure (:data:`~rodocp.compare.report.FIGURE`) into
     ``out``."""
@@ -126,6 +141,7 @@ def write_report(results: dict, runs: list[dict], out: Path) -> Path:
              f"Capped: solves cut short by an iteration or time cap (—: the controller does "
              f"not count it). The error floor is the sensor noise, "
              f"{results['floor_rms_mm']:g} mm.", "",
+             *_modes_lines(results.get("modes")),
              "| " + " | ".join(TABLE_HEADER) + " |",
              "|" + "---|" * len(TABLE_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
