@@ -68,11 +68,12 @@ def test_summaries_sum_the_counters_and_never_invent_a_zero():
             {"cut_short": 3, "model_resets": 1, "model_stalls": 0, "refits": 4,
              "replans": 9, "commit": "abc"}]
     assert counter_totals(runs) == {"cut_short_solves": 5, "model_resets": 1,
-                                    "model_stalls": 1, "refits": 4, "commits": ["abc"]}
+                                    "model_stalls": 1, "refits": 4, "counters_recorded": True,
+                                    "commits": ["abc"]}
     older = [runs[0], {"cut_short": 1}]  # logged before it recorded stalls and resets
     totals = counter_totals(older)
     assert totals["cut_short_solves"] == 3 and totals["model_stalls"] is None
-    assert totals["commits"] == ["abc", "not recorded"]
+    assert totals["commits"] == ["abc", "not recorded"] and not totals["counters_recorded"]
     # a run that stopped before its controller ran counted nothing: the others' totals stand
     from rodocp.compare.runs import failed_record
 

@@ -110,6 +110,8 @@ def counter_totals(runs: list[dict]) -> dict:
         values = [r.get(name) for r in ran]
         totals[key] = (None if not values or any(v is None for v in values)
                        else int(sum(values)))
+    # None above says "not counted" when the runs recorded the counters, else "not recorded"
+    totals["counters_recorded"] = all(all(n in r for n in COUNTERS) for r in ran)
     totals["commits"] = sorted({r.get("commit", NOT_RECORDED) for r in runs})
     return totals
 
