@@ -27,6 +27,7 @@ __all__ = [
     "Tendon",
     "Segment",
     "Robot",
+    "robot_to_toml",
     "RobotDefinitionError",
     "DYNAMICS",
     "load_robot",
@@ -491,6 +492,43 @@ def robot_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Robot:
         tip_force=tip.get("force", (0.0, 0.0, 0.0)),
         tip_moment=tip.get("moment", (0.0, 0.0, 0.0)),
         **options, **dynamics))
+
+
+def robot_to_toml(robot: Robot) -> str:
+    """The TOML definition of ``robot`` (the schema of :func:`load_robot`), every number at
+    full precision, so that loading it gives the same robot (the same spec hash).
+
+    Raises
+    ------
+    ValueError
+        For a tendon with a custom (Python) routing, which a TOML file cannot hold.
+    """
+    def num(x) -> str:
+        return repr(float(x))
+
+    def vec(v) -> str:
+        return "[" + ", ".join(num(x) for x in v) + "]"
+
+    lines = [f"name = {json.dumps(robot.name)}", f"gravity = {vec(robot.gravity)}", "",
+             "[options]", f"alpha = {num(robot.alpha)}", f"air_drag = {num(robot.air_drag)}",
+             "", "[dynamics]",
+             f"translational_inertia = {str(robot.translational_inertia).lower()}",
+             f"shear_coupling = {str(robot.shear_coupling).lower()}", "", "[tip_load]",
+             f"force = {vec(robot.tip_force)}", f"moment = {vec(robot.tip_moment)}"]
+    for k, seg in enumerate(robot.segments):
+        lines += ["", "[[segments]]", f"length = {num(seg.length)}", f"nodes = {seg.nodes}"]
+        lines += [f"{f.name} = {num(getattr(seg.material, f.name))}"
+                  for f in fields(Material)]
+        for j, t in enumerate(seg.tendons):
+            if callable(t.routing):
+                raise ValueError(f"segment {k}, tendon {j}: a custom routing (a Python "
+                                 f"function) cannot be written to TOML")
+            lines += ["  [[segments.tendons]]", f"  offset = {num(t.offset)}",
+                      f"  angle = {num(t.angle)}", f"  routing = {json.dumps(t.routing)}",
+                      f"  span = {json.dumps(t.span)}"]
+            if t.routing == "helical":
+                lines.append(f"  turns_per_meter = {num(t.turns_per_meter)}")
+    return "\n".join(lines) + "\n"
 
 
 def available_models() -> list[str]:

@@ -6,11 +6,21 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from rodocp.cli import collect, compare, control, demo, fit, modes, simulate, statics
+from rodocp.cli import (
+    calibrate,
+    collect,
+    compare,
+    control,
+    demo,
+    fit,
+    modes,
+    simulate,
+    statics,
+)
 from rodocp.cli.common import UserError, check_seeds
 from rodocp.robot import RobotDefinitionError
 
-COMMANDS = (statics, modes, simulate, collect, fit, control, compare, demo)
+COMMANDS = (statics, modes, simulate, collect, fit, calibrate, control, compare, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

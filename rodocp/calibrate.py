@@ -1,0 +1,313 @@
+"""Calibration: the nominal robot's physical parameters fitted to a data set of the robot.
+
+On hardware nobody knows a robot's parameters; they know its data. Every physical parameter
+is a run-time input of the compiled rod code (:mod:`rodocp.rod.parameters`), so a candidate
+robot costs no compilation: :func:`calibrate` fits, by nonlinear least squares, the
+parameters that make the simulated points follow the measured ones over the first ``steps``
+steps of each training trajectory (which start at rest), with the recorded tensions:
+
+* per segment: Young's modulus, bending damping and length (log-scaled: a relative change);
+* per tendon: its offset from the backbone (additive, in mm).
+
+The least squares are SciPy's trust-region reflective method with a forward-difference
+Jacobian (one simulation of the windows per parameter and iteration). Each parameter comes
+with its standard error from the Gauss–Newton covariance σ² (JᵀJ)⁻¹ at the solution (σ² the
+residual variance), as ``scipy.optimize.curve_fit`` gives it; a parameter whose standard
+error is above :data:`UNIDENTIFIABLE` of its value (an offset: above
+:data:`OFFSET_UNIDENTIFIABLE_MM`), or that lies in a direction the data do not see at all
+(:data:`SLOPPY`), is reported as not identifiable from these data. On the paper's
+quasi-static rod the curvature is τ r / (E I): Young's modulus and the offsets trade off
+there, and the offsets come out unidentifiable. The held-out trajectories give the fit's error
+on data it did not see, against the nominal robot's.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from rodocp.robot import Robot
+
+__all__ = ["PARAMETERS", "UNIDENTIFIABLE", "OFFSET_UNIDENTIFIABLE_MM", "SLOPPY",
+           "CalibrationSettings", "Calibration", "calibrate"]
+
+PARAMETERS = ("youngs_modulus", "bending_damping", "length", "offset")
+"""What can be calibrated: the first three per segment, the offset per tendon."""
+UNIDENTIFIABLE = 0.05
+"""A parameter whose standard error exceeds this fraction of its value is not identifiable
+from the data; an offset, whose standard error exceeds :data:`OFFSET_UNIDENTIFIABLE_MM`."""
+OFFSET_UNIDENTIFIABLE_MM = 0.2
+"""The standard error above which a tendon offset is not identifiable, mm."""
+_FAILED_STEP_M = 1.0
+"""Residual of a point after the simulation stopped (a candidate the rod cannot follow)."""
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """What :func:`calibrate` fits and on which data."""
+
+    parameters: tuple[str, ...] = PARAMETERS
+    """Which of :data:`PARAMETERS` to fit."""
+    trajectories: int = 20
+    """Training trajectories (the first of the data set's)."""
+    held_out: int = 5
+    """Held-out trajectories (the data set's last), for the fit's error on unseen data."""
+    steps: int = 100
+    """Steps of each trajectory fitted, from rest."""
+    max_evaluations: int = 30
+    """Cap on the least squares' evaluations of the residual (each: one simulation of every
+    window; the Jacobian's are counted apart)."""
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.parameters if p not in PARAMETERS]
+        if unknown or not self.parameters:
+            raise ValueError(f"parameters must be some of {', '.join(PARAMETERS)}, got "
+                             f"{list(self.parameters)}")
+        for name, low in (("trajectories", 1), ("held_out", 0), ("steps", 1),
+                          ("max_evaluations", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+@dataclass
+class Calibration:
+    """The outcome of :func:`calibrate`."""
+
+    robot: Robot
+    """The calibrated robot (the nominal one with the fitted parameters)."""
+    names: list[str]
+    """The fitted parameters, e.g. ``"segment0.youngs_modulus"``, ``"tendon2.offset"``."""
+    nominal: np.ndarray
+    """Their nominal values (SI units)."""
+    values: np.ndarray
+    """Their fitted values."""
+    std: np.ndarray
+    """Their standard errors (inf where JᵀJ is singular)."""
+    unidentifiable: dict[str, str]
+    """Parameters the data cannot identify, with the reason."""
+    train_rms_mm: tuple[float, float]
+    """RMS point error over the training windows, mm: nominal robot, calibrated robot."""
+    held_out_rms_mm: tuple[float, float] | None
+    """The same over the held-out trajectories (None without any)."""
+    status: str
+    """The least squares' message."""
+    evaluations: int
+    seconds: float
+    settings: CalibrationSettings = field(default_factory=CalibrationSettings)
+
+    def record(self) -> dict:
+        """JSON-able: every parameter with its nominal and fitted value and standard error."""
+        return {"robot": self.robot.name, "robot_hash": self.robot.spec_hash(),
+                "parameters": {n: {"nominal": float(a), "fitted": float(b), "std": float(s)}
+                               for n, a, b, s in zip(self.names, self.nominal, self.values,
+                                                     self.std, strict=True)},
+                "unidentifiable": self.unidentifiable,
+                "train_rms_mm": {"nominal": self.train_rms_mm[0],
+                                 "calibrated": self.train_rms_mm[1]},
+                "held_out_rms_mm": None if self.held_out_rms_mm is None else {
+                    "nominal": self.held_out_rms_mm[0],
+                    "calibrated": self.held_out_rms_mm[1]},
+                "status": self.status, "evaluations": self.evaluations,
+                "seconds": round(self.seconds, 1), "settings": asdict(self.settings)}
+
+
+def _names(robot: Robot, parameters) -> list[tuple[str, int, str]]:
+    """(name, index, kind) of every fitted parameter: kind ``"segment"`` or ``"tendon"``."""
+    out = []
+    for p in PARAMETERS:
+        if p not in parameters:
+            continue
+        if p == "offset":
+            out += [(f"tendon{j}.offset", j, "tendon") for j in range(robot.num_tendons)]
+        else:
+            out += [(f"segment{k}.{p}", k, "segment") for k in range(robot.num_segments)]
+    return out
+
+
+def _values(robot: Robot, names) -> np.ndarray:
+    tendons = [t for s in robot.segments for t in s.tendons]
+    out = []
+    for name, i, kind in names:
+        what = name.split(".")[1]
+        if kind == "tendon":
+            out.append(tendons[i].offset)
+        elif what == "length":
+            out.append(robot.segments[i].length)
+        else:
+            out.append(getattr(robot.segments[i].material, what))
+    return np.array(out, float)
+
+
+def _robot(nominal: Robot, names, x: np.ndarray) -> Robot:
+    """The nominal robot with the parameters of ``x`` (log factors; offsets in mm)."""
+    segments = [list(s.tendons) for s in nominal.segments]
+    seg_changes: list[dict] = [{} for _ in nominal.segments]
+    mat_changes: list[dict] = [{} for _ in nominal.segments]
+    owner = [(k, j) for k, s in enumerate(nominal.segments) for j in range(len(s.tendons))]
+    base = _values(nominal, names)
+    for (name, i, kind), value, xi in zip(names, base, x, strict=True):
+        what = name.split(".")[1]
+        if kind == "tendon":
+            k, j = owner[i]
+            segments[k][j] = replace(segments[k][j], offset=max(1e-5, value + 1e-3 * xi))
+        elif what == "length":
+            seg_changes[i]["length"] = value * np.exp(xi)
+        else:
+            mat_changes[i][what] = value * np.exp(xi)
+    new = tuple(replace(s, tendons=tuple(segments[k]),
+                        material=replace(s.material, **mat_changes[k]), **seg_changes[k])
+                for k, s in enumerate(nominal.segments))
+    return replace(nominal, segments=new)
+
+
+def _residual(robot: Robot, points: np.ndarray, tensions: np.ndarray, steps: int,
+              points_per_segment: int, dt: float) -> np.ndarray:
+    """Simulated minus measured points over the first ``steps`` steps of each trajectory
+    (m, flat); a stopped simulation leaves :data:`_FAILED_STEP_M` at its remaining steps."""
+    from rodocp.sim import SimulationError, Simulator
+
+    sim = Simulator(robot, dt=dt)
+    out = np.full((len(points), steps, points.shape[2], 3), _FAILED_STEP_M)
+    for i in range(len(points)):
+        sim.reset(tensions[i, 0])
+        try:
+            for k in range(1, steps + 1):
+                out[i, k - 1] = sim.step(tensions[i, k]).subsample(points_per_segment) \
+                    - points[i, k]
+        except SimulationError:
+            pass
+    return out.ravel()
+
+
+SLOPPY = 1e-6
+"""A direction of the parameters whose singular value of the Jacobian is below this fraction
+of the largest changes the simulated points not at all: noise-free data cannot fix it either
+(two parameters that enter only as a product or ratio)."""
+
+
+def _unidentifiable(names, J: np.ndarray, std: np.ndarray, std_x: np.ndarray) -> dict:
+    """The parameters the data cannot identify, with the reason: a standard error above
+    :data:`UNIDENTIFIABLE`, or a large part in a sloppy direction (:data:`SLOPPY`)."""
+    out = {}
+    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    sloppy = [k for k, x in enumerate(sv) if x < SLOPPY * sv[0]]
+    labels = [n for n, _, _ in names]
+    for i, ((name, _, kind), s, sx) in enumerate(zip(names, std, std_x, strict=True)):
+        limit = OFFSET_UNIDENTIFIABLE_MM if kind == "tendon" else UNIDENTIFIABLE
+        partners = [labels[j] for k in sloppy if abs(Vt[k, i]) > 0.2
+                    for j in np.flatnonzero(np.abs(Vt[k]) > 0.2) if j != i]
+        if partners:
+            out[name] = (f"it trades off against {', '.join(sorted(set(partners)))}: a "
+                         f"combination the data hardly see")
+        elif not np.isfinite(sx) or sx > limit:
+            what = f"{1e3 * s:.3g} mm" if kind == "tendon" else f"{100 * sx:.3g} %"
+            out[name] = f"standard error {what}: the data hardly change with it"
+    return out
+
+
+def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = None, *,
+              progress: bool = False) -> Calibration:
+    """Fit ``nominal``'s physical parameters to ``dataset`` (module docstring).
+
+    Parameters
+    ----------
+    nominal
+        The robot as designed: the starting point, and everything not fitted.
+    dataset
+        A :class:`~rodocp.dataset.TrajectoryDataset` of the robot to calibrate (its points may
+        carry sensor noise; its topology must be the nominal robot's).
+    settings
+        What to fit, on how much data (default :class:`CalibrationSettings`).
+    progress
+        Print a line per evaluation of the residual.
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    ValueError
+        For a data set of another topology, or too few trajectories or steps.
+    """
+    from scipy.optimize import least_squares
+
+    from rodocp.rod.parameters import topology
+
+    settings = settings or CalibrationSettings()
+    robot_record = dataset.attrs.get("robot", {})
+    meta = dataset.settings
+    held = robot_record.get("dynamics", {}).get("translational_inertia")
+    if held is not None and held != nominal.translational_inertia:
+        have = "the full physics" if held else "the paper's dynamics"
+        raise ValueError(f"the data set holds {have}, {nominal.name} has the "
+                         f"{nominal.dynamics} dynamics: see --dynamics")
+    points, tensions = dataset.array("points"), dataset.array("tensions")
+    need = settings.trajectories + settings.held_out
+    if len(points) < need:
+        raise ValueError(f"the data set has {len(points)} complete trajectories, the "
+                         f"calibration needs {need} ({settings.trajectories} + "
+                         f"{settings.held_out} held out)")
+    if points.shape[1] - 1 < settings.steps:
+        raise ValueError(f"the data set's trajectories have {points.shape[1] - 1} steps, the "
+                         f"calibration fits {settings.steps}")
+    if points.shape[2] != nominal.num_segments * meta["points_per_segment"] or \
+            tensions.shape[2] != nominal.num_tendons:
+        raise ValueError(f"the data set ({robot_record.get('name', '?')}: "
+                         f"{points.shape[2]} points, {tensions.shape[2]} tendons) is not of "
+                         f"{nominal.name}'s topology ({nominal.num_segments} segments, "
+                         f"{nominal.num_tendons} tendons)")
+    names = _names(nominal, settings.parameters)
+    base = _values(nominal, names)
+    train = slice(0, settings.trajectories)
+    test = slice(len(points) - settings.held_out, len(points))
+    args = (settings.steps, meta["points_per_segment"], meta["dt"])
+    calls = [0]
+    t0 = time.perf_counter()
+
+    def residual(x):
+        calls[0] += 1
+        r = _residual(_robot(nominal, names, x), points[train], tensions[train], *args)
+        if progress:
+            print(f"calibrate {nominal.name}: evaluation {calls[0]}, RMS "
+                  f"{1e3 * np.sqrt(np.mean(r ** 2)):.3g} mm", flush=True)
+        return r
+
+    x0 = np.zeros(len(names))
+    r0 = residual(x0)
+    # tight tolerances: along a valley of two parameters that trade off (Young's modulus and
+    # the offsets of the paper's quasi-static rod) the default ones stop short of the minimum
+    fit = least_squares(residual, x0, jac="2-point", diff_step=1e-4, method="trf",
+                        max_nfev=settings.max_evaluations, ftol=1e-12, xtol=1e-12,
+                        gtol=1e-12)
+    J, r = fit.jac, fit.fun
+    dof = max(r.size - len(names), 1)
+    sigma2 = 2.0 * fit.cost / dof
+    JtJ = J.T @ J
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cov = sigma2 * np.linalg.pinv(JtJ, rcond=1e-12)
+    std_x = np.sqrt(np.clip(np.diag(cov), 0, None))
+    robot = _robot(nominal, names, fit.x)
+    values = _values(robot, names)
+    scale = np.array([1e-3 if kind == "tendon" else v for (_, _, kind), v in
+                      zip(names, values, strict=True)])
+    std = std_x * scale  # d value / d x: the value (log factors) or 1 mm (offsets)
+    unidentifiable = _unidentifiable(names, J, std, std_x)
+    held = None
+    if settings.held_out:
+        before = _residual(nominal, points[test], tensions[test], *args)
+        after = _residual(robot, points[test], tensions[test], *args)
+        held = (float(1e3 * np.sqrt(np.mean(before ** 2))),
+                float(1e3 * np.sqrt(np.mean(after ** 2))))
+    if topology(robot) != topology(nominal):  # parameters only: the compiled code is shared
+        raise RuntimeError("the calibration changed the robot's topology")
+    return Calibration(
+        robot=replace(robot, name=f"{nominal.name}_calibrated"), names=[n for n, _, _ in names],
+        nominal=base, values=values, std=std, unidentifiable=unidentifiable,
+        train_rms_mm=(float(1e3 * np.sqrt(np.mean(r0 ** 2))),
+                      float(1e3 * np.sqrt(np.mean(r ** 2)))),
+        held_out_rms_mm=held, status=str(fit.message), evaluations=int(fit.nfev),
+        seconds=time.perf_counter() - t0, settings=settings)

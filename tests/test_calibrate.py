@@ -1,0 +1,103 @@
+"""Calibration (issue #47): the nominal robot's parameters fitted to the true robot's data
+recover the true robot's, and the calibrated robot is a TOML file every command reads."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+import rodocp
+from rodocp.calibrate import CalibrationSettings, calibrate
+from rodocp.cli import main
+from rodocp.collect import CollectionSettings, collect
+from rodocp.control.scenario import scenario
+from rodocp.dataset import TrajectoryDataset
+from rodocp.robot import robot_from_dict, robot_to_toml
+
+
+def _true_data(tmp_path_factory, dynamics: str):
+    """Noise-free data of a true robot of the mismatch scenario (its parameters are known)."""
+    nominal = rodocp.load_robot("tendon_1seg", dynamics=dynamics)
+    true = scenario("mismatch", 0).true_robot(nominal)
+    path = tmp_path_factory.mktemp("cal") / f"true_{dynamics}.zarr"
+    collect(true, path, CollectionSettings(trajectories=4, steps=60, seed=3), progress=False)
+    return nominal, true, path
+
+
+@pytest.fixture(scope="module")
+def true_data(tmp_path_factory):
+    return _true_data(tmp_path_factory, "paper")
+
+
+@pytest.fixture(scope="module")
+def inertial_data(tmp_path_factory):
+    return _true_data(tmp_path_factory, "full")
+
+
+def test_the_calibration_recovers_the_true_robots_parameters(inertial_data):
+    nominal, true, path = inertial_data
+    c = calibrate(nominal, TrajectoryDataset(path),
+                  CalibrationSettings(trajectories=3, held_out=1, steps=60))
+    seg = true.segments[0]
+    expected = {"segment0.youngs_modulus": seg.material.youngs_modulus,
+                "segment0.bending_damping": seg.material.bending_damping,
+                "segment0.length": seg.length,
+                **{f"tendon{j}.offset": t.offset for j, t in enumerate(seg.tendons)}}
+    assert c.names == list(expected)
+    np.testing.assert_allclose(c.values, list(expected.values()), rtol=1e-6)
+    assert c.unidentifiable == {}
+    assert c.train_rms_mm[1] < 1e-3 * c.train_rms_mm[0]
+    assert c.held_out_rms_mm[1] < 1e-3 * c.held_out_rms_mm[0]  # on data it did not see
+    assert c.robot.name == "tendon_1seg_calibrated" and c.robot.dynamics == "full"
+    record = c.record()
+    assert record["parameters"]["segment0.length"]["fitted"] == pytest.approx(
+        true.segments[0].length, rel=1e-6)
+
+
+def test_what_the_data_cannot_separate_is_reported(true_data):
+    """The paper's quasi-static rod bends by τ r / (E I): its data fix only the ratio of the
+    tendon offsets to Young's modulus."""
+    nominal, _, path = true_data
+    c = calibrate(nominal, TrajectoryDataset(path),
+                  CalibrationSettings(parameters=("youngs_modulus", "offset"), trajectories=3,
+                                      held_out=1, steps=60))
+    assert {"tendon0.offset", "tendon1.offset", "tendon2.offset"} <= set(c.unidentifiable)
+    assert "standard error" in c.unidentifiable["tendon0.offset"]
+    assert c.held_out_rms_mm[1] < 0.2 * c.held_out_rms_mm[0]  # the ratio is about right
+
+
+def test_a_robot_round_trips_through_its_toml():
+    robot = scenario("realistic", 2).true_robot(rodocp.load_robot("tendon_3seg"))
+    again = robot_from_dict(tomllib.loads(robot_to_toml(robot)), "x.toml")
+    assert again.spec_hash() == robot.spec_hash()
+
+
+def test_the_calibrate_command_writes_a_toml_every_command_reads(true_data, tmp_path, capsys):
+    nominal, true, path = true_data
+    out, report = tmp_path / "fitted.toml", tmp_path / "fit.json"
+    assert main(["calibrate", "tendon_1seg", str(path), "--dynamics", "paper", "--out", str(out),
+                 "--parameters", "youngs_modulus,bending_damping", "--trajectories", "2",
+                 "--held-out", "1", "--steps", "20", "--report", str(report)]) == 0
+    text = capsys.readouterr().out
+    assert "segment0.youngs_modulus" in text and "calibrated robot:" in text
+    fitted = rodocp.load_robot(str(out))
+    assert fitted.dynamics == "paper" and json.loads(report.read_text())["parameters"]
+    assert main(["statics", str(out)]) == 0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--parameters", "stiffness"], "parameters must be some of"),
+    (["--trajectories", "9"], "the calibration needs 10 (9 + 1 held out)"),
+    (["--dynamics", "full"], "the data set holds the paper's dynamics, tendon_1seg has the "
+                             "full dynamics"),
+])
+def test_bad_calibrations_are_one_line(true_data, tmp_path, capsys, argv, message):
+    _, _, path = true_data
+    assert main(["calibrate", "tendon_1seg", str(path), "--dynamics", "paper", "--out",
+                 str(tmp_path / "x.toml"), "--trajectories", "2", "--held-out", "1",
+                 *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
