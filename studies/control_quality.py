@@ -185,7 +185,8 @@ def run_cell(args, argv, scenario: str, mismatch: float | None, payload_g: float
                 plant = w.true_robot(study_robot(n, args.dynamics))
                 ensure_true_data(data, plant, w, args.trajectories, workers=args.workers)
                 for kind in sorted({ctl.CONTROLLERS[c].model for c in data_driven}):
-                    ensure_true_model(data, plant, w, args.trajectories, kind=kind)
+                    ensure_true_model(data, plant, w, args.trajectories, kind=kind,
+                                      nominal=study_robot(n, args.dynamics))
         print(f"{name}, {n} segments: {len(items)} runs to go", flush=True)
         try:
             run_logged(_run, items, log, done, args.workers, scheduler=args.scheduler,

@@ -101,3 +101,31 @@ def test_bad_calibrations_are_one_line(true_data, tmp_path, capsys, argv, messag
                  *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+def test_nmpc_calibrated_is_the_rti_on_the_robot_calibrated_on_the_true_robots_data(
+        tmp_path, monkeypatch):
+    """The comparison's ``nmpc-calibrated``: a data-driven controller whose model is the
+    nominal robot calibrated on the true robot's data, cached as a TOML file."""
+    from rodocp.calibrate import CalibrationSettings
+    from rodocp.compare import controllers as ctl
+    from rodocp.compare import data as cache
+    from rodocp.compare import settings
+    from rodocp.compare.runs import run_target
+    from rodocp.compare.world import world
+
+    monkeypatch.setattr(settings, "CALIBRATION_SETTINGS", CalibrationSettings(
+        parameters=("youngs_modulus",), trajectories=3, held_out=1, steps=20))
+    nominal = rodocp.load_robot("tendon_1seg", dynamics="paper")
+    w = world("mismatch", 0)
+    plant = w.true_robot(nominal)
+    cache.ensure_true_data(tmp_path, plant, w, 4)
+    fitted = cache.ensure_true_model(tmp_path, plant, w, 4, kind="calibrated", nominal=nominal)
+    assert fitted.name == "tendon_1seg_calibrated" and fitted.dynamics == "paper"
+    assert fitted.segments[0].material.youngs_modulus != nominal.segments[0].material.youngs_modulus
+    again = cache.ensure_true_model(tmp_path, plant, w, 4, kind="calibrated", nominal=nominal)
+    assert again.spec_hash() == fitted.spec_hash()  # from its cached TOML
+    e = ctl.entry("nmpc-calibrated")
+    assert e.data_driven and e.model == "calibrated"
+    record = run_target(tmp_path, nominal, e.name, 0, 10, w, 4)
+    assert record["error"] is None and record["final_rms_mm"] is not None

@@ -194,7 +194,8 @@ def test_each_learned_controller_names_the_model_it_needs(tmp_path):
     names = resolve_controllers("strain-rti,strain-dagger")
     assert [CONTROLLERS[n].model for n in names] == list(STRAIN_KINDS)
     # every data-driven controller's model is a kind ensure_true_model makes
-    assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS}
+    assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS,
+                                                                        "calibrated"}
     with pytest.raises(ValueError, match="kind must be one of koopman, strain, "
                                          "strain-dagger, got 'neural'"):
         ensure_true_model(tmp_path, None, world("ideal", 0), 6, kind="neural")

@@ -278,9 +278,12 @@ def compare(robot: Robot, out: str | Path, settings: ComparisonSettings | None =
                     ensure_true_data(data, plant, w, settings.trajectories, workers=workers,
                                      scheduler=scheduler, progress=progress)
                     model = ensure_true_model(data, plant, w, settings.trajectories,
-                                              report=True, kind=kind)
+                                              report=True, kind=kind, nominal=robot)
                     fits[name] = (_fit_report(model, data, plant, w, settings.trajectories)
                                   if kind == "koopman" else
+                                  {"world": world_key(w), "description": "calibrated robot "
+                                   f"{model.name} ({model.spec_hash()[:12]})"}
+                                  if kind == "calibrated" else
                                   {"world": world_key(w), **strain_model_record(model)})
                 except Exception as exc:  # noqa: BLE001  (its runs say why, and the rest run)
                     fits[name] = {"world": world_key(w),

@@ -22,7 +22,8 @@ from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["KoopmanMPCSettings", "PredictiveSettings", "NMPCSettings", "RTISettings",
-           "IpoptSettings", "StrainRTISettings", "OptimumSettings", "OracleOptimumSettings",
+           "IpoptSettings", "CalibratedRTISettings", "StrainRTISettings", "OptimumSettings",
+           "OracleOptimumSettings",
            "QuasiStaticSettings", "HoldSettings",
            "ControllerEntry",
            "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS", "NMPC_SETTINGS",
@@ -188,6 +189,16 @@ class RTISettings(NMPCSettings):
 
 
 @dataclass(frozen=True)
+class CalibratedRTISettings(RTISettings):
+    """The RTI on the nominal robot calibrated on the true robot's data."""
+
+    def describe(self) -> str:
+        return (super().describe().replace("on the nominal", "on the calibrated") +
+                " (the nominal robot's parameters fitted to the true robot's data: "
+                "rodocp.calibrate, CALIBRATION_SETTINGS)")
+
+
+@dataclass(frozen=True)
 class IpoptSettings(NMPCSettings):
     """The NMPC solved by IPOPT (:class:`rodocp.control.NonlinearMPC`)."""
 
@@ -327,6 +338,12 @@ def _rti(s: RTISettings, nominal, plant, target, model):
     return RealTimeNMPC(nominal, **s.kwargs())
 
 
+def _calibrated_rti(s: RTISettings, nominal, plant, target, model):
+    from rodocp.control import RealTimeNMPC
+
+    return RealTimeNMPC(model, **s.kwargs())  # the model: the calibrated robot
+
+
 def _ipopt(s: IpoptSettings, nominal, plant, target, model):
     from rodocp.control.nmpc import NonlinearMPC
 
@@ -424,6 +441,7 @@ NMPC = "NMPC (IPOPT), 5 nodes/segment"
 RTI = "NMPC, RTI, 5 nodes/segment"
 RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
+RTI_CALIBRATED = "NMPC, RTI (refresh 3) on the calibrated robot"
 STRAIN_RTI = "learned strain model, RTI"
 STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
 QUASI_STATIC = "quasi-static"
@@ -447,6 +465,8 @@ _ENTRIES = [
     ControllerEntry("rti-short", RTI_SHORT,
                     replace(_RTI, horizon=15, nodes_per_segment=3, solver="qpoases"), _rti),
     ControllerEntry("nmpc", RTI_MULTI, replace(_RTI, refresh=3), _rti),
+    ControllerEntry("nmpc-calibrated", RTI_CALIBRATED, CalibratedRTISettings(refresh=3),
+                    _calibrated_rti, data_driven=True, model="calibrated"),
     ControllerEntry("optimum", OPTIMUM, OptimumSettings(), _optimum),
     ControllerEntry("optimum-oracle", OPTIMUM_ORACLE, OracleOptimumSettings(), _optimum,
                     oracle=True),

@@ -35,7 +35,10 @@ __all__ = ["STRAIN_KINDS", "MODEL_KINDS", "collection_settings", "model_settings
 
 STRAIN_KINDS = ("strain", "strain-dagger")
 """The kinds of learned strain model of :func:`ensure_true_model`."""
-MODEL_KINDS = ("koopman", *STRAIN_KINDS)
+CALIBRATED = "calibrated"
+"""The kind of :func:`ensure_true_model` that is the nominal robot calibrated on the data
+(:func:`rodocp.calibrate.calibrate`)."""
+MODEL_KINDS = ("koopman", *STRAIN_KINDS, CALIBRATED)
 """Every kind of model of :func:`ensure_true_model`."""
 
 
@@ -67,6 +70,12 @@ def model_settings(kind: str, w: Scenario) -> dict:
     """
     if kind == "koopman":
         return {"kind": kind, **KOOPMAN_MODEL_SETTINGS}
+    if kind == CALIBRATED:
+        from dataclasses import asdict
+
+        from rodocp.compare.settings import CALIBRATION_SETTINGS
+
+        return {"kind": kind, **asdict(CALIBRATION_SETTINGS)}
     strain = {"kind": "strain", **STRAIN_MODEL_SETTINGS, "validation_fraction": 0.1}
     if kind == "strain":
         return strain
@@ -124,11 +133,13 @@ def true_model_file(data: str | Path, plant: Robot, w: Scenario, trajectories: i
     """The cached model of a world's true robot (:func:`ensure_true_model`), keyed by its data
     set's key and every setting of its fit (:func:`model_settings`)."""
     key = settings_hash(model_settings(kind, w))
-    return data_path(data, plant, w, trajectories).with_suffix(f".{kind}_m{key}.npz")
+    suffix = ".toml" if kind == CALIBRATED else ".npz"
+    return data_path(data, plant, w, trajectories).with_suffix(f".{kind}_m{key}{suffix}")
 
 
 def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories: int, *,
-                      report: bool = False, kind: str = "koopman"):
+                      report: bool = False, kind: str = "koopman",
+                      nominal: Robot | None = None):
     """The model of a world's true robot, fitted on its data and cached beside them.
 
     ``kind="koopman"``: the Koopman model, projected, Δu input, 2 delays, least squares,
@@ -141,7 +152,9 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     ``kind="strain-dagger"``: that model refined on its own closed loops on the true robot
     (:func:`rodocp.learned.recollect.refine_by_closed_loop`,
     :data:`~rodocp.compare.settings.RECOLLECTION_SETTINGS`, the world's sensor noise), the same
-    trajectories held out.
+    trajectories held out. ``kind="calibrated"``: ``nominal`` (required) calibrated on the
+    data (:data:`~rodocp.compare.settings.CALIBRATION_SETTINGS`), cached as its TOML with the
+    calibration's report beside it (``.json``).
     """
     from rodocp.dataset import TrajectoryDataset
     from rodocp.koopman import Lifting
@@ -149,6 +162,8 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
 
     if kind in STRAIN_KINDS:
         return _ensure_strain_model(data, plant, w, trajectories, report, kind)
+    if kind == CALIBRATED:
+        return _ensure_calibrated(data, plant, w, trajectories, report, nominal)
     if kind != "koopman":
         raise ValueError(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
     path = true_model_file(data, plant, w, trajectories)
@@ -211,6 +226,36 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
         print(f"fitted the {kind} model of {plant.name} ({world_key(w)}): "
               f"{model.describe()}", flush=True)
     return model
+
+
+def _ensure_calibrated(data, plant: Robot, w: Scenario, trajectories: int, report: bool,
+                       nominal: Robot | None) -> Robot:
+    """The nominal robot calibrated on the true robot's data, cached as its TOML."""
+    import json
+
+    from rodocp.calibrate import calibrate
+    from rodocp.compare.settings import CALIBRATION_SETTINGS
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.robot import load_robot, robot_to_toml
+
+    if nominal is None:
+        raise ValueError("a calibrated model needs the nominal robot (nominal=)")
+    path = true_model_file(data, plant, w, trajectories, CALIBRATED)
+    # keyed by the nominal robot too: another nominal robot starts another calibration
+    path = path.with_name(path.name.replace(".toml", f"_n{nominal.spec_hash()[:10]}.toml"))
+    if path.is_file():
+        return load_robot(str(path))
+    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
+    if report:
+        print(f"calibrating {nominal.name} on the data of {plant.name} ({world_key(w)})",
+              flush=True)
+    fit = calibrate(nominal, ds, CALIBRATION_SETTINGS)
+    path.with_suffix(".json").write_text(json.dumps(fit.record(), indent=1))
+    path.write_text(robot_to_toml(fit.robot))
+    if report:
+        print(f"calibrated {nominal.name} ({world_key(w)}): held-out RMS "
+              f"{fit.held_out_rms_mm[0]:.3g} -> {fit.held_out_rms_mm[1]:.3g} mm", flush=True)
+    return load_robot(str(path))
 
 
 def true_model_descriptions(data: str | Path, plants: dict[str, tuple[Robot, Scenario]],

@@ -85,8 +85,8 @@ def run_target(data: str | Path, nominal: Robot, name: str, seed: int, steps: in
     stage = "model"
     try:
         spec = CONTROLLERS[name]
-        model = (ensure_true_model(data, plant, w, trajectories, kind=spec.model)
-                 if spec.data_driven else None)
+        model = (ensure_true_model(data, plant, w, trajectories, kind=spec.model,
+                                   nominal=nominal) if spec.data_driven else None)
         stage = "controller"
         ctrl = make_controller(name, nominal, plant, target, model)
         stage = "closed loop"

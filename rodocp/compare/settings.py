@@ -8,7 +8,7 @@ The controllers' settings are in :mod:`rodocp.compare.controllers`.
 from __future__ import annotations
 
 __all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "KOOPMAN_MODEL_SETTINGS", "STRAIN_MODEL_SETTINGS",
-           "RECOLLECTION_SETTINGS"]
+           "RECOLLECTION_SETTINGS", "CALIBRATION_SETTINGS"]
 
 DATA_TRAJECTORIES = 160
 """Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
@@ -32,3 +32,15 @@ STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": (8, 8), "ridge": 1e-6}
 per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
 the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
 5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
+
+def _calibration_settings():
+    from rodocp.calibrate import CalibrationSettings
+
+    return CalibrationSettings(trajectories=20, held_out=5, steps=100)
+
+
+CALIBRATION_SETTINGS = _calibration_settings()
+"""The calibration of ``nmpc-calibrated`` (:func:`rodocp.calibrate.calibrate`): every
+parameter, on the first 100 steps of 20 of the true robot's trajectories, 5 held out. On true
+robot 0 of the 1-segment robot (full physics, 0.5 mm noise) it recovered Young's modulus to
+0.002 %, the offsets to 0.003 mm."""
