@@ -5,7 +5,7 @@ a small one-step pulse on the first tendon of each segment, the deviation of two
 segment recorded until about two first periods have passed, and a linear model of them by the
 eigensystem realization algorithm (ERA: an SVD of their Hankel matrix). Its eigenvalues λ give
 the continuous-time poles s = ln λ / dt, each mode's period 2π / Im s and damping ratio
-−Re s / |s|. The window of a comparison (2 s) against the first period says how much of a
+−Re s / abs(s). The window of a comparison (2 s) against the first period says how much of a
 swing a controller sees (issue #46: 0.7 s on one segment of the full physics, 18 s on five).
 """
 
@@ -27,7 +27,7 @@ class Mode:
     period_s: float
     """Damped period 2π / Im s, s."""
     damping_ratio: float
-    """ζ = −Re s / |s| (0: undamped, 1: critical)."""
+    """ζ = −Re s / abs(s) (0: undamped, 1: critical)."""
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,7 @@ CASES = [
       "--controller", "rti", "--target-seed", "1"], "--scenario-seed: expected an integer >= 0"),
     (["control", "tendon_1seg", "--controller", "rti", "--target-seed", "-1"],
      "--target-seed: expected an integer >= 0"),
+    (["modes", "tendon_1seg", "--target-seed", "-1"], "--target-seed: expected an integer >= 0"),
 ]
 
 

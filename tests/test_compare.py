@@ -197,7 +197,7 @@ def test_each_learned_controller_names_the_model_it_needs(tmp_path):
     assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS,
                                                                         "calibrated"}
     with pytest.raises(ValueError, match="kind must be one of koopman, strain, "
-                                         "strain-dagger, got 'neural'"):
+                                         "strain-dagger, calibrated, got 'neural'"):
         ensure_true_model(tmp_path, None, world("ideal", 0), 6, kind="neural")
 
 

@@ -28,8 +28,8 @@ from rodocp.compare.controllers import (
 from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
-__all__ = ["FEEDFORWARD", "counter_totals", "failure_reason", "failed", "ranked",
-           "summarize_runs", "summarize"]
+__all__ = ["FEEDFORWARD", "REFERENCES", "counter_totals", "failure_reason", "failed", "ranked",
+           "ratios_to_reference", "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
 FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE)
