@@ -383,3 +383,22 @@ def test_the_paper_studies_count_a_failed_run_as_their_worst(monkeypatch):
     row = koopman_vs_nmpc.summarize_runs([rec(0, 1e-4), rec(1, 2e-4), rec(2, 1e-6, "stopped")])
     assert row["failed_runs"] == 1 and row["median_final_mse"] == 2e-4  # not 1e-4
     assert row["median_reduction"] == pytest.approx(50.0)
+
+
+def test_the_calibration_study_compares_every_fitted_parameter_with_the_drawn_one(
+        tmp_path, monkeypatch):
+    results = tmp_path / "results"
+    run_study("calibration.py", ["--data", str(tmp_path / "data"), "--dynamics", "full",
+                                 "--segments", "1", "--true-robots", "1",
+                                 "--data-trajectories", "3", "--trajectories", "2",
+                                 "--held-out", "1", "--fit-steps", "30",
+                                 "--results", str(results)], monkeypatch)
+    out = json.loads((results / "calibration.json").read_text())
+    cell = out["cells"][0]
+    assert cell["robot"] == "tendon_1seg" and cell["true_robot"] == 1
+    assert set(cell["parameters"]) == {"segment0.youngs_modulus", "segment0.bending_damping",
+                                       "segment0.length", "tendon0.offset", "tendon1.offset",
+                                       "tendon2.offset"}
+    e = cell["parameters"]["segment0.youngs_modulus"]
+    assert e["error"] == pytest.approx(100 * (e["fitted"] - e["true"]) / e["true"])
+    assert (results / "calibration.png").is_file() and out["commands"]
