@@ -258,7 +258,7 @@ def test_input_target_weight_pulls_the_plan_to_the_input_target(rng):
 
 
 def test_integral_action_removes_the_steady_state_error_of_a_mismatched_model():
-    # a model fitted on a true robot's noisy data (tests/data/control_quality): with exact
+    # a model fitted on a true robot's noisy data (tests/data/control_quality_disjoint): with exact
     # measurements its own gain errors leave the paper's controller a steady offset; the
     # integral action drives the measured shape to the target
     from pathlib import Path
@@ -266,12 +266,12 @@ def test_integral_action_removes_the_steady_state_error_of_a_mismatched_model():
     from rodocp.control import random_target
     from rodocp.control.scenario import scenario
 
-    # the fixture's true robot 0, drawn (as its target) with the streams before issue #35
-    world = scenario("realistic", 0, "overlapping")
+    # the fixture's true robot 0 (the disjoint random streams)
+    world = scenario("realistic", 0)
     plant = world.true_robot(rodocp.load_robot("tendon_1seg", dynamics="paper"))
-    model = KoopmanModel.load(Path(__file__).parent / "data" / "control_quality" /
+    model = KoopmanModel.load(Path(__file__).parent / "data" / "control_quality_disjoint" /
                               "true0_1seg.npz")
-    target = random_target(plant, 6, random_streams="overlapping")
+    target = random_target(plant, 6)
     sim = rodocp.Simulator(plant, dt=0.01)
     plain, integral = (run_closed_loop(plant, LinearMPC(model, integral=beta), target, 300,
                                        simulator=sim)

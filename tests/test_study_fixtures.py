@@ -2,7 +2,7 @@
 
 The fitted models behind the cheapest committed cell of the control-quality study (1 segment,
 the paper's dynamics, realistic scenario: one model per true robot, ``tests/data/
-control_quality``) are shipped as fixtures. The default suite re-runs two of that cell's
+control_quality_disjoint``) are shipped as fixtures. The default suite re-runs two of that cell's
 targets with them and checks the committed per-target final errors, so that edited or stale
 JSON fails a test; a slow test re-collects a true robot's data set, refits, and checks that
 the model equals the fixture. The same for the Koopman MPC studies' cheapest cell (1 segment;
@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-FIXTURES = Path(__file__).parent / "data" / "control_quality"
+FIXTURES = Path(__file__).parent / "data" / "control_quality_disjoint"
 sys.path.insert(0, str(ROOT / "studies"))
 
 from common import (  # noqa: E402
@@ -71,8 +71,9 @@ def study_results(name: str, dynamics: str = "full", folder: str = "") -> dict:
     return results
 
 
-#: the true robots' models of each committed control-quality cell, by its results folder
-TRUE_MODELS = {"": FIXTURES, "disjoint_streams": FIXTURES.with_name("control_quality_disjoint")}
+#: the true robots' models of each committed control-quality cell, by its results folder (the
+#: headline re-run of issue #45 replaced the overlapping layout's file and its fixtures)
+TRUE_MODELS = {"": FIXTURES}
 
 
 def committed(folder: str = "") -> dict:

@@ -9,7 +9,8 @@ are capped at the floor (:func:`~rodocp.compare.world.floor_mse`).
 **A failed run counts.** A run failed when it stopped with an error (its controller's
 construction and its model's fit included), when it was diagnosed as not controlling the robot
 (:func:`rodocp.control.diagnosis.diagnose`), or when a feedback controller ended farther from
-the target than the open loop did on the same target (where the open loop ran). A failed run
+the target than the open loop did on the same target (where the open loop ran; the
+feed-forward baselines, :data:`FEEDFORWARD`, are not judged so). A failed run
 stays in the median and the p90 as the worst outcome: it ranks above every run that did not
 fail, and a median or p90 that falls on a failed run is None ("failed" in the tables).
 """
@@ -24,6 +25,7 @@ from rodocp.compare.controllers import (
     OPTIMUM,
     OPTIMUM_ORACLE,
     ORACLE,
+    QUASI_STATIC,
 )
 from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
@@ -32,9 +34,10 @@ __all__ = ["FEEDFORWARD", "REFERENCES", "counter_totals", "failure_reason", "fai
            "ratios_to_reference", "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
-FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE)
-"""Controllers that play tensions without feedback: the baselines and the reference, not
-judged against the open loop."""
+FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE, QUASI_STATIC)
+"""Controllers that play tensions without feedback (the baselines, the reference, and the
+quasi-static controller, whose inverse statics never read the measurement and so converge to
+the open loop's tensions): not judged against the open loop."""
 REFERENCES = (OPTIMUM_ORACLE, OPTIMUM)
 """The reference of every row's ratio, the first of these that ran (:func:`summarize`)."""
 
