@@ -57,7 +57,7 @@ def one(data: Path, segments: int, dynamics: str, k: int, trajectories: int, set
     return {"robot": nominal.name, "true_robot": k, "seconds": round(time.perf_counter() - t0, 1),
             "parameters": params, "unidentifiable": fit.unidentifiable,
             "train_rms_mm": fit.train_rms_mm, "held_out_rms_mm": fit.held_out_rms_mm,
-            "status": fit.status, "evaluations": fit.evaluations}
+            "status": fit.status, "evaluations": fit.evaluations, "settings": asdict(settings)}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -119,6 +119,13 @@ def main(argv=None) -> int:
                     f"{cell['held_out_rms_mm'][1]:.3g} mm", flush=True)
             cells.append(cell)
     out = results_folder(args) / "calibration.json"
+    if out.is_file():  # the cells of earlier runs (other robots) stay; a re-run replaces its own
+        import json
+
+        mine = {(c["robot"], c["true_robot"]) for c in cells}
+        cells = [c for c in json.loads(out.read_text())["cells"]
+                 if (c["robot"], c["true_robot"]) not in mine] + cells
+        cells.sort(key=lambda c: (c["robot"], c["true_robot"]))
     results = {"commands": recorded_commands(out, argv, args), "dynamics": args.dynamics,
                "scenario": "realistic", "settings": asdict(settings),
                "data_trajectories": args.data_trajectories, "targets": TARGETS, "cells": cells,

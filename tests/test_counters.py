@@ -138,3 +138,17 @@ def test_the_parallel_rtis_worker_sends_its_stalls_back(monkeypatch):
 def test_control_step_is_unchanged():
     # the counters travel in the controller and the result, not in every step
     assert "model_stalls" not in ControlStep.__dataclass_fields__
+
+
+def test_a_row_of_an_older_summary_is_judged_by_todays_rule():
+    """Issue #45: one counting rule for every table, also for a results file summarized before
+    it (the learned model's rows, whose study ran no open loop)."""
+    from rodocp.compare.summary import rejudge
+
+    row = {"runs": 3, "failed_runs": 0, "seeds": [0, 1, 2], "final_rms_mm": [1.0, 5.0, 2.0],
+           "final_rms_mm_median": 2.0, "final_rms_mm_p90": 4.4}
+    open_loop = {"seeds": [0, 1, 2, 3], "final_rms_mm": [3.0, 4.0, 3.0, 9.0]}
+    judged = rejudge(row, open_loop, "x")
+    assert judged["failed_runs"] == 1 and judged["failures"][0]["seed"] == 1
+    assert judged["final_rms_mm_median"] == 2.0 and judged["final_rms_mm_p90"] is None
+    assert rejudge(judged, open_loop, "x") is judged  # already counted: as it is

@@ -18,6 +18,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from rodocp.compare import summary  # noqa: E402
+
 RESULTS = {"paper": ROOT / "studies" / "results" / "paper_dynamics",
            "full": ROOT / "studies" / "results",
            "learned": ROOT / "studies" / "results" / "learned",
@@ -429,7 +432,12 @@ def front_table() -> str:
                 r = max(runs, key=lambda t: t[:2])[2]
                 most = max(row["runs"] for s in sources
                            for row in s["table"].get(robot, {}).values())
-                cells.append(front_cell(r["table"][robot], name, r["floor_rms_mm"], most))
+                rows = dict(r["table"][robot])
+                open_loop = next((s["table"][robot]["open loop"] for s in sources
+                                  if "open loop" in s["table"].get(robot, {})), None)
+                if open_loop is not None and "open loop" not in rows:  # one counting rule
+                    rows[name] = summary.rejudge(rows[name], open_loop, name)
+                cells.append(front_cell(rows, name, r["floor_rms_mm"], most))
             lines.append(f"| {label_} | {word} | {' | '.join(cells)} |")
     return "\n".join([*lines, FRONT_END])
 
@@ -459,11 +467,20 @@ def learned_table() -> str:
         if r is None:
             lines.append(f"| {label} | – | – | – | {NOT_RUN} | – | – | – | – |")
             continue
+        # the same targets' open loop, where a results file of the same window has it: every
+        # row counts its failures by one rule (summary.rejudge)
+        same = {"learned": "full", "learned_paper": "paper"}.get(folder)
+        reference = (load(same, f"control_quality_{scenario}") or {}) if same else {}
         for robot, rows in r["table"].items():
+            open_loop = reference.get("table", {}).get(robot, {}).get("open loop")
+            if reference.get("steps") != r.get("steps"):
+                open_loop = None
             for name in LEARNED_ROWS:
                 row = rows.get(name)
                 if row is None:
                     continue
+                if open_loop is not None:
+                    row = summary.rejudge(row, open_loop, name)
                 prep, fb = row.get("preparation_ms_p99_worst"), row.get("feedback_ms_median")
                 ahead = row.get("closed_loop_prediction_rms_mm")
                 lines.append(

@@ -31,7 +31,7 @@ from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
 __all__ = ["FEEDFORWARD", "REFERENCES", "counter_totals", "failure_reason", "failed", "ranked",
-           "ratios_to_reference", "summarize_runs", "summarize"]
+           "ratios_to_reference", "rejudge", "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
 FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE, QUASI_STATIC)
@@ -205,6 +205,32 @@ def _median_curve(rs: list[dict]) -> list[float | None]:
         curves[i, :rms.size] = rms
     med = np.median(curves, axis=0)
     return [round(float(x), 4) if np.isfinite(x) else None for x in med]
+
+
+def rejudge(row: dict, open_loop: dict, name: str) -> dict:
+    """A row summarized before failed runs counted (it has no ``failures``; every run finished)
+    judged by :func:`failure_reason` against the open loop's row of the same world and targets
+    (from another results file): the row with its median, p90 and failures recomputed. A row
+    that already counts its failures, or whose runs do not all match the open loop's
+    targets, is returned as it is."""
+    if "failures" in row or row.get("failed_runs") or len(row["final_rms_mm"]) != row["runs"]:
+        return row
+    ol = dict(zip(open_loop["seeds"], open_loop["final_rms_mm"], strict=True))
+    if not set(row["seeds"]) <= set(ol):
+        return row
+    runs = [{"seed": s, "controller": name, "final_rms_mm": x}
+            for s, x in zip(row["seeds"], row["final_rms_mm"], strict=True)]
+    reasons = [failure_reason(r, ol[r["seed"]]) for r in runs]
+    bad = np.array([why is not None for why in reasons], dtype=bool)
+    return {**row, "failed_runs": int(bad.sum()),
+            "failures": [{"seed": r["seed"], "reason": why}
+                         for r, why in zip(runs, reasons, strict=True) if why],
+            "final_rms_mm_median": ranked(row["final_rms_mm"], bad, 50),
+            "final_rms_mm_p90": ranked(row["final_rms_mm"], bad, 90),
+            # the row has no per-run reductions to rank: unknown once a run failed
+            "median_reduction_capped": (row.get("median_reduction_capped") if not bad.any()
+                                        else None),
+            "rejudged_against": "the open loop of another results file, same targets"}
 
 
 def ratios_to_reference(row: dict, reference: dict) -> dict:
