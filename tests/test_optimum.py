@@ -67,3 +67,14 @@ def test_the_optimum_is_one_entry_of_the_table_in_both_readings():
     assert "on the nominal 5-node/segment rod model" in nominal.description
     assert "on the true robot's 5-node/segment rod model" in oracle.description
     assert "the last 0.2 s weighted 10×" in nominal.description
+
+
+def test_the_oracle_nmpc_is_the_rti_on_the_true_robot():
+    from rodocp.control.scenario import scenario
+
+    nominal = rodocp.load_robot("tendon_1seg")
+    plant = scenario("realistic", 1).true_robot(nominal)
+    e = ctl.entry("nmpc-oracle")
+    assert e.oracle and not e.data_driven and "true robot's" in e.description
+    rti = e.build(nominal, plant, None)
+    assert rti.robot.spec_hash() == plant.spec_hash()

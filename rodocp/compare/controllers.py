@@ -22,9 +22,8 @@ from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
 from rodocp.robot import Robot
 
 __all__ = ["KoopmanMPCSettings", "PredictiveSettings", "NMPCSettings", "RTISettings",
-           "IpoptSettings", "CalibratedRTISettings", "StrainRTISettings", "OptimumSettings",
-           "OracleOptimumSettings",
-           "QuasiStaticSettings", "HoldSettings",
+           "IpoptSettings", "CalibratedRTISettings", "OracleRTISettings", "StrainRTISettings",
+           "OptimumSettings", "OracleOptimumSettings", "QuasiStaticSettings", "HoldSettings",
            "ControllerEntry",
            "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS", "NMPC_SETTINGS",
            "RTI_SETTINGS", "RTI_SHORT_SETTINGS", "RTI_MULTI_SETTINGS", "RTI_VARIANTS",
@@ -199,6 +198,15 @@ class CalibratedRTISettings(RTISettings):
 
 
 @dataclass(frozen=True)
+class OracleRTISettings(RTISettings):
+    """The RTI on the true robot itself (an oracle: what a perfect calibration gives)."""
+
+    def describe(self) -> str:
+        return super().describe().replace("on the nominal", "on the true robot's") + \
+            " (an oracle)"
+
+
+@dataclass(frozen=True)
 class IpoptSettings(NMPCSettings):
     """The NMPC solved by IPOPT (:class:`rodocp.control.NonlinearMPC`)."""
 
@@ -344,6 +352,12 @@ def _calibrated_rti(s: RTISettings, nominal, plant, target, model):
     return RealTimeNMPC(model, **s.kwargs())  # the model: the calibrated robot
 
 
+def _oracle_rti(s: RTISettings, nominal, plant, target, model):
+    from rodocp.control import RealTimeNMPC
+
+    return RealTimeNMPC(plant, **s.kwargs())  # the true robot: an oracle
+
+
 def _ipopt(s: IpoptSettings, nominal, plant, target, model):
     from rodocp.control.nmpc import NonlinearMPC
 
@@ -442,6 +456,7 @@ RTI = "NMPC, RTI, 5 nodes/segment"
 RTI_SHORT = "NMPC, RTI, 3 nodes/segment, 0.3 s horizon, qpOASES"
 RTI_MULTI = "NMPC, RTI, 5 nodes/segment, refresh 3"
 RTI_CALIBRATED = "NMPC, RTI (refresh 3) on the calibrated robot"
+RTI_ORACLE = "NMPC, RTI (refresh 3) on the true robot (oracle)"
 STRAIN_RTI = "learned strain model, RTI"
 STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
 QUASI_STATIC = "quasi-static"
@@ -467,6 +482,8 @@ _ENTRIES = [
     ControllerEntry("nmpc", RTI_MULTI, replace(_RTI, refresh=3), _rti),
     ControllerEntry("nmpc-calibrated", RTI_CALIBRATED, CalibratedRTISettings(refresh=3),
                     _calibrated_rti, data_driven=True, model="calibrated"),
+    ControllerEntry("nmpc-oracle", RTI_ORACLE, OracleRTISettings(refresh=3), _oracle_rti,
+                    oracle=True),
     ControllerEntry("optimum", OPTIMUM, OptimumSettings(), _optimum),
     ControllerEntry("optimum-oracle", OPTIMUM_ORACLE, OracleOptimumSettings(), _optimum,
                     oracle=True),
