@@ -382,6 +382,8 @@ FRONT_CONTROLLERS = (("Koopman MPC ◆", "Koopman MPC"),
                      ("learned strain model, closed-loop data, RTI ◆",
                       "learned strain model, closed-loop data, RTI"),
                      ("NMPC, RTI (refresh 3)", "NMPC, RTI, 5 nodes/segment, refresh 3"),
+                     ("NMPC, RTI, calibrated robot ◆",
+                      "NMPC, RTI (refresh 3) on the calibrated robot"),
                      ("NMPC, IPOPT", "NMPC (IPOPT), 5 nodes/segment"),
                      ("inverse statics", "quasi-static"),
                      ("open loop", "open loop"))
