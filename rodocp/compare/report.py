@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rodocp.compare.controllers import short_name
+from rodocp.compare.summary import padded_curves
 from rodocp.compare.world import DT
 from rodocp.control.closed_loop import FINAL_WINDOW, SETTLE_MM
 
@@ -69,14 +70,10 @@ def plot_error_over_time(runs: list[dict], names: list[str], path: Path, title: 
 
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for name in names:
-        mine = [np.asarray(r["rms_mm"], float) for r in runs if r["controller"] == name]
-        n = max((c.size for c in mine), default=0)
-        if not n:
+        curves = padded_curves([r for r in runs if r["controller"] == name])
+        if not curves.size:
             continue
-        curves = np.full((len(mine), n), np.inf)
-        for i, c in enumerate(mine):
-            curves[i, :c.size] = c
-        t = np.arange(n) * DT
+        t = np.arange(curves.shape[1]) * DT
 
         def finite(x):
             return np.where(np.isfinite(x), x, np.nan)

@@ -31,7 +31,7 @@ from rodocp.compare.runs import run_key
 from rodocp.compare.world import floor_mse
 
 __all__ = ["FEEDFORWARD", "REFERENCES", "counter_totals", "failure_reason", "failed", "ranked",
-           "ratios_to_reference", "rejudge", "summarize_runs", "summarize"]
+           "padded_curves", "ratios_to_reference", "rejudge", "summarize_runs", "summarize"]
 
 NOT_RECORDED = "not recorded"
 FEEDFORWARD = (OPEN_LOOP, ORACLE, OPTIMUM, OPTIMUM_ORACLE, QUASI_STATIC)
@@ -84,10 +84,8 @@ def ranked(values, failures: np.ndarray, q: float = 50.0, *, higher_is_worse: bo
                                                                       strict=True)], float)
     if x.size == 0:
         return None
-    # rank: failed runs last (NaN sorts last), and for a reduction the order is reversed
+    # rank: best first, failed runs (NaN, which sorts last either way) at the end
     order = np.sort(x) if higher_is_worse else -np.sort(-x)
-    if not higher_is_worse:  # -sort(-x) puts NaN first: move the failed runs to the end
-        order = np.concatenate([order[np.isfinite(order)], order[~np.isfinite(order)]])
     h = (x.size - 1) * q / 100.0  # the linear interpolation of numpy's default percentile
     lo, hi = int(np.floor(h)), int(np.ceil(h))
     if not (np.isfinite(order[lo]) and np.isfinite(order[hi])):
@@ -193,16 +191,24 @@ def _phases(ok: list[dict]) -> dict:
     return phases
 
 
-def _median_curve(rs: list[dict]) -> list[float | None]:
-    """Median RMS over the runs at every step, over all of them: a run shorter than the
-    longest (stopped early) is worst (inf) after its last step; None where the median is."""
+def padded_curves(rs: list[dict]) -> np.ndarray:
+    """The runs' RMS error per step, (runs, steps of the longest): a run shorter than the
+    longest (stopped early) is the worst (inf) after its last step. The table's median curve
+    and the report's figure are made from the same array."""
     length = max((len(r.get("rms_mm") or []) for r in rs), default=0)
-    if not length:
-        return []
     curves = np.full((len(rs), length), np.inf)
     for i, r in enumerate(rs):
         rms = np.asarray(r.get("rms_mm") or [], float)
         curves[i, :rms.size] = rms
+    return curves
+
+
+def _median_curve(rs: list[dict]) -> list[float | None]:
+    """Median RMS over the runs at every step (:func:`padded_curves`); None where the median
+    is a stopped run's."""
+    curves = padded_curves(rs)
+    if not curves.shape[1]:
+        return []
     med = np.median(curves, axis=0)
     return [round(float(x), 4) if np.isfinite(x) else None for x in med]
 
