@@ -39,9 +39,14 @@ def test_move_penalty_matrix_is_the_nmpc_problem_s_input_move_term():
                                                          rel=1e-12)
 
 
-def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem():
-    robot, rti = small_rti(solver="qpoases", r=3.0)
+@pytest.mark.parametrize("terminal", [False, True], ids=["no terminal cost", "terminal cost"])
+def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem(terminal):
+    robot, rti = small_rti(solver="qpoases", r=3.0, terminal_seconds=0.5 if terminal else 0.0)
     pred, cost = rti.prediction, rti._cost
+    if terminal:  # linearized at the equilibrium of a nearby target
+        near = target_from_shape(solve_statics(rti.model_robot, np.full(robot.num_tendons, 2.2)),
+                                 10)
+        rti._cost.terminal = rti.terminal = rti._terminal_cost(near)
     u_prev = np.full(robot.num_tendons, 2.0)
     pred.sim.reset(u_prev)
     state = pred.sim.save_state()

@@ -22,7 +22,8 @@ from rodocp.cli.common import (
 OVERRIDES = {"horizon": "horizon", "blocks": "blocks", "nmpc_dt": "dt",
              "nmpc_nodes": "nodes_per_segment", "nmpc_refresh": "refresh",
              "max_iter": "max_iter", "q": "q", "r": "r", "u_max": "u_max", "du_max": "du_max",
-             "offset_free": "offset_free", "integral": "integral"}
+             "offset_free": "offset_free", "integral": "integral",
+             "terminal_seconds": "terminal_seconds"}
 """Options that change a setting of the chosen controller's entry
 (:data:`rodocp.compare.controllers.CONTROLLERS`), by option and setting name."""
 
@@ -75,6 +76,10 @@ def add_parser(sub) -> None:
                         "exact sensitivities at every re-plan)")
     p.add_argument("--nmpc-dt", type=float,
                    help="nmpc: prediction and re-planning time step in s (a multiple of 0.01)")
+    p.add_argument("--terminal-seconds", type=float,
+                   help="nmpc, rti, nmpc-ipopt: a terminal cost, the tracking cost of holding "
+                        "the plan's last input this many seconds after the horizon, on the "
+                        "model linearized at the target (default 0: none)")
     p.add_argument("--max-iter", type=int,
                    help="nmpc-ipopt: IPOPT iterations per solve (default 10)")
     p.add_argument("--q", choices=("weighted", "identity"), help="default weighted")

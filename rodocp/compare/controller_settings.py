@@ -136,13 +136,25 @@ class NMPCSettings(PredictiveSettings):
 
     nodes_per_segment: int = 5
     """Spatial steps per segment of the prediction model."""
+    terminal_seconds: float = 0.0
+    """The terminal cost's tail, s (:mod:`rodocp.control.terminal`); 0: none."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _positive_int("nodes_per_segment", self.nodes_per_segment)
+        _check(np.isfinite(self.terminal_seconds) and self.terminal_seconds >= 0,
+               f"terminal_seconds must be a number >= 0, got {self.terminal_seconds!r}")
+
+    def kwargs(self) -> dict:
+        out = super().kwargs()
+        if out["terminal_seconds"] == 0.0:  # as the runs before it passed it: not at all
+            del out["terminal_seconds"]
+        return out
 
     def _problem(self) -> str:
-        return f"{self.nodes_per_segment}-node/segment rod model, {self._horizon()}"
+        terminal = (f", terminal cost: {self.terminal_seconds:g} s of the held input on the "
+                    f"model linearized at the target" if self.terminal_seconds else "")
+        return f"{self.nodes_per_segment}-node/segment rod model, {self._horizon()}{terminal}"
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ from rodocp._buffered import BufferedFunction
 from rodocp.compile import compiled_functions
 from rodocp.control.linear_mpc import ControlStep, q_weights
 from rodocp.control.targets import Measurement, Target
+from rodocp.control.terminal import LinearizedStep, TerminalCost
 from rodocp.robot import Robot
 from rodocp.rod.model import AUX
 from rodocp.rod.newton import dense_lu, dense_solve
@@ -80,6 +81,12 @@ class RolloutTrace:
     """The shooting unknowns solved at every step (as many as steps succeeded)."""
     tensions: np.ndarray
     """The tensions of every step, (H, m)."""
+    terminal: np.ndarray | None = None
+    """The model's state after the last step (:meth:`RodPrediction.state_vector`); None if a
+    step failed."""
+    terminal_sensitivity: np.ndarray | None = None
+    """Its sensitivity to the block tensions, (nz, num_blocks·m); None without
+    sensitivities."""
 
 
 class RodPrediction:
@@ -177,6 +184,57 @@ class RodPrediction:
         tau_base = before["tau"] + (previous.tensions[j] - previous.tensions[j - 1])
         return self.sim.problem.predict_for_tensions(base, tau_base, tau)
 
+    @staticmethod
+    def state_vector(state: dict) -> np.ndarray:
+        """The BDF-α step's state of a saved simulator state: its history and its stage
+        quantities (:data:`~rodocp.rod.model.AUX` × stage points each), column-major, as the
+        sensitivities order them (nz,)."""
+        return np.concatenate([np.asarray(state["hist"], float).ravel(order="F"),
+                               np.asarray(state["aux"], float).ravel(order="F")])
+
+    def linearized_step(self, tensions: np.ndarray) -> LinearizedStep:
+        """The prediction step linearized at the static equilibrium of ``tensions``, from the
+        step's exact tangents (the implicit function theorem through its residual, as in
+        :meth:`rollout`), m directions per call of the compiled code."""
+        sim, bdf, m = self.sim, self.sim.bdf, self.m
+        try:
+            saved = sim.save_state()
+        except RuntimeError:  # not started: nothing to keep
+            saved = None
+        u0 = np.asarray(tensions, float)
+        sim.reset(u0)
+        sim.globalize = True
+        try:
+            sim.advance(u0)  # at rest: the step's own solution of the equilibrium
+        finally:
+            sim.globalize = False
+        rest, y0 = sim.save_state(), self.points()
+        if saved is not None:
+            sim.restore_state(saved)
+        na = AUX * sim.problem.num_hist
+        nz = 2 * na
+        x, h, c0 = rest["x"], np.asarray(rest["hist"], float), bdf.c0
+        J = dense_lu(sim.residual_jacobian(x, u0, h, c0))
+        Z, Y = np.zeros((nz, nz + m)), np.zeros((self.ny, nz + m))
+        # the stage quantities of the step before enter only the next history, by c2
+        Z[:na, na:nz] = bdf.c2 * np.eye(na)
+        # the history's and the tensions' directions through the step's tangents
+        active = np.r_[0:na, nz:nz + m]
+        for j in range(0, active.size, m):
+            cols = active[j:j + m]
+            E = np.zeros((nz + m, m))
+            E[cols, np.arange(cols.size)] = 1.0  # the last chunk padded with zeros
+            dh, du = E[:na], E[nz:]
+            F_dot = self._residual_tangent(x, u0, h, c0, du, dh)[0]
+            Sx = -dense_solve(*J, F_dot)
+            _, _, Sa, Sy = self._output_tangent(x, u0, h, c0, Sx, du, dh)
+            k = cols.size
+            Z[:na, cols] = ((bdf.c1 + c0 * bdf.d1) * Sa + bdf.d1 * dh)[:, :k]
+            Z[na:, cols] = Sa[:, :k]
+            Y[:, cols] = Sy[:, :k]
+        return LinearizedStep(Z[:, :nz], Z[:, nz:], Y[:, :nz], Y[:, nz:],
+                              self.state_vector(rest), u0.copy(), y0)
+
     def points(self) -> np.ndarray:
         """Measured points of the model's current state, flattened (3P,)."""
         return (self.W @ self.sim.positions).ravel()
@@ -238,6 +296,9 @@ class RodPrediction:
                 Y[k] = y.ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
                 Sa_prev = Sa
+            self.last_rollout.terminal = self.state_vector(sim.save_state())
+            if sensitivities:
+                self.last_rollout.terminal_sensitivity = np.vstack([Sh, Sa_prev])
         except (SimulationError, np.linalg.LinAlgError):
             self.steps_failed += 1
             Y[:] = np.nan
@@ -261,7 +322,13 @@ class _TrackingCost(ca.Callback):
         self.prediction = prediction
         steps = np.ones(prediction.horizon) if step_weights is None else step_weights
         # of (y + d − r)², twice
-        self.weights = 2.0 * substeps * np.kron(np.asarray(steps, float), q)
+        self.step_weight = 2.0 * substeps * np.asarray(q, float)
+        self.weights = np.kron(np.asarray(steps, float), self.step_weight)
+        self.terminal: TerminalCost | None = None
+        m = prediction.m
+        last = prediction.block_of_step[-1]
+        self._last_block = np.zeros((m, prediction.nv))  # V ↦ u_H, the held input
+        self._last_block[:, last * m:(last + 1) * m] = np.eye(m)
         self.state: dict | None = None
         self.offset: np.ndarray | None = None  # d − r (3P,), held over the horizon
         self._cache: tuple | None = None
@@ -284,8 +351,23 @@ class _TrackingCost(ca.Callback):
             self.rollouts += 1
             e = Y + np.tile(self.offset, self.prediction.horizon)
             WS = self.weights[:, None] * S
-            self._cache = (key, 0.5 * float(e @ (self.weights * e)), e @ WS, S.T @ WS)
+            value, grad, hess = 0.5 * float(e @ (self.weights * e)), e @ WS, S.T @ WS
+            trace = self.prediction.last_rollout
+            if self.terminal is not None and trace.terminal is not None:
+                Sw = self.terminal_sensitivity(trace)
+                tail, g_w = self.terminal.terms(self.terminal_deviation(trace), self.offset)
+                value, grad = value + tail, grad + g_w @ Sw
+                hess = hess + Sw.T @ self.terminal.M @ Sw
+            self._cache = (key, value, grad, hess)
         return self._cache[1:]
+
+    def terminal_deviation(self, trace: RolloutTrace) -> np.ndarray:
+        """The terminal cost's w = (z_H − z°, u_H − u°) at the end of a rollout."""
+        return self.terminal.deviation(trace.terminal, trace.tensions[-1])
+
+    def terminal_sensitivity(self, trace: RolloutTrace) -> np.ndarray:
+        """∂w/∂V of a rollout with sensitivities, (nz + m, nv)."""
+        return np.vstack([trace.terminal_sensitivity, self._last_block])
 
     def get_n_in(self):
         return 1
@@ -415,6 +497,14 @@ class NonlinearMPC:
     step_weights
         A factor of Q per prediction step, (horizon,) (e.g. the last steps weighted up, so that
         a plan aims at the final error); default 1 at every step.
+    terminal_seconds
+        Length of the terminal cost's tail, s (:mod:`rodocp.control.terminal`: the tracking
+        cost of holding the plan's last input that long after the horizon, on the model
+        linearized at its inverse statics of the target, built at every :meth:`reset`); 0: no
+        terminal cost. Only on the rod model.
+    terminal_stride
+        Prediction steps per tail step of the terminal cost (its error sampled every that many
+        steps: a cheaper build for long tails).
     ipopt_options
         IPOPT options that replace the defaults (e.g. ``{"acceptable_iter": 15}``: by default
         2 acceptable iterations end a solve, enough for a warm-started re-plan).
@@ -434,7 +524,8 @@ class NonlinearMPC:
                  points_per_segment: int = 10, max_iter: int = 10,
                  max_seconds: float | None = None, intervals_per_segment: int | None = None,
                  disturbance_gain: float = 1.0, tol: float = 1e-5, model=None,
-                 step_weights: np.ndarray | None = None, ipopt_options: dict | None = None):
+                 step_weights: np.ndarray | None = None, ipopt_options: dict | None = None,
+                 terminal_seconds: float = 0.0, terminal_stride: int = 1):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise ValueError(f"dt ({dt!r}) must be a positive multiple of plant_dt ({plant_dt!r})")
@@ -459,6 +550,20 @@ class NonlinearMPC:
                              f"got {blocks}")
         if robot is None and model is None:
             raise ValueError("give the robot, or a learned model to predict with")
+        if not (np.isfinite(terminal_seconds) and terminal_seconds >= 0):
+            raise ValueError(f"terminal_seconds must be a number >= 0, got {terminal_seconds!r}")
+        if isinstance(terminal_stride, bool) or int(terminal_stride) < 1:
+            raise ValueError(f"terminal_stride must be an integer >= 1, got {terminal_stride!r}")
+        if terminal_seconds > 0 and model is not None:
+            raise ValueError("the terminal cost linearizes the rod model: not with a learned "
+                             "model")
+        self.terminal_stride = int(terminal_stride)
+        self.terminal_steps = int(round(terminal_seconds / dt / self.terminal_stride))
+        if terminal_seconds > 0 and self.terminal_steps < 1:
+            raise ValueError(f"terminal_seconds ({terminal_seconds!r}) is shorter than one tail "
+                             f"step ({terminal_stride} × {dt!r} s)")
+        self.points_per_segment = int(points_per_segment)
+        self.terminal: TerminalCost | None = None
         self.dt, self.plant_dt, self.substeps = float(dt), float(plant_dt), int(round(ratio))
         self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
         self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
@@ -532,6 +637,9 @@ class NonlinearMPC:
         self.u_prev = np.zeros(m) if tensions is None else np.asarray(tensions, float).copy()
         self.prediction.sim.reset(self.u_prev)
         self.reference = np.asarray(target.points, float).ravel()
+        self.terminal_build_seconds = 0.0
+        if self.terminal_steps:
+            self._cost.terminal = self.terminal = self._terminal_cost(target)
         self._V0 = np.tile(self.u_prev, len(self.blocks))
         self._lam: np.ndarray | None = None
         self._calls = 0
@@ -539,6 +647,21 @@ class NonlinearMPC:
         self.solve_seconds = []
         self.last_plan: np.ndarray | None = None
         self.disturbance: np.ndarray | None = None
+
+    def _terminal_cost(self, target: Target) -> TerminalCost:
+        """The terminal cost for ``target``: the model linearized at its inverse statics of the
+        target (:func:`~rodocp.control.quasi_static.inverse_statics`, on the prediction
+        model)."""
+        from rodocp.control.quasi_static import inverse_statics
+
+        t0 = time.perf_counter()
+        tensions, _ = inverse_statics(self.model_robot, target.points, u_max=self.u_max,
+                                      points_per_segment=self.points_per_segment)
+        lin = self.prediction.linearized_step(tensions)
+        terminal = TerminalCost.from_linearization(lin, self._cost.step_weight,
+                                                   self.terminal_steps, self.terminal_stride)
+        self.terminal_build_seconds = time.perf_counter() - t0
+        return terminal
 
     def solve(self, state: dict, u_prev: np.ndarray, disturbance: np.ndarray
               ) -> tuple[np.ndarray, bool, str]:

@@ -165,6 +165,7 @@ class RealTimeNMPC(NonlinearMPC):
         self._previous: RolloutTrace | None = None
         self._linearization: Prepared | None = None  # the last refresh's S and Hessian
         self._stored_WSL: np.ndarray | None = None  # its W S L
+        self._stored_terminal: tuple | None = None  # its ∂w/∂V and ∂w/∂V L
         self._since_refresh = 0
 
     # -- the two phases ---------------------------------------------------------------------------
@@ -185,13 +186,13 @@ class RealTimeNMPC(NonlinearMPC):
                 self._previous = self.prediction.last_rollout
                 if refresh:
                     self._linearization, self._stored_WSL = self._condensed(
-                        Y, S, np.asarray(V, float), u_prev)
+                        Y, S, np.asarray(V, float), u_prev, self._previous)
                     self._since_refresh = 1
                     self.refreshed.append(True)
                     return self._linearization
                 self._since_refresh += 1
                 self.refreshed.append(False)
-                return self._residual_level(Y, np.asarray(V, float), u_prev)
+                return self._residual_level(Y, np.asarray(V, float), u_prev, self._previous)
         self._previous = None
         self._linearization = None  # refresh at the next re-plan
         return None
@@ -204,26 +205,47 @@ class RealTimeNMPC(NonlinearMPC):
         return (self.refresh_threshold is not None
                 and float(np.max(np.abs(V0 - lin.V0))) > self.refresh_threshold)
 
-    def _residual_level(self, Y0: np.ndarray, V0: np.ndarray, u_prev: np.ndarray) -> Prepared:
+    def _residual_level(self, Y0: np.ndarray, V0: np.ndarray, u_prev: np.ndarray,
+                        trace: RolloutTrace | None = None) -> Prepared:
         """The QP at new predicted points with the last refresh's sensitivities and Hessian."""
         lin = self._linearization
-        return Prepared(Y0, lin.S, V0, lin.H,
-                        self._gradient(self._stored_WSL, Y0, lin.S, V0, u_prev), lin.G)
+        g0 = self._gradient(self._stored_WSL, Y0, lin.S, V0, u_prev)
+        if self.terminal is not None:
+            g0 = g0 + self._terminal_gradient(*self._stored_terminal, trace, V0, u_prev)
+        return Prepared(Y0, lin.S, V0, lin.H, g0, lin.G)
 
-    def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
-                  ) -> Prepared:
-        """H = Lᵀ(SᵀWS)L + R and the gradient's parts: g = g₀ + G d for an output offset d."""
-        return self._condensed(Y0, S, V0, u_prev)[0]
+    def _condense(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray,
+                  trace: RolloutTrace | None = None) -> Prepared:
+        """H = Lᵀ(SᵀWS)L + R and the gradient's parts: g = g₀ + G d for an output offset d
+        (with the terminal cost's parts when there is one: ``trace`` is then the rollout's)."""
+        return self._condensed(Y0, S, V0, u_prev, trace)[0]
 
-    def _condensed(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray
-                   ) -> tuple[Prepared, np.ndarray]:
+    def _condensed(self, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray, u_prev: np.ndarray,
+                   trace: RolloutTrace | None = None) -> tuple[Prepared, np.ndarray]:
         """:meth:`_condense`, and W S L, which the residual level reuses until the next
-        refresh."""
+        refresh (as it does the terminal cost's ∂w/∂V and ∂w/∂V L)."""
         SL = S @ self.L
         WSL = self._cost.weights[:, None] * SL
         G = WSL.reshape(self.horizon, -1, WSL.shape[1]).sum(axis=0).T  # d is held over H
-        return (Prepared(Y0, S, V0, SL.T @ WSL + self.R_moves,
-                         self._gradient(WSL, Y0, S, V0, u_prev), G), WSL)
+        H = SL.T @ WSL + self.R_moves
+        g0 = self._gradient(WSL, Y0, S, V0, u_prev)
+        if self.terminal is not None:
+            Sw = self._cost.terminal_sensitivity(trace)
+            SwL = Sw @ self.L
+            self._stored_terminal = (Sw, SwL)
+            H = H + SwL.T @ self.terminal.M @ SwL
+            G = G + SwL.T @ self.terminal.Bd
+            g0 = g0 + self._terminal_gradient(Sw, SwL, trace, V0, u_prev)
+        return Prepared(Y0, S, V0, H, g0, G), WSL
+
+    def _terminal_gradient(self, Sw: np.ndarray, SwL: np.ndarray, trace: RolloutTrace,
+                           V0: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The terminal cost's part of g₀: (∂w/∂V L)ᵀ (M w₀ + B_d y°), w₀ linearized at the
+        held input, as the tracking cost's e₀."""
+        w0 = (self._cost.terminal_deviation(trace)
+              + Sw @ (np.tile(u_prev, len(self.blocks)) - V0))
+        terminal = self.terminal
+        return SwL.T @ (terminal.M @ w0 + terminal.Bd @ terminal.linearization.points)
 
     def _gradient(self, WSL: np.ndarray, Y0: np.ndarray, S: np.ndarray, V0: np.ndarray,
                   u_prev: np.ndarray) -> np.ndarray:
