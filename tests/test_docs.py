@@ -130,3 +130,26 @@ def test_generated_tables_are_fresh(page):
     name, generate = docs_tables.BLOCKS[page]
     assert docs_tables.current_block(page.read_text(), name) == generate(), (
         f"{page.name}'s {name} table is stale: run python tools/docs_tables.py --write")
+
+
+def test_the_performance_page_has_a_table_per_benchmark_with_short_cells_and_one_command():
+    text = (DOCS / "performance.md").read_text()
+    block = docs_tables.current_block(text, "performance")
+    cells = [c.strip() for line in block.splitlines() if line.startswith("|")
+             for c in line.strip().strip("|").split("|")]
+    assert cells and max(len(c) for c in cells) <= docs_tables.CELL
+    assert not any("python benchmarks/" in c for c in cells)  # commands go below the tables
+    for path in docs_tables.BENCHMARKS.glob("*.json"):
+        command = docs_tables.portable(docs_tables._benchmark(path.stem)["command"])
+        assert block.count(f"`{command}`") == 1, path.stem
+    for title, _ in docs_tables.PERFORMANCE_TOPICS:
+        assert f"### {title}" in block
+
+
+def test_a_long_cell_goes_on_below_in_its_own_column():
+    lines = docs_tables.wrapped_rows(["short", "a, " * 40 + "end", "x"], width=30)
+    assert len(lines) > 1 and all(len(c.strip()) <= 30 for line in lines
+                                  for c in line.strip("|").split("|"))
+    assert lines[0].endswith("| x |") and lines[1].endswith("|  |")
+    assert "".join(line.split("|")[2] for line in lines).replace(" ", "") == (
+        "a," * 40 + "end")

@@ -114,19 +114,105 @@ def _benchmark(name: str) -> dict | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+PERFORMANCE_TOPICS = (
+    ("Simulator and statics", ("simulate", "statics", "intervals", "cflags", "parameters",
+                               "robustness")),
+    ("Nonlinear MPC on the rod model", ("nmpc", "prediction_model")),
+    ("Koopman MPC and learned models", ("mpc", "learned_rti")),
+    ("Data collection", ("collect",)),
+)
+"""The performance page's sections and the benchmarks (results-file stems, or their prefixes
+before ``_``) that each holds; a benchmark of none goes under "Other"."""
+CELL = 80
+"""The widest cell of the performance tables, characters."""
+
+
+def _topic(stem: str) -> str:
+    for title, prefixes in PERFORMANCE_TOPICS:
+        if any(stem == p or stem.startswith(p + "_") for p in prefixes):
+            return title
+    return "Other"
+
+
+def wrap_cell(text: str, width: int = CELL) -> list[str]:
+    """``text`` in pieces of at most ``width`` characters, cut after "; " or ", " (else after
+    a space; a single word longer than ``width`` is cut)."""
+    pieces, rest = [], text.strip()
+    while len(rest) > width:
+        cut = max(rest.rfind(sep, 0, width) for sep in ("; ", ", ")) + 1
+        if cut < width // 2:  # no separator in the second half: after the last space
+            cut = rest.rfind(" ", 0, width) if " " in rest[:width] else width
+        pieces.append(rest[:cut].strip())
+        rest = rest[cut:].strip()
+    return pieces + [rest]
+
+
+def wrapped_rows(cells: list[str], width: int = CELL) -> list[str]:
+    """One table row as Markdown lines: a cell longer than ``width`` goes on in the same column
+    of the lines below (the other cells empty there)."""
+    columns = [wrap_cell(c, width) for c in cells]
+    return ["| " + " | ".join(col[i] if i < len(col) else "" for col in columns) + " |"
+            for i in range(max(len(col) for col in columns))]
+
+
+def _top_level_parts(text: str) -> list[str]:
+    """``text`` split at the ", " outside parentheses."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and text.startswith(", ", i):
+            parts.append(text[start:i])
+            start = i + 2
+    return parts + [text[start:]]
+
+
+def _common_parts(texts: list[str]) -> tuple[str, str]:
+    """The longest "…, " head and ", …" tail that all of ``texts`` share (a benchmark's
+    common conditions), leaving each text at least one part of its own."""
+    if len(texts) < 2:
+        return "", ""
+    parts = [_top_level_parts(t) for t in texts]
+    n = 0
+    while all(len(p) > n + 1 for p in parts) and len({tuple(p[-n - 1:]) for p in parts}) == 1:
+        n += 1
+    k = 0
+    while (all(len(p) > n + k + 1 for p in parts)
+           and len({tuple(p[:k + 1]) for p in parts}) == 1):
+        k += 1
+    return ", ".join(parts[0][:k]), ", ".join(parts[0][len(parts[0]) - n:]) if n else ""
+
+
+def benchmark_section(name: str, result: dict) -> list[str]:
+    """One benchmark's table: what, measured, target; its conditions, machine load and
+    command once, below it."""
+    rows = result.get("rows", [])
+    whats = [row["what"] for row in rows]
+    head, common = _common_parts(whats)
+    load = result.get("load_average_1min")
+    load = (result.get("note", "machine load not recorded") if load is None else
+            f"machine load {load} (1 min) on {result.get('machine', '?')}")
+    lines = ["| benchmark | measured | target |", "|---|---|---|"]
+    for row, what in zip(rows, whats, strict=True):
+        short = what[len(head) + 2 if head else 0:len(what) - (len(common) + 2 if common else 0)]
+        lines += wrapped_rows([short, row["measured"], row.get("target", "—")])
+    conditions = ", ".join(c for c in (head, common) if c)
+    conditions = f"{conditions}; " if conditions else ""
+    below = [f"{conditions}{load}:", f"`{portable(result['command'])}`", ""]
+    return [f"**{name}**", "", *lines, "", *below]
+
+
 def performance_table() -> str:
-    """The benchmarks' figures: measured, target, command (from benchmarks/results/*.json)."""
-    lines = [_begin("performance"),
-             "| benchmark | measured | target | machine load (1 min) | command |",
-             "|---|---|---|---|---|"]
+    """The benchmarks' figures (from benchmarks/results/*.json): a section per topic, a table
+    per benchmark with its command below it, no cell over :data:`CELL` characters."""
+    sections: dict[str, list[str]] = {title: [] for title, _ in PERFORMANCE_TOPICS}
     for name in sorted(p.stem for p in BENCHMARKS.glob("*.json")):
         result = _benchmark(name)
-        for row in result.get("rows", []):
-            load = result.get("load_average_1min")
-            load = result.get("note", "not recorded") if load is None else (
-                f"{load} on {result.get('machine', '?')}")
-            lines.append(f"| {row['what']} | {row['measured']} | {row.get('target', '—')} | "
-                         f"{load} | `{portable(result['command'])}` |")
+        if result and result.get("rows"):
+            sections.setdefault(_topic(name), []).extend(benchmark_section(name, result))
+    lines = [_begin("performance"), ""]
+    for title, body in sections.items():
+        if body:
+            lines += [f"### {title}", "", *body]
     lines.append(END)
     return "\n".join(lines)
 
