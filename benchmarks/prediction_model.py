@@ -28,7 +28,8 @@ from _results import row, write
 
 import rodocp
 from rodocp.control import Measurement
-from rodocp.control.nmpc import RodPrediction, coarse_robot, nmpc_blocks
+from rodocp.control.nmpc import nmpc_blocks
+from rodocp.control.prediction import RodPrediction, coarse_robot
 from rodocp.rod.statics import StaticsError
 from rodocp.sim import SimulationError
 

@@ -143,7 +143,7 @@ def test_the_performance_page_has_a_table_per_benchmark_with_short_cells_and_one
         command = docs_tables.portable(docs_tables._benchmark(path.stem)["command"])
         assert block.count(f"`{command}`") == 1, path.stem
     for title, _ in docs_tables.PERFORMANCE_TOPICS:
-        assert f"### {title}" in block
+        assert f"## {title}" in block
 
 
 def test_a_long_cell_goes_on_below_in_its_own_column():

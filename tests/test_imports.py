@@ -89,7 +89,7 @@ def test_every_module_that_compiles_code_has_its_whole_import_closure_in_the_cac
     graph = import_graph()
     callers = {module_name(p) for p in PACKAGE.rglob("*.py")
                if "compiled_functions(" in p.read_text() and p.name != "compile.py"}
-    assert {"rodocp.sim", "rodocp.control.nmpc", "rodocp.rod.statics"} <= callers
+    assert {"rodocp.sim", "rodocp.control.prediction", "rodocp.rod.statics"} <= callers
     for module in callers | {"rodocp.rod.shooting"}:  # the callers, and the statics' builder
         closure, todo = set(), [module]
         while todo:

@@ -212,7 +212,7 @@ def performance_table() -> str:
     lines = [_begin("performance"), ""]
     for title, body in sections.items():
         if body:
-            lines += [f"### {title}", "", *body]
+            lines += [f"## {title}", "", *body]
     lines.append(END)
     return "\n".join(lines)
 

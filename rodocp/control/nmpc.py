@@ -6,13 +6,11 @@ cost (:class:`~rodocp.control.LinearMPC`: Q-weighted point errors over the horiz
 R-weighted input moves) over the input blocks, subject to 0 ≤ u ≤ u_max (and optionally
 ``|Δu| ≤ Δu_max``), with CasADi ``Opti`` + IPOPT.
 
-Transcription: single shooting over the inputs. Every prediction step is the model's BDF-α
-boundary-value problem, solved by the compiled Newton of :class:`~rodocp.Simulator`; the exact
-sensitivities of the predicted points to the inputs follow from the implicit function theorem
-through the step's residual and the BDF-α history (forward AD of the residual and of the
-history quantities, generated and compiled once; the step Jacobian is factorized once for all
-blocks' directions). IPOPT gets the tracking cost, its gradient and its Gauss–Newton Hessian
-from :class:`casadi.Callback` objects that compute them in numpy from one rollout.
+Transcription: single shooting over the inputs. The rollouts and their exact input
+sensitivities are :class:`~rodocp.control.prediction.RodPrediction`'s; IPOPT gets the tracking
+cost, its gradient and its Gauss–Newton Hessian from the callbacks of
+:mod:`rodocp.control.tracking_cost`, and optionally a terminal cost
+(:mod:`rodocp.control.terminal`).
 A multiple-shooting transcription with the BDF-α history as NLP variables was built and
 measured first (a 10-node, 10-step horizon: 8 220 variables, 5·10⁵ Jacobian non-zeros, 190 s per
 solve with the exact Hessian): the history of a rod is a field along the arclength, which makes
@@ -29,28 +27,28 @@ The controller re-plans every ``dt`` (a multiple of the plant's time step) and h
 in between.
 """
 
+
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
-from rodocp._buffered import BufferedFunction
-from rodocp.compile import compiled_functions
 from rodocp.control.linear_mpc import ControlStep, q_weights
+from rodocp.control.prediction import (  # noqa: F401  (coarse_robot: also imported from here)
+    RodPrediction,
+    RolloutTrace,
+    coarse_robot,
+)
 from rodocp.control.targets import Measurement, Target
-from rodocp.control.terminal import LinearizedStep, TerminalCost
+from rodocp.control.terminal import TerminalCost
+from rodocp.control.tracking_cost import TrackingCost
 from rodocp.robot import Robot
-from rodocp.rod.model import AUX
-from rodocp.rod.newton import dense_lu, dense_solve
-from rodocp.rod.parameters import topology, topology_label
 from rodocp.rod.statics import StaticsError
-from rodocp.shape import subsample_matrix
-from rodocp.sim import SimulationError, Simulator, default_intervals
+from rodocp.sim import SimulationError, default_intervals
 
-__all__ = ["NonlinearMPC", "RodPrediction", "RolloutTrace", "coarse_robot", "nmpc_blocks"]
+__all__ = ["NonlinearMPC", "nmpc_blocks"]
 
 CUT_SHORT = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded",
              "Maximum_CpuTime_Exceeded")
@@ -64,390 +62,6 @@ def nmpc_blocks(horizon: int) -> tuple[int, ...]:
     return (1,) * free + tuple(rest)
 
 
-def coarse_robot(robot: Robot, nodes_per_segment: int) -> Robot:
-    """``robot`` with every segment discretized by ``nodes_per_segment`` spatial steps."""
-    if isinstance(nodes_per_segment, bool) or int(nodes_per_segment) < 1:
-        raise ValueError(f"nodes_per_segment must be an integer >= 1, got {nodes_per_segment!r}")
-    segments = tuple(replace(s, nodes=int(nodes_per_segment)) for s in robot.segments)
-    return robot.with_changes(segments=segments)
-
-
-@dataclass
-class RolloutTrace:
-    """What a rollout leaves for the Newton starts of the next one
-    (:meth:`RodPrediction.rollout`)."""
-
-    states: list[np.ndarray]
-    """The shooting unknowns solved at every step (as many as steps succeeded)."""
-    tensions: np.ndarray
-    """The tensions of every step, (H, m)."""
-    terminal: np.ndarray | None = None
-    """The model's state after the last step (:meth:`RodPrediction.state_vector`); None if a
-    step failed."""
-    terminal_sensitivity: np.ndarray | None = None
-    """Its sensitivity to the block tensions, (nz, num_blocks·m); None without
-    sensitivities."""
-
-
-class RodPrediction:
-    """Rollouts of a (coarse) rod model from a saved state, with exact input sensitivities.
-
-    Parameters
-    ----------
-    robot
-        The prediction model (e.g. :func:`coarse_robot` of the plant).
-    dt
-        Prediction time step, s.
-    block_of_step
-        For each prediction step, the index of the input block it uses; the sensitivities are
-        taken with respect to the block values (m per block).
-    points_per_segment
-        Measured points per segment (as in :class:`~rodocp.control.Measurement`).
-    intervals_per_segment
-        Shooting intervals per segment of the model's boundary-value problem.
-    """
-
-    def __init__(self, robot: Robot, dt: float, block_of_step: list[int], *,
-                 points_per_segment: int = 10, intervals_per_segment: int = 1):
-        self.robot, self.dt = robot, float(dt)
-        # tight Newton: IPOPT needs the rollout's gradient consistent with its value
-        # (no continuation: a failed step makes the rollout NaN and IPOPT backtracks)
-        self.sim = Simulator(robot, dt=dt, intervals_per_segment=intervals_per_segment,
-                             tol=1e-11, globalize=False)
-        self.block_of_step = list(block_of_step)
-        self.horizon = len(self.block_of_step)
-        self.num_blocks = max(self.block_of_step) + 1
-        self.m = robot.num_tendons
-        self.nv = self.m * self.num_blocks
-        problem = self.sim.problem
-        s = problem.node_arclength()
-        self.W = subsample_matrix(s, robot.segment_node_index, points_per_segment)
-        self.ny = 3 * self.W.shape[0]
-        # sensitivities are propagated m directions (one input block) per call: the compiled
-        # code then does not depend on the horizon (its size grows with the directions)
-        key = {"topology": topology(robot), "kind": "nmpc_tangents",
-               "intervals_per_segment": intervals_per_segment,
-               "points_per_segment": points_per_segment, "directions": self.m}
-        funcs, self.compile_info = compiled_functions(
-            key, self._build_tangents, label=topology_label("nmpc_tangents", robot))
-        # on numpy buffers: DM conversions of their (AUX·num_hist × m) arguments and results
-        # cost ~0.5 ms per call, a quarter of a rollout
-        self._residual_tangent = BufferedFunction(funcs["residual_tangent"], self.sim.params)
-        self._output_tangent = BufferedFunction(funcs["output_tangent"], self.sim.params)
-        self.steps_failed = 0
-
-    def _build_tangents(self) -> dict[str, ca.Function]:
-        """Forward derivatives, m directions, at a converged step (x, τ, hist, c0):
-
-        - ``residual_tangent``: (∂τ/∂v, ∂hist/∂v) ↦ F_τ ∂τ/∂v + F_hist ∂hist/∂v, so that
-          ∂x/∂v = −F_x⁻¹ · that (the implicit function theorem; F_x is factorized once per
-          step, in :meth:`rollout`, for all blocks' directions);
-        - ``output_tangent``: (∂x/∂v, ∂τ/∂v, ∂hist/∂v) ↦ (points, aux, ∂aux/∂v, ∂points/∂v),
-          one forward sweep through the profile for both outputs.
-        """
-        problem = self.sim.problem
-        fn = problem.build()
-        nx, nh, m = problem.num_unknowns, problem.num_hist, self.m
-        x, tau = ca.MX.sym("x", nx), ca.MX.sym("tau", m)
-        hv, c0 = ca.MX.sym("hist", AUX * nh), ca.MX.sym("c0")
-        Sx, Eu = ca.MX.sym("dx", nx, m), ca.MX.sym("dtau", m, m)
-        Sh = ca.MX.sym("dhist", AUX * nh, m)
-        P = ca.MX.sym("params", problem.num_params)
-        hist = ca.reshape(hv, AUX, nh)
-        F_dot = ca.jtimes(fn["residual"](x, tau, hist, c0, P), ca.vertcat(tau, hv),
-                          ca.vertcat(Eu, Sh))
-        nodes, aux = fn["profile"](x, tau, hist, c0, P)
-        pos = nodes[0:3, :][:, problem.shape_columns()]
-        y = ca.vec(ca.mtimes(pos, ca.DM(self.W.T)))  # points (P, 3) flattened row by row
-        out = ca.vertcat(ca.vec(aux), y)
-        S_out = ca.jtimes(out, ca.vertcat(x, tau, hv), ca.vertcat(Sx, Eu, Sh))
-        na = AUX * nh
-        return {
-            "residual_tangent": ca.Function(
-                "residual_tangent", [x, tau, hv, c0, Eu, Sh, P], [F_dot],
-                ["x", "tau", "hist", "c0", "dtau", "dhist", "params"], ["dF"]),
-            "output_tangent": ca.Function(
-                "output_tangent", [x, tau, hv, c0, Sx, Eu, Sh, P],
-                [y, aux, S_out[:na, :], S_out[na:, :]],
-                ["x", "tau", "hist", "c0", "dx", "dtau", "dhist", "params"],
-                ["points", "aux", "daux", "dpoints"]),
-        }
-
-    def _newton_start(self, k: int, before: dict, tau: np.ndarray, previous: RolloutTrace
-                      ) -> np.ndarray | None:
-        """Newton's start for step k at tensions ``tau`` (see :meth:`rollout`)."""
-        n = len(previous.states)
-        if n < 2:
-            return None
-        j = min(k + 1, n - 1)
-        base = before["x"] + (previous.states[j] - previous.states[j - 1])
-        tau_base = before["tau"] + (previous.tensions[j] - previous.tensions[j - 1])
-        return self.sim.problem.predict_for_tensions(base, tau_base, tau)
-
-    @staticmethod
-    def state_vector(state: dict) -> np.ndarray:
-        """The BDF-α step's state of a saved simulator state: its history and its stage
-        quantities (:data:`~rodocp.rod.model.AUX` × stage points each), column-major, as the
-        sensitivities order them (nz,)."""
-        return np.concatenate([np.asarray(state["hist"], float).ravel(order="F"),
-                               np.asarray(state["aux"], float).ravel(order="F")])
-
-    def linearized_step(self, tensions: np.ndarray) -> LinearizedStep:
-        """The prediction step linearized at the static equilibrium of ``tensions``, from the
-        step's exact tangents (the implicit function theorem through its residual, as in
-        :meth:`rollout`), m directions per call of the compiled code."""
-        sim, bdf, m = self.sim, self.sim.bdf, self.m
-        try:
-            saved = sim.save_state()
-        except RuntimeError:  # not started: nothing to keep
-            saved = None
-        u0 = np.asarray(tensions, float)
-        sim.reset(u0)
-        sim.globalize = True
-        try:
-            sim.advance(u0)  # at rest: the step's own solution of the equilibrium
-        finally:
-            sim.globalize = False
-        rest, y0 = sim.save_state(), self.points()
-        if saved is not None:
-            sim.restore_state(saved)
-        na = AUX * sim.problem.num_hist
-        nz = 2 * na
-        x, h, c0 = rest["x"], np.asarray(rest["hist"], float), bdf.c0
-        J = dense_lu(sim.residual_jacobian(x, u0, h, c0))
-        Z, Y = np.zeros((nz, nz + m)), np.zeros((self.ny, nz + m))
-        # the stage quantities of the step before enter only the next history, by c2
-        Z[:na, na:nz] = bdf.c2 * np.eye(na)
-        # the history's and the tensions' directions through the step's tangents
-        active = np.r_[0:na, nz:nz + m]
-        for j in range(0, active.size, m):
-            cols = active[j:j + m]
-            E = np.zeros((nz + m, m))
-            E[cols, np.arange(cols.size)] = 1.0  # the last chunk padded with zeros
-            dh, du = E[:na], E[nz:]
-            F_dot = self._residual_tangent(x, u0, h, c0, du, dh)[0]
-            Sx = -dense_solve(*J, F_dot)
-            _, _, Sa, Sy = self._output_tangent(x, u0, h, c0, Sx, du, dh)
-            k = cols.size
-            Z[:na, cols] = ((bdf.c1 + c0 * bdf.d1) * Sa + bdf.d1 * dh)[:, :k]
-            Z[na:, cols] = Sa[:, :k]
-            Y[:, cols] = Sy[:, :k]
-        return LinearizedStep(Z[:, :nz], Z[:, nz:], Y[:, :nz], Y[:, nz:],
-                              self.state_vector(rest), u0.copy(), y0)
-
-    def points(self) -> np.ndarray:
-        """Measured points of the model's current state, flattened (3P,)."""
-        return (self.W @ self.sim.positions).ravel()
-
-    def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True,
-                previous: RolloutTrace | None = None
-                ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Points over the horizon (H·3P,) from ``state`` with the block tensions ``blocks``
-        (num_blocks·m,), and their Jacobian (H·3P, num_blocks·m); NaN if a step fails.
-
-        ``previous``: the ``last_rollout`` of a rollout that started one prediction step
-        earlier, along a similar plan. Newton then starts step k from this rollout's last
-        solution plus that rollout's increment from its step k to k + 1 (which carries the
-        motion over the step while staying on this trajectory), with the internal forces moved
-        for the difference in tensions
-        (``ShootingProblem.predict_for_tensions``). Only the start
-        changes, not the solution. Measured on 3 segments: 85 % of the steps' first Newton
-        solves converge from it, 59 % from that rollout's states themselves and 77 % from the
-        simulator's own extrapolation; the first-order prediction of those states from their
-        input sensitivities was worse still (a residual of 20–50 at the first steps against
-        ~10). The trace of this rollout is kept in ``last_rollout``."""
-        bdf, sim, m = self.sim.bdf, self.sim, self.m
-        # IPOPT's iterates may cross the bounds by round-off; tendons cannot push
-        V = np.clip(np.asarray(blocks, float), 0.0, None).reshape(self.num_blocks, m)
-        sim.restore_state(state)
-        sim.newton.forget_jacobian()  # a rollout is a function of (state, blocks) alone
-        Y = np.full((self.horizon, self.ny), np.nan)
-        S = np.zeros((self.horizon, self.ny, self.nv)) if sensitivities else None
-        Sh = np.zeros((AUX * sim.problem.num_hist, self.nv))
-        Sa_prev = np.zeros_like(Sh)
-        states: list[np.ndarray] = []
-        steps = V[self.block_of_step]
-        self.last_rollout = RolloutTrace(states, steps)
-        try:
-            for k, b in enumerate(self.block_of_step):
-                before = sim.save_state()
-                guess = None if previous is None else self._newton_start(
-                    k, before, steps[k], previous)
-                sim.advance(V[b], guess)
-                x = sim.save_state()["x"]
-                states.append(x)
-                if not sensitivities:
-                    Y[k] = self.points()
-                    continue
-                h = np.asarray(before["hist"], float)
-                # later blocks have no effect yet (causal): directions of blocks 0..b only
-                cols = (b + 1) * m
-                eye, zero = np.eye(m), np.zeros((m, m))
-                Eu = [eye if c == b * m else zero for c in range(0, cols, m)]
-                F_dot = np.hstack([self._residual_tangent(x, V[b], h, bdf.c0, E, Sh[:, c:c + m])[0]
-                                   for E, c in zip(Eu, range(0, cols, m), strict=True)])
-                J = sim.residual_jacobian(x, V[b], h, bdf.c0)
-                Sx = -dense_solve(*dense_lu(J), F_dot)
-                Sa = np.zeros_like(Sh)
-                for E, c in zip(Eu, range(0, cols, m), strict=True):
-                    y, _, sa, sy = self._output_tangent(x, V[b], h, bdf.c0, Sx[:, c:c + m], E,
-                                                        Sh[:, c:c + m])
-                    Sa[:, c:c + m], S[k][:, c:c + m] = sa, sy
-                Y[k] = y.ravel()
-                Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
-                Sa_prev = Sa
-            self.last_rollout.terminal = self.state_vector(sim.save_state())
-            if sensitivities:
-                self.last_rollout.terminal_sensitivity = np.vstack([Sh, Sa_prev])
-        except (SimulationError, np.linalg.LinAlgError):
-            self.steps_failed += 1
-            Y[:] = np.nan
-        sim.restore_state(state)
-        return Y.ravel(), (None if S is None else S.reshape(-1, self.nv))
-
-
-class _TrackingCost(ca.Callback):
-    """Block tensions V ↦ n Σ_k (y_k + d − r)ᵀ Q (y_k + d − r) over the predicted points y_k.
-
-    Its gradient and Gauss–Newton Hessian (2n Sᵀ Q e and 2n Sᵀ Q S, S the points' sensitivities)
-    are computed here in numpy and given to CasADi as the first and second derivative
-    callbacks: CasADi then handles an nv-vector and an nv × nv matrix per IPOPT iteration
-    instead of differentiating through the (H·3P × nv) Jacobian of the points, which took
-    ~50 ms per gradient or Hessian call and ~15 s to set up on 3 segments.
-    """
-
-    def __init__(self, prediction: RodPrediction, q: np.ndarray, substeps: int,
-                 step_weights: np.ndarray | None = None):
-        ca.Callback.__init__(self)
-        self.prediction = prediction
-        steps = np.ones(prediction.horizon) if step_weights is None else step_weights
-        # of (y + d − r)², twice
-        self.step_weight = 2.0 * substeps * np.asarray(q, float)
-        self.weights = np.kron(np.asarray(steps, float), self.step_weight)
-        self.terminal: TerminalCost | None = None
-        m = prediction.m
-        last = prediction.block_of_step[-1]
-        self._last_block = np.zeros((m, prediction.nv))  # V ↦ u_H, the held input
-        self._last_block[:, last * m:(last + 1) * m] = np.eye(m)
-        self.state: dict | None = None
-        self.offset: np.ndarray | None = None  # d − r (3P,), held over the horizon
-        self._cache: tuple | None = None
-        self._refs: list = []  # CasADi keeps only weak references to derivative callbacks
-        self.rollouts = 0
-        self.construct("nmpc_tracking_cost", {})
-
-    def start(self, state: dict, offset: np.ndarray) -> None:
-        """A new solve: rollouts from ``state``, output offset d − r."""
-        self.state, self.offset = state, np.asarray(offset, float)
-        self._cache = None
-
-    def terms(self, v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """(cost, gradient, Gauss–Newton Hessian) at ``v``, from one cached rollout with
-        sensitivities (IPOPT asks for the derivatives at nearly every point it evaluates)."""
-        v = np.asarray(v, float).ravel()
-        key = v.tobytes()
-        if self._cache is None or self._cache[0] != key:
-            Y, S = self.prediction.rollout(self.state, v)
-            self.rollouts += 1
-            e = Y + np.tile(self.offset, self.prediction.horizon)
-            WS = self.weights[:, None] * S
-            value, grad, hess = 0.5 * float(e @ (self.weights * e)), e @ WS, S.T @ WS
-            trace = self.prediction.last_rollout
-            if self.terminal is not None and trace.terminal is not None:
-                Sw = self.terminal_sensitivity(trace)
-                tail, g_w = self.terminal.terms(self.terminal_deviation(trace), self.offset)
-                value, grad = value + tail, grad + g_w @ Sw
-                hess = hess + Sw.T @ self.terminal.M @ Sw
-            self._cache = (key, value, grad, hess)
-        return self._cache[1:]
-
-    def terminal_deviation(self, trace: RolloutTrace) -> np.ndarray:
-        """The terminal cost's w = (z_H − z°, u_H − u°) at the end of a rollout."""
-        return self.terminal.deviation(trace.terminal, trace.tensions[-1])
-
-    def terminal_sensitivity(self, trace: RolloutTrace) -> np.ndarray:
-        """∂w/∂V of a rollout with sensitivities, (nz + m, nv)."""
-        return np.vstack([trace.terminal_sensitivity, self._last_block])
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.prediction.nv, 1)
-
-    def eval(self, arg):
-        return [ca.DM(self.terms(np.asarray(arg[0]))[0])]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        return self._derivative(_CostGradient, name, opts)
-
-    def _derivative(self, kind, name: str, opts: dict) -> ca.Callback:
-        callback = kind(self, name, opts)
-        self._refs.append(callback)
-        return callback
-
-
-class _CostGradient(ca.Callback):
-    """(V, cost) ↦ ∂cost/∂V (1 × nv); its Jacobian is the Gauss–Newton Hessian."""
-
-    def __init__(self, cost: _TrackingCost, name: str, opts: dict):
-        ca.Callback.__init__(self)
-        self.cost, self.nv = cost, cost.prediction.nv
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nv if i == 0 else 1, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(1, self.nv)
-
-    def eval(self, arg):
-        return [ca.DM(self.cost.terms(np.asarray(arg[0]))[1]).T]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        return self.cost._derivative(_CostHessian, name, opts)
-
-
-class _CostHessian(ca.Callback):
-    """(V, cost, gradient) ↦ (∂gradient/∂V = 2n Sᵀ Q S, ∂gradient/∂cost = 0); no further
-    derivatives (IPOPT needs none)."""
-
-    def __init__(self, cost: _TrackingCost, name: str, opts: dict):
-        ca.Callback.__init__(self)
-        self.cost, self.nv = cost, cost.prediction.nv
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 3
-
-    def get_n_out(self):
-        return 2
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(*[(self.nv, 1), (1, 1), (1, self.nv)][i])
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.nv, self.nv) if i == 0 else ca.Sparsity(self.nv, 1)
-
-    def eval(self, arg):
-        return [ca.DM(self.cost.terms(np.asarray(arg[0]))[2]), ca.DM(self.nv, 1)]
-
-
 class NonlinearMPC:
     """NMPC on a coarse copy of the rod dynamics (Opti + IPOPT, Gauss–Newton Hessian), with the
     interface of :class:`~rodocp.control.LinearMPC`.
@@ -455,7 +69,8 @@ class NonlinearMPC:
     Parameters
     ----------
     robot
-        The plant's robot; the prediction model is :func:`coarse_robot` of it.
+        The plant's robot; the prediction model is
+        :func:`~rodocp.control.prediction.coarse_robot` of it.
     nodes_per_segment
         Spatial steps per segment of the prediction model.
     dt
@@ -510,9 +125,9 @@ class NonlinearMPC:
         2 acceptable iterations end a solve, enough for a warm-started re-plan).
     model
         A learned prediction model (:class:`~rodocp.learned.model.StrainModel`, or anything
-        whose ``prediction(dt, block_of_step, points_per_segment=…)`` returns an object with
-        :class:`RodPrediction`'s interface) instead of the rod's: the controller is then
-        data-driven, and ``nodes_per_segment`` and ``intervals_per_segment`` do not apply.
+        whose ``prediction(dt, block_of_step, points_per_segment=…)`` returns a
+        :class:`~rodocp.control.prediction.Prediction`) instead of the rod's: the controller
+        is then data-driven, and ``nodes_per_segment`` and ``intervals_per_segment`` do not apply.
         ``robot`` may be None with it.
     """
 
@@ -590,7 +205,7 @@ class NonlinearMPC:
             if step_weights.shape != (self.horizon,) or not np.all(step_weights >= 0):
                 raise ValueError(f"step_weights must be {self.horizon} numbers >= 0 (one per "
                                  f"prediction step), got shape {step_weights.shape}")
-        self._cost = _TrackingCost(self.prediction, self.q, self.substeps, step_weights)
+        self._cost = TrackingCost(self.prediction, self.q, self.substeps, step_weights)
         self.du_max = None if du_max is None else float(du_max)
         if self.du_max is not None and not (np.isfinite(self.du_max) and self.du_max > 0):
             raise ValueError(f"du_max must be a positive number, got {du_max!r}")

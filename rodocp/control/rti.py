@@ -6,7 +6,7 @@ instant, split in two phases:
 
 * **preparation**, which needs no measurement: advance the prediction model with the input
   just applied, roll it out along the shifted previous plan, and take the exact input
-  sensitivities S of the predicted points (:class:`~rodocp.control.nmpc.RodPrediction`); they
+  sensitivities S of the predicted points (:class:`~rodocp.control.prediction.RodPrediction`); they
   give the condensed QP's Hessian Lᵀ(SᵀWS + R)L in the block moves;
 * **feedback**, once the measurement arrives: the output-disturbance estimate, the QP's
   gradient and one warm-started QP solve (OSQP through ``casadi.conic``), with 0 ≤ u ≤ u_max
@@ -34,7 +34,8 @@ import numpy as np
 
 from rodocp._buffered import BufferedFunction
 from rodocp.control.linear_mpc import ControlStep
-from rodocp.control.nmpc import NonlinearMPC, RolloutTrace
+from rodocp.control.nmpc import NonlinearMPC
+from rodocp.control.prediction import RolloutTrace
 from rodocp.control.targets import Measurement, Target
 
 __all__ = ["QP_SOLVERS", "Prepared", "RealTimeNMPC"]

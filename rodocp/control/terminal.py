@@ -35,7 +35,7 @@ class LinearizedStep:
 
     The state z is the BDF-α step's (``RodPrediction.state_vector``: the history and the stage
     quantities, velocities included); the Newton unknowns and the points follow from it and
-    the tensions. Made by :meth:`rodocp.control.nmpc.RodPrediction.linearized_step`."""
+    the tensions. Made by :meth:`rodocp.control.prediction.RodPrediction.linearized_step`."""
 
     A: np.ndarray
     B: np.ndarray

@@ -1,8 +1,8 @@
 """A learned model as the prediction model of the NMPC and the real-time iteration.
 
-:class:`LearnedPrediction` has the interface of :class:`~rodocp.control.nmpc.RodPrediction`
-(rollouts over the horizon from a saved state, with the points' sensitivities to the block
-tensions, and a running copy of the plant in ``sim``), so that
+:class:`LearnedPrediction` follows :class:`~rodocp.control.prediction.Prediction`, as the rod
+model does (rollouts over the horizon from a saved state, with the points' sensitivities to
+the block tensions, and a running copy of the plant in ``sim``), so that
 :class:`~rodocp.control.NonlinearMPC` and :class:`~rodocp.control.RealTimeNMPC` run on a
 :class:`~rodocp.learned.model.StrainModel` unchanged: the state estimate is the model run alongside
 the plant plus the measured output disturbance, as with the rod model.
