@@ -402,3 +402,30 @@ def test_the_calibration_study_compares_every_fitted_parameter_with_the_drawn_on
     e = cell["parameters"]["segment0.youngs_modulus"]
     assert e["error"] == pytest.approx(100 * (e["fitted"] - e["true"]) / e["true"])
     assert (results / "calibration.png").is_file() and out["commands"]
+
+
+def test_the_terminal_cost_study_recomputes_its_committed_1_segment_run(monkeypatch):
+    # the committed figure of the cheapest cell (1 segment, tuning target 0, the terminal
+    # cost of 1 s) is what the code computes; and the summary's rule: a failed run is the worst
+    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "studies"))
+    import nmpc_terminal
+
+    committed = json.loads((Path(__file__).parent.parent / "studies" / "results"
+                            / "nmpc_terminal.json").read_text())
+    variant = "RTI, 0.5 s horizon, terminal cost 1 s"
+    expected = committed["table"]["tendon_1seg"][variant]["final_rms_mm"]["0"]
+    run = nmpc_terminal._run((1, variant, 0, committed["steps"]))
+    assert run["error"] is None and run["terminal_build_seconds"] > 0
+    assert run["final_rms_mm"] == pytest.approx(expected, rel=1e-3)
+
+    def rec(seed, controller, final):
+        return {"segments": 2, "controller": controller, "seed": seed, "final_rms_mm": final,
+                "failed_replans": 0, "preparation_ms_median": 1.0}
+
+    plain, other = "RTI, 0.5 s horizon", variant
+    table = nmpc_terminal.summarize([rec(0, plain, 2.0), rec(1, plain, 4.0), rec(2, plain, 8.0),
+                                     rec(0, other, 1.0), rec(1, other, None),
+                                     rec(2, other, 4.0)])["tendon_2seg"]
+    assert table[other]["failed_runs"] == 1 and table[other]["median_final_rms_mm"] == 4.0
+    assert table[other]["p90_final_rms_mm"] is None  # lands on the failed run
+    assert table[other]["median_ratio_to_plain_rti"] == pytest.approx(0.5)
