@@ -1,11 +1,13 @@
-"""Study: the rod NMPC's terminal cost and horizon, chosen on the tuning targets (issue #46).
+"""Study: the rod NMPC's terminal cost, horizon and QPs per re-plan, chosen on the tuning
+targets (issue #46).
 
 The refresh-3 RTI's 0.5 s horizon ends mid-swing of a rod whose first bending period is 0.7 s
 on one segment and several seconds on three. This study runs the RTI on the full physics in
 the ideal scenario (the plant is the nominal robot, exact sensor: what the controller itself
 can do), towards the *tuning* targets (:data:`rodocp.random_streams.Stream.TUNING_TARGETS`,
 never the evaluation targets), with a terminal cost of 0 to several seconds
-(:mod:`rodocp.control.terminal`) and with longer horizons:
+(:mod:`rodocp.control.terminal`), with longer horizons and with more than one Gauss–Newton QP
+per re-plan:
 
     python studies/nmpc_terminal.py --data DATA --segments 1,2,3 --targets 5 --workers 2
 
@@ -41,6 +43,9 @@ VARIANTS = {
     "RTI, 0.5 s horizon, terminal cost 4 s": {"terminal_seconds": 4.0},
     "RTI, 1 s horizon": {"horizon": 50},
     "RTI, 1 s horizon, terminal cost 2 s": {"horizon": 50, "terminal_seconds": 2.0},
+    "RTI, 0.5 s horizon, 3 QPs per re-plan": {"iterations": 3},
+    "RTI, 1 s horizon, terminal cost 2 s, 3 QPs per re-plan": {
+        "horizon": 50, "terminal_seconds": 2.0, "iterations": 3},
 }
 """The variants of the refresh-3 RTI (``rodocp compare``'s ``nmpc``): changes of its
 settings."""

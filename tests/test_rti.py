@@ -326,3 +326,33 @@ def test_parallel_preparation_gives_the_serial_rti_s_inputs():
     finally:
         rti.close()
     assert rti._worker is None
+
+
+def test_more_qps_per_replan_converge_towards_the_gauss_newton_fixed_point():
+    # iterations = 3: each further QP is a Gauss–Newton step from the last plan; the step that
+    # would follow the third is smaller than the first one (the SQP converges on this
+    # problem), and the closed loop keeps one `refreshed` entry per re-plan
+    robot, rti = small_rti(solver="qpoases", r=3.0, iterations=3)
+    target = random_target(robot, 3)
+    start = Measurement.from_shape(solve_statics(robot, np.zeros(robot.num_tendons)), 10)
+    rti.reset(start, target)
+    rti.control(start)
+    assert len(rti.refreshed) == 1
+    state, u_prev = rti.prediction.sim.save_state(), rti.u_prev.copy()
+    offset = rti.disturbance - rti.reference
+    zero = np.zeros(robot.num_tendons)
+
+    def step_from(V):
+        V_next, ok, _ = rti.feedback(*rti.qp_data(rti.prepare(state, zero, V, refresh=True),
+                                                  offset), zero)
+        assert ok
+        return V_next
+
+    rti._qp_warm = None
+    V1 = step_from(np.tile(zero, len(rti.blocks)))  # one QP from holding the input
+    V3 = rti.last_plan
+    held = np.tile(zero, len(rti.blocks))
+    assert np.abs(step_from(V3) - V3).max() < 0.5 * np.abs(V1 - held).max()
+    assert np.allclose(u_prev, V3[:robot.num_tendons])
+    with pytest.raises(ValueError, match="iterations"):
+        small_rti(iterations=0)

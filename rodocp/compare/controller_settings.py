@@ -165,14 +165,17 @@ class RTISettings(NMPCSettings):
     """Re-plans per refresh of the sensitivities (multi-level RTI)."""
     solver: str = "osqp"
     """The QP solver (:data:`rodocp.control.rti.QP_SOLVERS`)."""
+    iterations: int = 1
+    """Gauss–Newton QPs per re-plan (1: the real-time iteration)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _positive_int("refresh", self.refresh)
+        _positive_int("iterations", self.iterations)
 
     def kwargs(self) -> dict:
         out = super().kwargs()
-        for name, default in (("refresh", 1), ("solver", "osqp")):
+        for name, default in (("refresh", 1), ("solver", "osqp"), ("iterations", 1)):
             if out[name] == default:  # as the committed runs passed them: not at all
                 del out[name]
         return out
@@ -180,8 +183,10 @@ class RTISettings(NMPCSettings):
     def describe(self) -> str:
         refresh = (f"sensitivities every {self.refresh} re-plans" if self.refresh > 1
                    else "sensitivities at every re-plan")
-        return (f"NMPC by the real-time iteration (one Gauss–Newton QP per re-plan, "
-                f"{self.solver}, {refresh}) on the nominal {self._problem()}")
+        qps = ("one Gauss–Newton QP per re-plan" if self.iterations == 1 else
+               f"{self.iterations} Gauss–Newton QPs per re-plan")
+        return (f"NMPC by the real-time iteration ({qps}, {self.solver}, {refresh}) on the "
+                f"nominal {self._problem()}")
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,10 @@ class RealTimeNMPC(NonlinearMPC):
     refresh_threshold
         Also refresh when a block tension of the linearization has moved by more than this
         since the last refresh, N (None: by the period only).
+    iterations
+        Gauss–Newton QPs per re-plan (1: the real-time iteration). Each further one rolls the
+        model out along the last QP's plan with sensitivities and solves the QP there, with the
+        same measurement: an SQP with full steps, whose time counts in the feedback phase.
     model_tol
         Newton tolerance (``max |F|``) of the prediction model's steps. The IPOPT NMPC solves
         them to 1e-11, which its line search needs for gradients consistent with the cost;
@@ -109,7 +113,7 @@ class RealTimeNMPC(NonlinearMPC):
 
     def __init__(self, robot, *, solver: str = "osqp", solver_options: dict | None = None,
                  model_tol: float = 1e-8, refresh: int = 1,
-                 refresh_threshold: float | None = None, **kwargs):
+                 refresh_threshold: float | None = None, iterations: int = 1, **kwargs):
         if not (np.isfinite(model_tol) and model_tol > 0):
             raise ValueError(f"model_tol must be a positive number, got {model_tol!r}")
         if isinstance(refresh, bool) or not isinstance(refresh, int) or refresh < 1:
@@ -118,7 +122,10 @@ class RealTimeNMPC(NonlinearMPC):
                                                   and refresh_threshold > 0):
             raise ValueError(f"refresh_threshold must be a positive number or None, "
                              f"got {refresh_threshold!r}")
+        if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+            raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
         self.refresh, self.refresh_threshold = refresh, refresh_threshold
+        self.iterations = iterations
         if solver not in QP_SOLVERS:
             raise ValueError(f"solver must be one of {', '.join(map(repr, QP_SOLVERS))}, "
                              f"got {solver!r}")
@@ -170,16 +177,19 @@ class RealTimeNMPC(NonlinearMPC):
         self._since_refresh = 0
 
     # -- the two phases ---------------------------------------------------------------------------
-    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
+    def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray,
+                refresh: bool | None = None) -> Prepared | None:
         """Preparation: rollout along the block tensions ``V0`` from ``state`` with
         sensitivities, and everything of the QP that needs no measurement. None if the model
-        can follow neither ``V0`` nor the held input."""
+        can follow neither ``V0`` nor the held input. ``refresh``: take new sensitivities
+        (default: by ``refresh`` and ``refresh_threshold``)."""
         # Newton starts from the last rollout, which began one model step earlier; when the
         # model fails from them, from its own extrapolation, then along the held input
         attempts = [(V0, self._previous), (V0, None), (np.tile(u_prev, len(self.blocks)), None)]
         if self._previous is None:
             attempts.pop(0)
-        refresh = self._needs_refresh(np.asarray(V0, float))
+        if refresh is None:
+            refresh = self._needs_refresh(np.asarray(V0, float))
         for V, previous in attempts:
             Y, S = self.prediction.rollout(state, V, sensitivities=refresh, previous=previous)
             self._cost.rollouts += 1
@@ -308,7 +318,27 @@ class RealTimeNMPC(NonlinearMPC):
         else:
             Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
+            V, ok, status = self._iterate(model.save_state(), V, ok, status)
         return self._finish(V, ok, status, t0, t1)
+
+    def _iterate(self, state: dict, V: np.ndarray, ok: bool, status: str
+                 ) -> tuple[np.ndarray, bool, str]:
+        """The further Gauss–Newton QPs of a re-plan (``iterations`` > 1), each linearized at
+        the last one's plan; a step whose model or QP fails keeps the plan before it. The last
+        rollout's trace gives the next re-plan's Newton starts."""
+        for _ in range(self.iterations - 1):
+            if not ok:
+                break
+            prepared = self.prepare(state, self.u_prev, V, refresh=True)
+            self.refreshed.pop()  # one entry per re-plan: its first preparation's
+            if prepared is None:
+                break
+            Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
+            V_next, ok_next, status_next = self.feedback(Hqp, g, self.u_prev)
+            if not ok_next:
+                break
+            V, status = V_next, status_next
+        return V, ok, status
 
     def _finish(self, V: np.ndarray, ok: bool, status: str, t0: float, t1: float
                 ) -> ControlStep:

@@ -67,6 +67,8 @@ class StrainRTI(RealTimeNMPC):
         if not 0 <= strain_disturbance_gain <= 1:
             raise ValueError(f"strain_disturbance_gain must be in [0, 1], got "
                              f"{strain_disturbance_gain!r}")
+        if kwargs.get("iterations", 1) != 1:
+            raise ValueError("the strain RTI solves one QP per re-plan: iterations must be 1")
         plant_dt = kwargs.get("plant_dt", 0.01)
         if abs(model.dt - plant_dt) > 1e-12:
             raise ValueError(f"the model's step ({model.dt}) must be the plant's ({plant_dt}): "
