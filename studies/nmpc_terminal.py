@@ -6,8 +6,8 @@ on one segment and several seconds on three. This study runs the RTI on the full
 the ideal scenario (the plant is the nominal robot, exact sensor: what the controller itself
 can do), towards the *tuning* targets (:data:`rodocp.random_streams.Stream.TUNING_TARGETS`,
 never the evaluation targets), with a terminal cost of 0 to several seconds
-(:mod:`rodocp.control.terminal`), with longer horizons and with more than one Gauss–Newton QP
-per re-plan:
+(:mod:`rodocp.control.terminal`), with longer horizons, with more than one Gauss–Newton QP
+per re-plan and with a state estimate (:mod:`rodocp.control.estimate`):
 
     python studies/nmpc_terminal.py --data DATA --segments 1,2,3 --targets 5 --workers 2
 
@@ -44,6 +44,7 @@ VARIANTS = {
     "RTI, 1 s horizon": {"horizon": 50},
     "RTI, 1 s horizon, terminal cost 2 s": {"horizon": 50, "terminal_seconds": 2.0},
     "RTI, 0.5 s horizon, 3 QPs per re-plan": {"iterations": 3},
+    "RTI, 0.5 s horizon, modal Kalman filter": {"estimator": "modal-kalman"},
     "RTI, 1 s horizon, terminal cost 2 s, 3 QPs per re-plan": {
         "horizon": 50, "terminal_seconds": 2.0, "iterations": 3},
 }

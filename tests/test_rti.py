@@ -46,7 +46,7 @@ def test_one_rti_step_is_one_gauss_newton_step_of_the_nmpc_problem(terminal):
     if terminal:  # linearized at the equilibrium of a nearby target
         near = target_from_shape(solve_statics(rti.model_robot, np.full(robot.num_tendons, 2.2)),
                                  10)
-        rti._cost.terminal = rti.terminal = rti._terminal_cost(near)
+        rti._cost.terminal = rti.terminal = rti._terminal_cost(rti._target_linearization(near))
     u_prev = np.full(robot.num_tendons, 2.0)
     pred.sim.reset(u_prev)
     state = pred.sim.save_state()

@@ -18,7 +18,8 @@ def rti():
                               r=3.0, terminal_seconds=0.5)
     near = target_from_shape(solve_statics(controller.model_robot,
                                            np.array([2.5, 2.0, 2.2, 1.8, 2.4, 2.0])), 10)
-    controller._cost.terminal = controller.terminal = controller._terminal_cost(near)
+    controller._cost.terminal = controller.terminal = controller._terminal_cost(
+        controller._target_linearization(near))
     return controller
 
 
@@ -125,3 +126,20 @@ def test_the_terminal_cost_s_settings_are_checked():
         NonlinearMPC(robot, nodes_per_segment=5, terminal_seconds=0.005)
     with pytest.raises(ValueError, match="terminal_stride"):
         NonlinearMPC(robot, nodes_per_segment=5, terminal_seconds=1.0, terminal_stride=0)
+
+
+def test_a_state_correction_is_added_to_the_model_s_bdf_alpha_state(rti):
+    # the estimator's correction (rodocp.control.estimate): z + dz, read back the same way,
+    # and carried by the next step (the points move with it)
+    pred = rti.prediction
+    pred.sim.reset(np.full(pred.m, 2.0))
+    before = pred.state_vector(pred.sim.save_state())
+    dz = np.random.default_rng(3).normal(0.0, 1e-4, before.size)
+    pred.add_to_state(dz)
+    np.testing.assert_allclose(pred.state_vector(pred.sim.save_state()), before + dz,
+                               rtol=0, atol=1e-15)
+    pred.sim.step(np.full(pred.m, 2.0))
+    corrected = pred.points()
+    pred.sim.reset(np.full(pred.m, 2.0))
+    pred.sim.step(np.full(pred.m, 2.0))
+    assert np.abs(corrected - pred.points()).max() > 1e-7

@@ -138,23 +138,34 @@ class NMPCSettings(PredictiveSettings):
     """Spatial steps per segment of the prediction model."""
     terminal_seconds: float = 0.0
     """The terminal cost's tail, s (:mod:`rodocp.control.terminal`); 0: none."""
+    estimator: str = "offset"
+    """The state estimate (a name of :data:`rodocp.control.estimate.ESTIMATORS`)."""
 
     def __post_init__(self) -> None:
+        from rodocp.control.estimate import ESTIMATORS
+
         super().__post_init__()
         _positive_int("nodes_per_segment", self.nodes_per_segment)
         _check(np.isfinite(self.terminal_seconds) and self.terminal_seconds >= 0,
                f"terminal_seconds must be a number >= 0, got {self.terminal_seconds!r}")
+        _check(self.estimator in ESTIMATORS, f"estimator must be one of "
+                                             f"{', '.join(ESTIMATORS)}, got {self.estimator!r}")
 
     def kwargs(self) -> dict:
         out = super().kwargs()
-        if out["terminal_seconds"] == 0.0:  # as the runs before it passed it: not at all
-            del out["terminal_seconds"]
+        # as the runs before them passed them: not at all
+        for name, default in (("terminal_seconds", 0.0), ("estimator", "offset")):
+            if out[name] == default:
+                del out[name]
         return out
 
     def _problem(self) -> str:
         terminal = (f", terminal cost: {self.terminal_seconds:g} s of the held input on the "
                     f"model linearized at the target" if self.terminal_seconds else "")
-        return f"{self.nodes_per_segment}-node/segment rod model, {self._horizon()}{terminal}"
+        estimate = ("; its state corrected by a Kalman filter on its slowest modes"
+                    if self.estimator == "modal-kalman" else "")
+        return (f"{self.nodes_per_segment}-node/segment rod model, {self._horizon()}{terminal}"
+                f"{estimate}")
 
 
 @dataclass(frozen=True)

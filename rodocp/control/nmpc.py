@@ -35,6 +35,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from rodocp.control.estimate import Estimator, make_estimator
 from rodocp.control.linear_mpc import ControlStep, q_weights
 from rodocp.control.prediction import (  # noqa: F401  (coarse_robot: also imported from here)
     RodPrediction,
@@ -42,7 +43,7 @@ from rodocp.control.prediction import (  # noqa: F401  (coarse_robot: also impor
     coarse_robot,
 )
 from rodocp.control.targets import Measurement, Target
-from rodocp.control.terminal import TerminalCost
+from rodocp.control.terminal import LinearizedStep, TerminalCost
 from rodocp.control.tracking_cost import TrackingCost
 from rodocp.robot import Robot
 from rodocp.rod.statics import StaticsError
@@ -108,7 +109,12 @@ class NonlinearMPC:
         preparation (medians 248, 200, 147 → 279, 250, 241 ms).
     disturbance_gain
         Gain β in (0, 1] of the output-disturbance filter d ← d + β (y − y_model − d) (1: the
-        latest difference).
+        latest difference), the default estimator's.
+    estimator
+        The state estimate (:mod:`rodocp.control.estimate`): ``"offset"`` (default: the
+        output disturbance above, the model's state never corrected), ``"modal-kalman"`` (a
+        Kalman filter on the model's slowest modes beside the disturbance; only on the rod
+        model), or an estimator object.
     step_weights
         A factor of Q per prediction step, (horizon,) (e.g. the last steps weighted up, so that
         a plan aims at the final error); default 1 at every step.
@@ -140,7 +146,8 @@ class NonlinearMPC:
                  max_seconds: float | None = None, intervals_per_segment: int | None = None,
                  disturbance_gain: float = 1.0, tol: float = 1e-5, model=None,
                  step_weights: np.ndarray | None = None, ipopt_options: dict | None = None,
-                 terminal_seconds: float = 0.0, terminal_stride: int = 1):
+                 terminal_seconds: float = 0.0, terminal_stride: int = 1,
+                 estimator: str | Estimator = "offset"):
         ratio = dt / plant_dt
         if not (np.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise ValueError(f"dt ({dt!r}) must be a positive multiple of plant_dt ({plant_dt!r})")
@@ -148,9 +155,13 @@ class NonlinearMPC:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         if isinstance(max_iter, bool) or int(max_iter) < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-        if not 0 < disturbance_gain <= 1:
-            raise ValueError(f"disturbance_gain must be in (0, 1], got {disturbance_gain!r}")
         self.disturbance_gain = float(disturbance_gain)
+        if isinstance(estimator, str):
+            options = {"gain": disturbance_gain} if estimator == "offset" else {}
+            estimator = make_estimator(estimator, **options)
+        if estimator.needs_linearization and model is not None:
+            raise ValueError("this estimator linearizes the rod model: not with a learned model")
+        self.estimator = estimator
         if not (np.isfinite(u_max) and u_max > 0):
             raise ValueError(f"u_max must be a positive number, got {u_max!r}")
         if not (np.isfinite(r) and r >= 0):
@@ -179,6 +190,7 @@ class NonlinearMPC:
                              f"step ({terminal_stride} × {dt!r} s)")
         self.points_per_segment = int(points_per_segment)
         self.terminal: TerminalCost | None = None
+        self.terminal_build_seconds = 0.0
         self.dt, self.plant_dt, self.substeps = float(dt), float(plant_dt), int(round(ratio))
         self.horizon, self.blocks, self.u_max = int(horizon), blocks, float(u_max)
         self.block_of_step = block_of_step = [b for b, n in enumerate(blocks) for _ in range(n)]
@@ -253,8 +265,11 @@ class NonlinearMPC:
         self.prediction.sim.reset(self.u_prev)
         self.reference = np.asarray(target.points, float).ravel()
         self.terminal_build_seconds = 0.0
+        lin = (self._target_linearization(target)
+               if self.terminal_steps or self.estimator.needs_linearization else None)
         if self.terminal_steps:
-            self._cost.terminal = self.terminal = self._terminal_cost(target)
+            self._cost.terminal = self.terminal = self._terminal_cost(lin)
+        self.estimator.start(self.prediction, lin)
         self._V0 = np.tile(self.u_prev, len(self.blocks))
         self._lam: np.ndarray | None = None
         self._calls = 0
@@ -263,19 +278,25 @@ class NonlinearMPC:
         self.last_plan: np.ndarray | None = None
         self.disturbance: np.ndarray | None = None
 
-    def _terminal_cost(self, target: Target) -> TerminalCost:
-        """The terminal cost for ``target``: the model linearized at its inverse statics of the
-        target (:func:`~rodocp.control.quasi_static.inverse_statics`, on the prediction
-        model)."""
+    def _target_linearization(self, target: Target) -> LinearizedStep:
+        """The prediction model linearized at its inverse statics of the target
+        (:func:`~rodocp.control.quasi_static.inverse_statics`, on the prediction model), for
+        the terminal cost and the estimator; its time counts in ``terminal_build_seconds``."""
         from rodocp.control.quasi_static import inverse_statics
 
         t0 = time.perf_counter()
         tensions, _ = inverse_statics(self.model_robot, target.points, u_max=self.u_max,
                                       points_per_segment=self.points_per_segment)
         lin = self.prediction.linearized_step(tensions)
+        self.terminal_build_seconds += time.perf_counter() - t0
+        return lin
+
+    def _terminal_cost(self, lin: LinearizedStep) -> TerminalCost:
+        """The terminal cost on the linearization ``lin`` (:meth:`_target_linearization`)."""
+        t0 = time.perf_counter()
         terminal = TerminalCost.from_linearization(lin, self._cost.step_weight,
                                                    self.terminal_steps, self.terminal_stride)
-        self.terminal_build_seconds = time.perf_counter() - t0
+        self.terminal_build_seconds += time.perf_counter() - t0
         return terminal
 
     def solve(self, state: dict, u_prev: np.ndarray, disturbance: np.ndarray
@@ -312,6 +333,7 @@ class NonlinearMPC:
         its last converged state, one step behind (counted in :attr:`model_stalls`): the output
         disturbance absorbs the lag, and the run goes on."""
         model = self.prediction.sim
+        self.estimator.apply(self.prediction)  # the last measurement's state correction
         model.globalize = True
         try:
             model.step(self.u_prev)
@@ -366,10 +388,8 @@ class NonlinearMPC:
         points, or ``model_points`` when the model runs elsewhere)."""
         if model_points is None:
             model_points = self.prediction.points()
-        offset = np.asarray(measurement.points, float).ravel() - model_points
-        if self.disturbance is None:
-            self.disturbance = offset
-        self.disturbance += self.disturbance_gain * (offset - self.disturbance)
+        self.estimator.correct(np.asarray(measurement.points, float).ravel(), model_points)
+        self.disturbance = self.estimator.disturbance
 
     def _accept(self, V: np.ndarray, ok: bool) -> np.ndarray:
         """The input to apply: the plan's first block (the plan, shifted by one step, is the

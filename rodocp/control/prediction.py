@@ -195,6 +195,17 @@ class RodPrediction:
         return np.concatenate([np.asarray(state["hist"], float).ravel(order="F"),
                                np.asarray(state["aux"], float).ravel(order="F")])
 
+    def add_to_state(self, dz: np.ndarray) -> None:
+        """Add ``dz`` (nz,) to the BDF-α state (:meth:`state_vector`) of ``sim``'s current
+        state: a state estimator's correction, carried forward by the model's next step."""
+        state = self.sim.save_state()
+        na = np.size(state["hist"])
+        shape = np.shape(state["hist"])
+        dz = np.asarray(dz, float)
+        state["hist"] = np.asarray(state["hist"], float) + dz[:na].reshape(shape, order="F")
+        state["aux"] = np.asarray(state["aux"], float) + dz[na:].reshape(shape, order="F")
+        self.sim.restore_state(state)
+
     def linearized_step(self, tensions: np.ndarray) -> LinearizedStep:
         """The prediction step linearized at the static equilibrium of ``tensions``, from the
         step's exact tangents (the implicit function theorem through its residual, as in

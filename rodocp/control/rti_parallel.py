@@ -68,6 +68,9 @@ class ParallelRTI(RealTimeNMPC):
     def __init__(self, robot, **kwargs):
         if kwargs.get("iterations", 1) != 1:
             raise ValueError("the parallel RTI solves one QP per re-plan: iterations must be 1")
+        if kwargs.get("estimator", "offset") != "offset":
+            raise ValueError("the parallel RTI's model runs in its worker: only the output "
+                             "offset estimates there (estimator='offset')")
         super().__init__(robot, **kwargs)
         context = mp.get_context("spawn")
         self._conn, child = context.Pipe()
