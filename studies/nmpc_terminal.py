@@ -11,7 +11,8 @@ per re-plan and with a state estimate (:mod:`rodocp.control.estimate`):
 
     python studies/nmpc_terminal.py --data DATA --segments 1,2,3 --targets 5 --workers 2
 
-Runs go to ``<data>/nmpc_terminal_runs.jsonl`` (re-running resumes); writes
+Runs go to ``nmpc_terminal_runs.jsonl`` in ``--log-dir`` (default ``--data``; the committed
+log is ``studies/results/logs/``; re-running resumes); writes
 studies/results/nmpc_terminal.json (per robot and variant: the median final RMS, mm, its
 p90, the median preparation time and the failed re-plans) and .png.
 """
@@ -149,6 +150,7 @@ def main(argv=None) -> int:
     parser.add_argument("--targets", type=int, default=5)
     parser.add_argument("--variants", default=";".join(VARIANTS),
                         help="';'-separated variant names (default: all)")
+    parser.add_argument("--log-dir", help="folder of the run log (default: --data)")
     add_logged_options(parser)
     args = parser.parse_args(argv)
     variants = [v for v in args.variants.split(";") if v]
@@ -157,8 +159,9 @@ def main(argv=None) -> int:
         parser.error(f"unknown variants {unknown}; known: {list(VARIANTS)}" if unknown
                      else "--targets must be >= 1")
     data, folder = Path(args.data), results_folder(args)
-    data.mkdir(parents=True, exist_ok=True)
-    log = data / "nmpc_terminal_runs.jsonl"
+    logs = Path(args.log_dir) if args.log_dir else data
+    logs.mkdir(parents=True, exist_ok=True)
+    log = logs / "nmpc_terminal_runs.jsonl"
     done = read_run_log(log)
     if not args.plot_only:
         items = [(n, v, s, args.steps) for n in (int(x) for x in args.segments.split(","))

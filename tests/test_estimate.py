@@ -34,7 +34,8 @@ def test_slow_modes_span_the_invariant_subspace_of_the_largest_eigenvalues():
     D[6:, 6:] = np.diag(rng.uniform(0.0, 0.5, n - 6))
     T = rng.normal(size=(n, n))
     A = T @ D @ np.linalg.inv(T)
-    V, A_r, values = slow_modes(A, 4)
+    V, A_r, values, group = slow_modes(A, 4)
+    np.testing.assert_array_equal(group, [0, 0, 1, 1])
     assert V.shape == (n, 4)
     np.testing.assert_allclose(A @ V, V @ A_r, atol=1e-8 * np.abs(A).max())
     np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(A_r))), [0.95, 0.95, 0.99, 0.99],

@@ -241,11 +241,44 @@ def accuracy_table() -> str:
     return "\n".join(lines)
 
 
+def nmpc_variants_table() -> str:
+    """The RTI's variants on the tuning targets (studies/results/nmpc_terminal.json): median
+    final RMS in mm per robot, with the median per-target ratio to the plain RTI."""
+    path = RESULTS["full"] / "nmpc_terminal.json"
+    lines = [_begin("nmpc-variants")]
+    if not path.is_file():
+        return "\n".join([*lines, "not run yet", END])
+    results = json.loads(path.read_text())
+    robots = list(results["table"])
+    lines += ["| variant | " + " | ".join(r.replace("tendon_", "").replace("seg", " seg.")
+                                          for r in robots) + " |",
+              "|---|" + "---|" * len(robots)]
+    most = max(row["targets"] for rows in results["table"].values() for row in rows.values())
+    for variant in results["variants"]:
+        cells = []
+        for robot in robots:
+            row = results["table"][robot].get(variant)
+            if row is None:
+                cells.append("–")
+                continue
+            median = row["median_final_rms_mm"]
+            cell = "failed" if median is None else f"{median:.3g}"
+            ratio = row["median_ratio_to_plain_rti"]
+            if ratio is not None and variant != "RTI, 0.5 s horizon":
+                cell += f" ({ratio:.2f}×)"
+            if row["targets"] < most:
+                cell += f" [{row['targets']}]"
+            cells.append(cell)
+        lines.append(f"| {variant.removeprefix('RTI, ')} | " + " | ".join(cells) + " |")
+    return "\n".join([*lines, END])
+
+
 #: page → (block name, generator)
 BLOCKS: dict[Path, tuple[str, Callable[[], str]]] = {
     ROOT / "docs" / "reproducing.md": ("studies", studies_table),
     ROOT / "docs" / "performance.md": ("performance", performance_table),
     ROOT / "docs" / "koopman.md": ("accuracy", accuracy_table),
+    ROOT / "docs" / "control.md": ("nmpc-variants", nmpc_variants_table),
 }
 
 

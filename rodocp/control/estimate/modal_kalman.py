@@ -65,11 +65,18 @@ class ModalKalman:
         """Build the gain from ``linearization`` (the model at the target)."""
         if linearization is None:
             raise ValueError("the modal Kalman filter needs the model linearized at the target")
-        self.basis, A_r, self.eigenvalues = slow_modes(linearization.A, self.modes)
-        C_r = linearization.C @ self.basis @ np.linalg.inv(A_r)
-        scale = np.sqrt(np.mean(C_r**2, axis=0))  # 1 m RMS of the points per unit amplitude
-        self.basis, C_r = self.basis / scale, C_r / scale
-        A_r = (A_r * scale[:, None]) / scale[None, :]
+        V, A_r, eigenvalues, group = slow_modes(linearization.A, self.modes)
+        C_r = linearization.C @ V @ np.linalg.inv(A_r)
+        # one scale per mode (a complex pair's two coordinates alike, so that its phase is
+        # kept): 1 m RMS of the points per unit amplitude; a mode the points hardly show
+        # (below 1 % of the most visible one's response) is left out, its correction would
+        # be all state and no evidence
+        response = np.sqrt(np.bincount(group, np.mean(C_r**2, axis=0)))
+        visible = response[group] >= 1e-2 * response.max()
+        scale = response[group][visible]
+        V, C_r = V[:, visible] / scale, C_r[:, visible] / scale
+        A_r = (A_r[np.ix_(visible, visible)] * scale[:, None]) / scale[None, :]
+        self.basis, self.eigenvalues = V, eigenvalues[visible]
         k, ny = A_r.shape[0], C_r.shape[0]
         A = scipy.linalg.block_diag(A_r, np.eye(ny))
         C = np.hstack([C_r, np.eye(ny)])
@@ -97,10 +104,12 @@ class ModalKalman:
             self._pending = None
 
 
-def slow_modes(A: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def slow_modes(A: np.ndarray, count: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A real basis V (n, k) of the invariant subspace of A's ``count`` eigenvalues of largest
     modulus (a complex pair's real and imaginary parts; one more if ``count`` would split a
-    pair), A restricted to it (k, k: A V = V A_r), and those eigenvalues."""
+    pair), A restricted to it (k, k: A V = V A_r), those eigenvalues, and the mode each
+    column belongs to (k,: a pair's two columns share one)."""
     n = A.shape[0]
     want = min(count + 1, n - 2)
     if want < n - 2:
@@ -109,7 +118,7 @@ def slow_modes(A: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.nd
     else:
         values, vectors = np.linalg.eig(A)
     order = np.argsort(-np.abs(values))
-    columns, kept = [], []
+    columns, kept, group = [], [], []
     for i in order:
         if len(columns) >= count:
             break
@@ -117,9 +126,11 @@ def slow_modes(A: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.nd
         if abs(lam.imag) <= 1e-12 * max(1.0, abs(lam)):
             columns.append(v.real)
             kept.append(lam.real)
+            group.append(len(set(group)))
         elif lam.imag > 0:
             columns += [v.real, v.imag]
             kept += [lam, np.conj(lam)]
+            group += [len(set(group))] * 2
     V = np.column_stack(columns)
     A_r = np.linalg.lstsq(V, A @ V, rcond=None)[0]
-    return V, A_r, np.asarray(kept)
+    return V, A_r, np.asarray(kept), np.asarray(group)
