@@ -151,7 +151,7 @@ def main(argv=None) -> int:
     parser.add_argument("--variants", default=";".join(VARIANTS),
                         help="';'-separated variant names (default: all)")
     parser.add_argument("--log-dir", help="folder of the run log (default: --data)")
-    add_logged_options(parser)
+    add_logged_options(parser, also_from=True)
     args = parser.parse_args(argv)
     variants = [v for v in args.variants.split(";") if v]
     unknown = [v for v in variants if v not in VARIANTS]
