@@ -385,8 +385,8 @@ FRONT_CONTROLLERS = (("Koopman MPC ◆", "Koopman MPC"),
                      ("NMPC, RTI, calibrated robot ◆",
                       "NMPC, RTI (refresh 3) on the calibrated robot"),
                      ("NMPC, IPOPT", "NMPC (IPOPT), 5 nodes/segment"),
-                     ("optimal open-loop plan (reference)",
-                      "optimum: open-loop plan over the window"),
+                     ("optimal plan on the true robot (oracle)",
+                      "optimum on the true robot (oracle)"),
                      ("inverse statics", "quasi-static"),
                      ("open loop", "open loop"))
 """(row label, results name) of the front table's controllers."""
