@@ -23,7 +23,8 @@ OVERRIDES = {"horizon": "horizon", "blocks": "blocks", "nmpc_dt": "dt",
              "nmpc_nodes": "nodes_per_segment", "nmpc_refresh": "refresh",
              "max_iter": "max_iter", "q": "q", "r": "r", "u_max": "u_max", "du_max": "du_max",
              "offset_free": "offset_free", "integral": "integral",
-             "terminal_seconds": "terminal_seconds"}
+             "terminal_seconds": "terminal_seconds", "estimator": "estimator",
+             "nmpc_iterations": "iterations"}
 """Options that change a setting of the chosen controller's entry
 (:data:`rodocp.compare.controllers.CONTROLLERS`), by option and setting name."""
 
@@ -80,6 +81,13 @@ def add_parser(sub) -> None:
                    help="nmpc, rti, nmpc-ipopt: a terminal cost, the tracking cost of holding "
                         "the plan's last input this many seconds after the horizon, on the "
                         "model linearized at the target (default 0: none)")
+    p.add_argument("--estimator", choices=("offset", "modal-kalman"),
+                   help="nmpc, rti, nmpc-ipopt: the model's state estimate: offset (default: "
+                        "the measured points' offset from the model's), modal-kalman (also "
+                        "a Kalman filter on the model's slowest modes)")
+    p.add_argument("--nmpc-iterations", type=int,
+                   help="nmpc, rti: Gauss-Newton QPs per re-plan (default 1: the real-time "
+                        "iteration)")
     p.add_argument("--max-iter", type=int,
                    help="nmpc-ipopt: IPOPT iterations per solve (default 10)")
     p.add_argument("--q", choices=("weighted", "identity"), help="default weighted")
