@@ -7,7 +7,9 @@ parameters that make the simulated points follow the measured ones over the firs
 steps of each training trajectory (which start at rest), with the recorded tensions:
 
 * per segment: Young's modulus, bending damping and length (log-scaled: a relative change);
-* per tendon: its offset from the backbone (additive, in mm).
+* per tendon: its offset from the backbone (additive, in mm);
+* optionally the tip force (``"tip_force"``: its three components, additive, in N), an
+  unmodelled payload.
 
 The least squares are SciPy's trust-region reflective method with a forward-difference
 Jacobian (one simulation of the windows per parameter and iteration). Each parameter comes
@@ -30,16 +32,22 @@ import numpy as np
 
 from rodocp.robot import Robot
 
-__all__ = ["PARAMETERS", "UNIDENTIFIABLE", "OFFSET_UNIDENTIFIABLE_MM", "SLOPPY",
-           "CalibrationSettings", "Calibration", "calibrate"]
+__all__ = ["PARAMETERS", "DEFAULT_PARAMETERS", "UNIDENTIFIABLE", "OFFSET_UNIDENTIFIABLE_MM",
+           "TIP_FORCE_UNIDENTIFIABLE_N", "SLOPPY", "CalibrationSettings", "Calibration",
+           "calibrate"]
 
-PARAMETERS = ("youngs_modulus", "bending_damping", "length", "offset")
-"""What can be calibrated: the first three per segment, the offset per tendon."""
+PARAMETERS = ("youngs_modulus", "bending_damping", "length", "offset", "tip_force")
+"""What can be calibrated: the first three per segment, the offset per tendon, the tip force's
+three components."""
+DEFAULT_PARAMETERS = PARAMETERS[:4]
+"""What is calibrated unless told otherwise: all but the tip force."""
 UNIDENTIFIABLE = 0.05
 """A parameter whose standard error exceeds this fraction of its value is not identifiable
 from the data; an offset, whose standard error exceeds :data:`OFFSET_UNIDENTIFIABLE_MM`."""
 OFFSET_UNIDENTIFIABLE_MM = 0.2
 """The standard error above which a tendon offset is not identifiable, mm."""
+TIP_FORCE_UNIDENTIFIABLE_N = 0.01
+"""The standard error above which a tip-force component is not identifiable, N (1 g)."""
 _FAILED_STEP_M = 1.0
 """Residual of a point after the simulation stopped (a candidate the rod cannot follow)."""
 
@@ -48,7 +56,7 @@ _FAILED_STEP_M = 1.0
 class CalibrationSettings:
     """What :func:`calibrate` fits and on which data."""
 
-    parameters: tuple[str, ...] = PARAMETERS
+    parameters: tuple[str, ...] = DEFAULT_PARAMETERS
     """Which of :data:`PARAMETERS` to fit."""
     trajectories: int = 20
     """Training trajectories (the first of the data set's)."""
@@ -115,12 +123,15 @@ class Calibration:
 
 
 def _names(robot: Robot, parameters) -> list[tuple[str, int, str]]:
-    """(name, index, kind) of every fitted parameter: kind ``"segment"`` or ``"tendon"``."""
+    """(name, index, kind) of every fitted parameter: kind ``"segment"``, ``"tendon"`` or
+    ``"tip"``."""
     out = []
     for p in PARAMETERS:
         if p not in parameters:
             continue
-        if p == "offset":
+        if p == "tip_force":
+            out += [(f"tip_force.{axis}", i, "tip") for i, axis in enumerate("xyz")]
+        elif p == "offset":
             out += [(f"tendon{j}.offset", j, "tendon") for j in range(robot.num_tendons)]
         else:
             out += [(f"segment{k}.{p}", k, "segment") for k in range(robot.num_segments)]
@@ -134,6 +145,8 @@ def _values(robot: Robot, names) -> np.ndarray:
         what = name.split(".")[1]
         if kind == "tendon":
             out.append(tendons[i].offset)
+        elif kind == "tip":
+            out.append(robot.tip_force[i])
         elif what == "length":
             out.append(robot.segments[i].length)
         else:
@@ -142,8 +155,10 @@ def _values(robot: Robot, names) -> np.ndarray:
 
 
 def _robot(nominal: Robot, names, x: np.ndarray) -> Robot:
-    """The nominal robot with the parameters of ``x`` (log factors; offsets in mm)."""
+    """The nominal robot with the parameters of ``x`` (log factors; offsets in mm; tip force
+    in N)."""
     segments = [list(s.tendons) for s in nominal.segments]
+    tip = list(nominal.tip_force)
     seg_changes: list[dict] = [{} for _ in nominal.segments]
     mat_changes: list[dict] = [{} for _ in nominal.segments]
     owner = [(k, j) for k, s in enumerate(nominal.segments) for j in range(len(s.tendons))]
@@ -153,6 +168,8 @@ def _robot(nominal: Robot, names, x: np.ndarray) -> Robot:
         if kind == "tendon":
             k, j = owner[i]
             segments[k][j] = replace(segments[k][j], offset=max(1e-5, value + 1e-3 * xi))
+        elif kind == "tip":
+            tip[i] = value + xi
         elif what == "length":
             seg_changes[i]["length"] = value * np.exp(xi)
         else:
@@ -160,7 +177,7 @@ def _robot(nominal: Robot, names, x: np.ndarray) -> Robot:
     new = tuple(replace(s, tendons=tuple(segments[k]),
                         material=replace(s.material, **mat_changes[k]), **seg_changes[k])
                 for k, s in enumerate(nominal.segments))
-    return replace(nominal, segments=new)
+    return replace(nominal, segments=new, tip_force=tuple(float(f) for f in tip))
 
 
 def _residual(robot: Robot, points: np.ndarray, tensions: np.ndarray, steps: int,
@@ -196,14 +213,16 @@ def _unidentifiable(names, J: np.ndarray, std: np.ndarray, std_x: np.ndarray) ->
     sloppy = [k for k, x in enumerate(sv) if x < SLOPPY * sv[0]]
     labels = [n for n, _, _ in names]
     for i, ((name, _, kind), s, sx) in enumerate(zip(names, std, std_x, strict=True)):
-        limit = OFFSET_UNIDENTIFIABLE_MM if kind == "tendon" else UNIDENTIFIABLE
+        limit = {"tendon": OFFSET_UNIDENTIFIABLE_MM, "tip": TIP_FORCE_UNIDENTIFIABLE_N}.get(
+            kind, UNIDENTIFIABLE)
         partners = [labels[j] for k in sloppy if abs(Vt[k, i]) > 0.2
                     for j in np.flatnonzero(np.abs(Vt[k]) > 0.2) if j != i]
         if partners:
             out[name] = (f"it trades off against {', '.join(sorted(set(partners)))}: a "
                          f"combination the data hardly see")
         elif not np.isfinite(sx) or sx > limit:
-            what = f"{1e3 * s:.3g} mm" if kind == "tendon" else f"{100 * sx:.3g} %"
+            what = (f"{1e3 * s:.3g} mm" if kind == "tendon" else f"{s:.3g} N" if kind == "tip"
+                    else f"{100 * sx:.3g} %")
             out[name] = f"standard error {what}: the data hardly change with it"
     return out
 
@@ -292,9 +311,10 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
     std_x = np.sqrt(np.clip(np.diag(cov), 0, None))
     robot = _robot(nominal, names, fit.x)
     values = _values(robot, names)
-    scale = np.array([1e-3 if kind == "tendon" else v for (_, _, kind), v in
+    scale = np.array([{"tendon": 1e-3, "tip": 1.0}.get(kind, v) for (_, _, kind), v in
                       zip(names, values, strict=True)])
-    std = std_x * scale  # d value / d x: the value (log factors) or 1 mm (offsets)
+    # d value / d x: the value (log factors), 1 mm (offsets) or 1 N (tip force)
+    std = std_x * scale
     unidentifiable = _unidentifiable(names, J, std, std_x)
     held = None
     if settings.held_out:

@@ -129,3 +129,20 @@ def test_nmpc_calibrated_is_the_rti_on_the_robot_calibrated_on_the_true_robots_d
     assert e.data_driven and e.model == "calibrated"
     record = run_target(tmp_path, nominal, e.name, 0, 10, w, 4)
     assert record["error"] is None and record["final_rms_mm"] is not None
+
+
+def test_an_unmodelled_tip_force_is_recovered_when_asked_for(tmp_path):
+    # a payload the nominal robot does not know (the optional parameter): noise-free data of
+    # the loaded robot give its force back, and the default parameters leave it out
+    nominal = rodocp.load_robot("tendon_1seg", dynamics="full")
+    loaded = nominal.with_changes(tip_force=(0.05, 0.0, -0.1))
+    path = tmp_path / "loaded.zarr"
+    collect(loaded, path, CollectionSettings(trajectories=3, steps=40, seed=5), progress=False)
+    c = calibrate(nominal, TrajectoryDataset(path),
+                  CalibrationSettings(parameters=("tip_force",), trajectories=2, held_out=1,
+                                      steps=40))
+    assert c.names == ["tip_force.x", "tip_force.y", "tip_force.z"]
+    np.testing.assert_allclose(c.values, [0.05, 0.0, -0.1], atol=1e-6)
+    assert c.robot.tip_force == pytest.approx((0.05, 0.0, -0.1), abs=1e-6)
+    assert c.unidentifiable == {} and np.all(c.std < 1e-3)
+    assert "tip_force" not in CalibrationSettings().parameters

@@ -30,7 +30,8 @@ def add_parser(sub) -> None:
     p.add_argument("data", help="a data set (.zarr) of the robot, e.g. from rodocp collect")
     p.add_argument("--out", required=True, help="the calibrated robot's TOML file")
     p.add_argument("--parameters", default=",".join(d.parameters),
-                   help=f"comma-separated, of: {', '.join(PARAMETERS)} (default: all)")
+                   help=f"comma-separated, of: {', '.join(PARAMETERS)} (default: all but "
+                        f"tip_force)")
     p.add_argument("--trajectories", type=int, default=d.trajectories,
                    help=f"training trajectories, the data set's first (default "
                         f"{d.trajectories})")
