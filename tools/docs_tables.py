@@ -47,6 +47,10 @@ STUDIES = {
                         "koopman_vs_nmpc.json/.png"),
     "mpc_tuning": ("R and horizon per robot, on tuning seeds 1000+",
                    "python studies/mpc_tuning.py --data DATA", "mpc_tuning.json/.png"),
+    "nmpc_terminal": ("beyond the paper: the NMPC's terminal cost, horizon, QPs per re-plan and "
+                      "state estimate, on tuning targets",
+                      "python studies/nmpc_terminal.py --data DATA --segments 1,2,3 --targets 6",
+                      "nmpc_terminal.json/.png"),
     "data_size": ("does more training data help the multi-segment Koopman MPC?",
                   "python studies/data_size.py --data DATA --dataset exp/2seg_x4.zarr "
                   "--segments 2 --sizes 480,960,1920", "data_size.json/.png"),
