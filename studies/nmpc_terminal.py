@@ -46,31 +46,34 @@ VARIANTS = {
     "RTI, 1 s horizon, terminal cost 2 s": {"horizon": 50, "terminal_seconds": 2.0},
     "RTI, 0.5 s horizon, 3 QPs per re-plan": {"iterations": 3},
     "RTI, 0.5 s horizon, modal Kalman filter": {"estimator": "modal-kalman"},
+    "IPOPT (10 iterations per re-plan), 0.5 s horizon": {"ipopt": True},
     "RTI, 1 s horizon, terminal cost 2 s, 3 QPs per re-plan": {
         "horizon": 50, "terminal_seconds": 2.0, "iterations": 3},
 }
 """The variants of the refresh-3 RTI (``rodocp compare``'s ``nmpc``): changes of its
-settings."""
+settings; ``"ipopt"``: the same problem solved by IPOPT (``nmpc-ipopt``) instead."""
 
 
 def _run(item: tuple) -> dict:
     """One closed loop of one variant (worker process)."""
     import time
 
-    from rodocp.compare.controllers import CONTROLLERS, RTI_MULTI
+    from rodocp.compare.controllers import CONTROLLERS, NMPC, RTI_MULTI
     from rodocp.compare.runs import code_version
-    from rodocp.control import RealTimeNMPC, random_target, run_closed_loop
+    from rodocp.control import NonlinearMPC, RealTimeNMPC, random_target, run_closed_loop
     from rodocp.random_streams import Stream
     from rodocp.sim import Simulator
 
     segments, variant, seed, steps = item
     t0 = time.perf_counter()
     robot = study_robot(segments, "full")
-    settings = replace(CONTROLLERS[RTI_MULTI].settings, **VARIANTS[variant])
+    changes = dict(VARIANTS[variant])
+    ipopt = changes.pop("ipopt", False)
+    settings = replace(CONTROLLERS[NMPC if ipopt else RTI_MULTI].settings, **changes)
     head = {"segments": segments, "controller": variant, "seed": seed,
             "settings": settings.kwargs(), "commit": code_version()}
     target = random_target(robot, seed, stream=Stream.TUNING_TARGETS)
-    ctrl = RealTimeNMPC(robot, **settings.kwargs())
+    ctrl = (NonlinearMPC if ipopt else RealTimeNMPC)(robot, **settings.kwargs())
     try:
         res = run_closed_loop(robot, ctrl, target, steps, simulator=Simulator(robot, dt=0.01))
     except Exception as exc:  # noqa: BLE001  (a failed run is a record)
@@ -80,7 +83,8 @@ def _run(item: tuple) -> dict:
     return {**head, "error": None, "final_rms_mm": float(np.mean(rms[-20:])),
             "initial_rms_mm": float(rms[0]), "rms_mm": np.round(rms, 3).tolist(),
             "failed_replans": int(ctrl.failed),
-            "preparation_ms_median": 1e3 * float(np.median(ctrl.preparation_seconds)),
+            "preparation_ms_median": 1e3 * float(np.median(  # IPOPT's: its whole solve
+                getattr(ctrl, "preparation_seconds", ctrl.solve_seconds))),
             "terminal_build_seconds": round(ctrl.terminal_build_seconds, 2),
             "wall_seconds": round(time.perf_counter() - t0, 1)}
 
