@@ -27,7 +27,6 @@ The controller re-plans every ``dt`` (a multiple of the plant's time step) and h
 in between.
 """
 
-
 from __future__ import annotations
 
 import time
@@ -155,7 +154,6 @@ class NonlinearMPC:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         if isinstance(max_iter, bool) or int(max_iter) < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-        self.disturbance_gain = float(disturbance_gain)
         if isinstance(estimator, str):
             options = {"gain": disturbance_gain} if estimator == "offset" else {}
             estimator = make_estimator(estimator, **options)

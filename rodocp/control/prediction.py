@@ -28,7 +28,7 @@ from rodocp.rod.parameters import topology, topology_label
 from rodocp.shape import subsample_matrix
 from rodocp.sim import SimulationError, Simulator
 
-__all__ = ["Prediction", "RodPrediction", "RolloutTrace", "coarse_robot"]
+__all__ = ["Prediction", "RodPrediction", "RolloutTrace", "coarse_robot", "state_vector"]
 
 
 class Prediction(Protocol):
@@ -74,22 +74,34 @@ def coarse_robot(robot: Robot, nodes_per_segment: int) -> Robot:
     return robot.with_changes(segments=segments)
 
 
+def state_vector(state: dict) -> np.ndarray:
+    """The BDF-α step's state of a saved simulator state: its history and its stage quantities
+    (``AUX`` × stage points each), column-major, as the sensitivities order them (nz,)."""
+    return np.concatenate([np.asarray(state["hist"], float).ravel(order="F"),
+                           np.asarray(state["aux"], float).ravel(order="F")])
+
 
 @dataclass
 class RolloutTrace:
     """What a rollout leaves for the Newton starts of the next one
-    (:meth:`RodPrediction.rollout`)."""
+    (:meth:`RodPrediction.rollout`), and for a terminal cost its final state."""
 
     states: list[np.ndarray]
     """The shooting unknowns solved at every step (as many as steps succeeded)."""
     tensions: np.ndarray
     """The tensions of every step, (H, m)."""
-    terminal: np.ndarray | None = None
-    """The model's state after the last step (:meth:`RodPrediction.state_vector`); None if a
-    step failed."""
-    terminal_sensitivity: np.ndarray | None = None
-    """Its sensitivity to the block tensions, (nz, num_blocks·m); None without
-    sensitivities."""
+    final_state: dict | None = None
+    """The simulator's state after the last step; None if a step failed."""
+    final_sensitivity: tuple[np.ndarray, np.ndarray] | None = None
+    """The sensitivities of its history and stage quantities to the block tensions (each
+    (nz/2, num_blocks·m)); None without sensitivities. Kept as they are: only a terminal
+    cost stacks them)."""
+
+    @property
+    def terminal(self) -> np.ndarray | None:
+        """The model's state after the last step (:func:`state_vector`); None if a step
+        failed."""
+        return None if self.final_state is None else state_vector(self.final_state)
 
 
 class RodPrediction:
@@ -187,13 +199,7 @@ class RodPrediction:
         tau_base = before["tau"] + (previous.tensions[j] - previous.tensions[j - 1])
         return self.sim.problem.predict_for_tensions(base, tau_base, tau)
 
-    @staticmethod
-    def state_vector(state: dict) -> np.ndarray:
-        """The BDF-α step's state of a saved simulator state: its history and its stage
-        quantities (``AUX`` × stage points each), column-major, as the
-        sensitivities order them (nz,)."""
-        return np.concatenate([np.asarray(state["hist"], float).ravel(order="F"),
-                               np.asarray(state["aux"], float).ravel(order="F")])
+    state_vector = staticmethod(state_vector)
 
     def add_to_state(self, dz: np.ndarray) -> None:
         """Add ``dz`` (nz,) to the BDF-α state (:meth:`state_vector`) of ``sim``'s current
@@ -310,9 +316,9 @@ class RodPrediction:
                 Y[k] = y.ravel()
                 Sh = (bdf.c1 + bdf.c0 * bdf.d1) * Sa + bdf.c2 * Sa_prev + bdf.d1 * Sh
                 Sa_prev = Sa
-            self.last_rollout.terminal = self.state_vector(sim.save_state())
+            self.last_rollout.final_state = sim.save_state()
             if sensitivities:
-                self.last_rollout.terminal_sensitivity = np.vstack([Sh, Sa_prev])
+                self.last_rollout.final_sensitivity = (Sh, Sa_prev)
         except (SimulationError, np.linalg.LinAlgError):
             self.steps_failed += 1
             Y[:] = np.nan

@@ -66,7 +66,7 @@ class TrackingCost(ca.Callback):
             WS = self.weights[:, None] * S
             value, grad, hess = 0.5 * float(e @ (self.weights * e)), e @ WS, S.T @ WS
             trace = self.prediction.last_rollout
-            if self.terminal is not None and trace.terminal is not None:
+            if self.terminal is not None and trace.final_state is not None:
                 Sw = self.terminal_sensitivity(trace)
                 tail, g_w = self.terminal.terms(self.terminal_deviation(trace), self.offset)
                 value, grad = value + tail, grad + g_w @ Sw
@@ -80,7 +80,7 @@ class TrackingCost(ca.Callback):
 
     def terminal_sensitivity(self, trace: RolloutTrace) -> np.ndarray:
         """∂w/∂V of a rollout with sensitivities, (nz + m, nv)."""
-        return np.vstack([trace.terminal_sensitivity, self._last_block])
+        return np.vstack([*trace.final_sensitivity, self._last_block])
 
     def get_n_in(self):
         return 1
