@@ -90,8 +90,11 @@ def _run(item: tuple) -> dict:
 
 
 def summarize(runs: list[dict]) -> dict:
-    """Per robot and variant: median and p90 final RMS (a failed run the worst), the median
-    ratio to the plain RTI on the same target, preparation times and failed re-plans."""
+    """Per robot and variant: median and p90 final RMS and the median ratio to the plain RTI
+    on the same target (a failed run the worst: :func:`rodocp.compare.summary.ranked`),
+    preparation times and failed re-plans."""
+    from rodocp.compare.summary import ranked
+
     table: dict = {}
     plain = {(r["segments"], r["seed"]): r["final_rms_mm"] for r in runs
              if r["controller"] == "RTI, 0.5 s horizon"}
@@ -100,17 +103,19 @@ def summarize(runs: list[dict]) -> dict:
             rs = [r for r in runs if (r["segments"], r["controller"]) == (segments, variant)]
             if not rs:
                 continue
-            finals = np.array([np.inf if r["final_rms_mm"] is None else r["final_rms_mm"]
-                               for r in rs])
-            ratios = [f / plain[(segments, r["seed"])] for f, r in zip(finals, rs, strict=True)
-                      if plain.get((segments, r["seed"]))]
-            median, p90 = np.median(finals), np.quantile(finals, 0.9, method="higher")
+            finals = [r["final_rms_mm"] for r in rs]
+            failed = np.array([f is None for f in finals])
+            compared = [(f, plain[(segments, r["seed"])], bad)
+                        for f, r, bad in zip(finals, rs, failed, strict=True)
+                        if plain.get((segments, r["seed"]))]
+            ratios = [None if bad else f / p for f, p, bad in compared]
             table.setdefault(f"tendon_{segments}seg", {})[variant] = {
                 "targets": len(rs), "seeds": sorted(r["seed"] for r in rs),
-                "median_final_rms_mm": None if not np.isfinite(median) else float(median),
-                "p90_final_rms_mm": None if not np.isfinite(p90) else float(p90),
-                "median_ratio_to_plain_rti": float(np.median(ratios)) if ratios else None,
-                "failed_runs": int(np.sum(~np.isfinite(finals))),
+                "median_final_rms_mm": ranked(finals, failed),
+                "p90_final_rms_mm": ranked(finals, failed, 90.0),
+                "median_ratio_to_plain_rti": ranked(ratios, np.array([c[2] for c in compared],
+                                                                     bool)),
+                "failed_runs": int(failed.sum()),
                 "failed_replans": int(sum(r.get("failed_replans", 0) for r in rs)),
                 "preparation_ms_median": float(np.median(
                     [r["preparation_ms_median"] for r in rs if r["final_rms_mm"] is not None]
