@@ -11,8 +11,11 @@ steps of each training trajectory (which start at rest), with the recorded tensi
 * optionally the tip force (``"tip_force"``: its three components, additive, in N), an
   unmodelled payload.
 
-The least squares are SciPy's trust-region reflective method with a forward-difference
-Jacobian (one simulation of the windows per parameter and iteration). Each parameter comes
+The least squares are SciPy's trust-region reflective method. Its Jacobian is the simulated
+points' exact sensitivity to the parameters, propagated along every window by the compiled
+code (:mod:`rodocp.rod.sensitivity`: one pass per iteration, whatever the number of
+parameters), or forward differences (one simulation of the windows per parameter and
+iteration; ``jacobian="differences"``). Each parameter comes
 with its standard error from the Gauss–Newton covariance σ² (JᵀJ)⁻¹ at the solution (σ² the
 residual variance), as ``scipy.optimize.curve_fit`` gives it; a parameter whose standard
 error is above :data:`UNIDENTIFIABLE` of its value (an offset: above
@@ -32,7 +35,8 @@ import numpy as np
 
 from rodocp.robot import Robot
 
-__all__ = ["PARAMETERS", "DEFAULT_PARAMETERS", "UNIDENTIFIABLE", "OFFSET_UNIDENTIFIABLE_MM",
+__all__ = ["PARAMETERS", "DEFAULT_PARAMETERS", "JACOBIANS", "UNIDENTIFIABLE",
+           "OFFSET_UNIDENTIFIABLE_MM",
            "TIP_FORCE_UNIDENTIFIABLE_N", "SLOPPY", "CalibrationSettings", "Calibration",
            "calibrate"]
 
@@ -48,6 +52,8 @@ OFFSET_UNIDENTIFIABLE_MM = 0.2
 """The standard error above which a tendon offset is not identifiable, mm."""
 TIP_FORCE_UNIDENTIFIABLE_N = 0.01
 """The standard error above which a tip-force component is not identifiable, N (1 g)."""
+JACOBIANS = ("sensitivity", "differences")
+"""The least squares' Jacobians (:attr:`CalibrationSettings.jacobian`)."""
 _FAILED_STEP_M = 1.0
 """Residual of a point after the simulation stopped (a candidate the rod cannot follow)."""
 
@@ -67,12 +73,30 @@ class CalibrationSettings:
     max_evaluations: int = 30
     """Cap on the least squares' evaluations of the residual (each: one simulation of every
     window; the Jacobian's are counted apart)."""
+    jacobian: str = "differences"
+    """How the least squares get their Jacobian: ``"differences"`` (forward differences, one
+    simulation of the windows per parameter) or ``"sensitivity"`` (exact, from the compiled
+    code's forward sensitivities along each window: one pass, but each direction through the
+    step's history costs ~4 simulated steps, so that it is the slower one from 3 segments on;
+    ``benchmarks/calibration.py``)."""
+
+    def record(self) -> dict:
+        """JSON-able, for keys and reports: every field, the Jacobian only when it is not the
+        forward differences that every calibration before the choice used (so that their keys
+        still name what made them)."""
+        out = asdict(self)
+        if out["jacobian"] == "differences":
+            del out["jacobian"]
+        return out
 
     def __post_init__(self) -> None:
         unknown = [p for p in self.parameters if p not in PARAMETERS]
         if unknown or not self.parameters:
             raise ValueError(f"parameters must be some of {', '.join(PARAMETERS)}, got "
                              f"{list(self.parameters)}")
+        if self.jacobian not in JACOBIANS:
+            raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got "
+                             f"{self.jacobian!r}")
         for name, low in (("trajectories", 1), ("held_out", 0), ("steps", 1),
                           ("max_evaluations", 1)):
             value = getattr(self, name)
@@ -105,6 +129,12 @@ class Calibration:
     evaluations: int
     seconds: float
     settings: CalibrationSettings = field(default_factory=CalibrationSettings)
+    jacobian_evaluations: int = 0
+    """The least squares' Jacobians (each, with ``jacobian="sensitivity"``: one pass of the
+    sensitivities along every window)."""
+    difference_fallbacks: int = 0
+    """Windows whose Jacobian fell back to forward differences: a step needed the
+    simulator's backward-Euler sub-steps, which the sensitivities do not follow."""
 
     def record(self) -> dict:
         """JSON-able: every parameter with its nominal and fitted value and standard error."""
@@ -119,7 +149,9 @@ class Calibration:
                     "nominal": self.held_out_rms_mm[0],
                     "calibrated": self.held_out_rms_mm[1]},
                 "status": self.status, "evaluations": self.evaluations,
-                "seconds": round(self.seconds, 1), "settings": asdict(self.settings)}
+                "jacobian_evaluations": self.jacobian_evaluations,
+                "difference_fallbacks": self.difference_fallbacks,
+                "seconds": round(self.seconds, 1), "settings": self.settings.record()}
 
 
 def _names(robot: Robot, parameters) -> list[tuple[str, int, str]]:
@@ -197,6 +229,53 @@ def _residual(robot: Robot, points: np.ndarray, tensions: np.ndarray, steps: int
         except SimulationError:
             pass
     return out.ravel()
+
+
+_DIFF_STEP = 1e-4
+"""Forward-difference step of ``jacobian="differences"``, relative (SciPy's ``diff_step``)."""
+
+
+def _directions(robot: Robot, names, sensitivity) -> np.ndarray:
+    """∂(parameter vector)/∂x at ``robot``'s parameters (:func:`_robot`'s scaling: log factors,
+    offsets in mm, tip force in N), (len(params), len(names))."""
+    D = np.zeros((len(sensitivity.params), len(names)))
+    values = _values(robot, names)
+    for col, ((name, i, kind), value) in enumerate(zip(names, values, strict=True)):
+        if kind == "tip":
+            D[sensitivity.index(f"tip_force_{'xyz'[i]}"), col] = 1.0
+        elif kind == "tendon":
+            D[sensitivity.index(name), col] = 1e-3 if value > 1e-5 else 0.0  # _robot's floor
+        else:
+            D[sensitivity.index(name), col] = value  # d(value e^x)/dx
+    return D
+
+
+def _jacobian(nominal: Robot, names, x: np.ndarray, points: np.ndarray, tensions: np.ndarray,
+              steps: int, points_per_segment: int, dt: float) -> tuple[np.ndarray, int]:
+    """∂:func:`_residual`/∂x from the compiled sensitivities, and how many windows fell back to
+    forward differences (a step that needed the simulator's backward-Euler sub-steps)."""
+    from rodocp.rod.sensitivity import ParameterSensitivity
+
+    robot = _robot(nominal, names, x)
+    sens = ParameterSensitivity(robot, dt, points_per_segment=points_per_segment)
+    D = _directions(robot, names, sens)
+    J = np.zeros((len(points), steps, sens.ny, len(names)))
+    fallbacks = 0
+    for i in range(len(points)):
+        out = sens.trajectory(tensions[i, :steps + 1], D)
+        if out.exact:
+            J[i] = out.sensitivity  # zero after a failed step, where the residual is constant
+            continue
+        fallbacks += 1
+        args = (points[i:i + 1], tensions[i:i + 1], steps, points_per_segment, dt)
+        r0 = _residual(robot, *args)
+        for j in range(len(names)):
+            h = _DIFF_STEP * max(1.0, abs(x[j]))
+            xj = x.copy()
+            xj[j] += h
+            J[i, :, :, j] = ((_residual(_robot(nominal, names, xj), *args) - r0) / h).reshape(
+                steps, -1)
+    return J.reshape(-1, len(names)), fallbacks
 
 
 SLOPPY = 1e-6
@@ -295,13 +374,21 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
                   f"{1e3 * np.sqrt(np.mean(r ** 2)):.3g} mm", flush=True)
         return r
 
+    fallbacks = [0]
+
+    def jacobian(x):
+        J, n = _jacobian(nominal, names, x, points[train], tensions[train], *args)
+        fallbacks[0] += n
+        return J
+
     x0 = np.zeros(len(names))
     r0 = residual(x0)
     # tight tolerances: along a valley of two parameters that trade off (Young's modulus and
     # the offsets of the paper's quasi-static rod) the default ones stop short of the minimum
-    fit = least_squares(residual, x0, jac="2-point", diff_step=1e-4, method="trf",
-                        max_nfev=settings.max_evaluations, ftol=1e-12, xtol=1e-12,
-                        gtol=1e-12)
+    fit = least_squares(residual, x0, method="trf", max_nfev=settings.max_evaluations,
+                        ftol=1e-12, xtol=1e-12, gtol=1e-12,
+                        **({"jac": jacobian} if settings.jacobian == "sensitivity" else
+                           {"jac": "2-point", "diff_step": _DIFF_STEP}))
     J, r = fit.jac, fit.fun
     dof = max(r.size - len(names), 1)
     sigma2 = 2.0 * fit.cost / dof
@@ -330,4 +417,5 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
         train_rms_mm=(float(1e3 * np.sqrt(np.mean(r0 ** 2))),
                       float(1e3 * np.sqrt(np.mean(r ** 2)))),
         held_out_rms_mm=held, status=str(fit.message), evaluations=int(fit.nfev),
-        seconds=time.perf_counter() - t0, settings=settings)
+        seconds=time.perf_counter() - t0, settings=settings,
+        jacobian_evaluations=int(fit.njev or 0), difference_fallbacks=fallbacks[0])

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import recorded_commands, results_folder, study_parser, study_robot  # noqa: E402
 
-from rodocp.calibrate import _names, _values, calibrate  # noqa: E402
+from rodocp.calibrate import JACOBIANS, _names, _values, calibrate  # noqa: E402
 from rodocp.compare.data import data_path, ensure_true_data  # noqa: E402
 from rodocp.compare.settings import CALIBRATION_SETTINGS, DATA_TRAJECTORIES  # noqa: E402
 from rodocp.compare.world import world  # noqa: E402
@@ -57,7 +57,8 @@ def one(data: Path, segments: int, dynamics: str, k: int, trajectories: int, set
     return {"robot": nominal.name, "true_robot": k, "seconds": round(time.perf_counter() - t0, 1),
             "parameters": params, "unidentifiable": fit.unidentifiable,
             "train_rms_mm": fit.train_rms_mm, "held_out_rms_mm": fit.held_out_rms_mm,
-            "status": fit.status, "evaluations": fit.evaluations, "settings": asdict(settings)}
+            "status": fit.status, "evaluations": fit.evaluations,
+            "jacobian_evaluations": fit.jacobian_evaluations, "settings": settings.record()}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -102,10 +103,12 @@ def main(argv=None) -> int:
                         help="steps of each trajectory fitted")
     parser.add_argument("--data-trajectories", type=int, default=DATA_TRAJECTORIES,
                         help="trajectories of each true robot's data set (the comparison's)")
+    parser.add_argument("--jacobian", choices=JACOBIANS, default=CALIBRATION_SETTINGS.jacobian,
+                        help="the least squares' Jacobian (rodocp.calibrate)")
     parser.set_defaults(plot_only=False, interrupted=[])  # no run log: every run is this one
     args = parser.parse_args(argv)
     settings = replace(CALIBRATION_SETTINGS, trajectories=args.trajectories,
-                       held_out=args.held_out, steps=args.fit_steps)
+                       held_out=args.held_out, steps=args.fit_steps, jacobian=args.jacobian)
     cells = []
     for n in (int(s) for s in args.segments.split(",")):
         for k in (int(s) for s in args.true_robots.split(",")):
@@ -127,7 +130,7 @@ def main(argv=None) -> int:
                  if (c["robot"], c["true_robot"]) not in mine] + cells
         cells.sort(key=lambda c: (c["robot"], c["true_robot"]))
     results = {"commands": recorded_commands(out, argv, args), "dynamics": args.dynamics,
-               "scenario": "realistic", "settings": asdict(settings),
+               "scenario": "realistic", "settings": settings.record(),
                "data_trajectories": args.data_trajectories, "targets": TARGETS, "cells": cells,
                "all_met": all(p["met"] for c in cells for p in c["parameters"].values())}
     write_results(results_folder(args), "calibration", results, plot)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import rodocp
-from rodocp.calibrate import CalibrationSettings, calibrate
+from rodocp.calibrate import JACOBIANS, CalibrationSettings, calibrate
 from rodocp.cli import main
 from rodocp.collect import CollectionSettings, collect
 from rodocp.control.scenario import scenario
@@ -37,10 +37,12 @@ def inertial_data(tmp_path_factory):
     return _true_data(tmp_path_factory, "full")
 
 
-def test_the_calibration_recovers_the_true_robots_parameters(inertial_data):
+@pytest.mark.parametrize("jacobian", JACOBIANS)
+def test_the_calibration_recovers_the_true_robots_parameters(inertial_data, jacobian):
     nominal, true, path = inertial_data
     c = calibrate(nominal, TrajectoryDataset(path),
-                  CalibrationSettings(trajectories=3, held_out=1, steps=60))
+                  CalibrationSettings(trajectories=3, held_out=1, steps=60, jacobian=jacobian))
+    assert c.jacobian_evaluations >= 1 and c.difference_fallbacks == 0
     seg = true.segments[0]
     expected = {"segment0.youngs_modulus": seg.material.youngs_modulus,
                 "segment0.bending_damping": seg.material.bending_damping,
@@ -80,11 +82,14 @@ def test_the_calibrate_command_writes_a_toml_every_command_reads(true_data, tmp_
     out, report = tmp_path / "fitted.toml", tmp_path / "fit.json"
     assert main(["calibrate", "tendon_1seg", str(path), "--dynamics", "paper", "--out", str(out),
                  "--parameters", "youngs_modulus,bending_damping", "--trajectories", "2",
-                 "--held-out", "1", "--steps", "20", "--report", str(report)]) == 0
+                 "--held-out", "1", "--steps", "20", "--jacobian", "sensitivity",
+                 "--report", str(report)]) == 0
     text = capsys.readouterr().out
     assert "segment0.youngs_modulus" in text and "calibrated robot:" in text
     fitted = rodocp.load_robot(str(out))
-    assert fitted.dynamics == "paper" and json.loads(report.read_text())["parameters"]
+    record = json.loads(report.read_text())
+    assert fitted.dynamics == "paper" and record["parameters"]
+    assert record["settings"]["jacobian"] == "sensitivity" and record["jacobian_evaluations"]
     assert main(["statics", str(out)]) == 0
 
 

@@ -17,7 +17,7 @@ from rodocp.cli.common import (
 
 def add_parser(sub) -> None:
     """Register the ``calibrate`` sub-command."""
-    from rodocp.calibrate import PARAMETERS, CalibrationSettings
+    from rodocp.calibrate import JACOBIANS, PARAMETERS, CalibrationSettings
 
     d = CalibrationSettings()
     p = add_command(sub, "calibrate", "fit the robot's physical parameters (Young's modulus, "
@@ -41,6 +41,10 @@ def add_parser(sub) -> None:
                    help=f"steps of each trajectory fitted, from rest (default {d.steps})")
     p.add_argument("--max-evaluations", type=int, default=d.max_evaluations,
                    help=f"cap on the residual's evaluations (default {d.max_evaluations})")
+    p.add_argument("--jacobian", choices=JACOBIANS, default=d.jacobian,
+                   help="the least squares' Jacobian: the exact sensitivities from the "
+                        "compiled code, or forward differences (one simulation per parameter) "
+                        f"(default {d.jacobian})")
     p.add_argument("--report", help="also write the calibration's numbers to this .json file")
     p.set_defaults(func=cmd_calibrate)
 
@@ -57,7 +61,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         settings = CalibrationSettings(
             parameters=tuple(p.strip() for p in args.parameters.split(",") if p.strip()),
             trajectories=args.trajectories, held_out=args.held_out, steps=args.steps,
-            max_evaluations=args.max_evaluations)
+            max_evaluations=args.max_evaluations, jacobian=args.jacobian)
     except ValueError as err:
         raise UserError(str(err)) from None
     if not Path(args.data).exists():
@@ -67,8 +71,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         result = calibrate(robot, data, settings, progress=True)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
-    print(f"{robot.name}: {result.status} after {result.evaluations} evaluations, "
-          f"{result.seconds:.0f} s")
+    print(f"{robot.name}: {result.status} after {result.evaluations} evaluations and "
+          f"{result.jacobian_evaluations} Jacobians, {result.seconds:.0f} s")
     for name, a, b, s in zip(result.names, result.nominal, result.values, result.std,
                              strict=True):
         mark = "  (not identifiable)" if name in result.unidentifiable else ""

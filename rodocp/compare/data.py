@@ -71,11 +71,9 @@ def model_settings(kind: str, w: Scenario) -> dict:
     if kind == "koopman":
         return {"kind": kind, **KOOPMAN_MODEL_SETTINGS}
     if kind == CALIBRATED:
-        from dataclasses import asdict
-
         from rodocp.compare.settings import CALIBRATION_SETTINGS
 
-        return {"kind": kind, **asdict(CALIBRATION_SETTINGS)}
+        return {"kind": kind, **CALIBRATION_SETTINGS.record()}
     strain = {"kind": "strain", **STRAIN_MODEL_SETTINGS, "validation_fraction": 0.1}
     if kind == "strain":
         return strain
