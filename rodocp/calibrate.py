@@ -13,9 +13,9 @@ steps of each training trajectory (which start at rest), with the recorded tensi
 
 The least squares are SciPy's trust-region reflective method. Its Jacobian is the simulated
 points' exact sensitivity to the parameters, propagated along every window by the compiled
-code (:mod:`rodocp.rod.sensitivity`: one pass per iteration, whatever the number of
-parameters), or forward differences (one simulation of the windows per parameter and
-iteration; ``jacobian="differences"``). Each parameter comes
+code (:mod:`rodocp.rod.sensitivity`: one pass per iteration), or forward differences (one
+simulation of the windows per parameter and iteration; ``jacobian="differences"``, what
+every calibration before the sensitivities used). Each parameter comes
 with its standard error from the Gauss–Newton covariance σ² (JᵀJ)⁻¹ at the solution (σ² the
 residual variance), as ``scipy.optimize.curve_fit`` gives it; a parameter whose standard
 error is above :data:`UNIDENTIFIABLE` of its value (an offset: above
@@ -73,12 +73,15 @@ class CalibrationSettings:
     max_evaluations: int = 30
     """Cap on the least squares' evaluations of the residual (each: one simulation of every
     window; the Jacobian's are counted apart)."""
-    jacobian: str = "differences"
-    """How the least squares get their Jacobian: ``"differences"`` (forward differences, one
-    simulation of the windows per parameter) or ``"sensitivity"`` (exact, from the compiled
-    code's forward sensitivities along each window: one pass, but each direction through the
-    step's history costs ~4 simulated steps, so that it is the slower one from 3 segments on;
-    ``benchmarks/calibration.py``)."""
+    jacobian: str = "sensitivity"
+    """How the least squares get their Jacobian: ``"sensitivity"`` (exact, from the compiled
+    code's forward sensitivities along each window: one pass) or ``"differences"`` (forward
+    differences, one simulation of the windows per parameter). Measured in one run
+    (``benchmarks/calibration.py``, 6 windows of 100 steps, realistic true robot 0): the
+    sensitivity Jacobian 1.2× faster on 1 segment (6 parameters) and 1.9× on 3 (18), the
+    fitted parameters equal to 4e-8; each direction through the step's history costs about
+    as much as a simulated step, so that the gain grows only with the Newton iterations that
+    a perturbed simulation needs."""
 
     def record(self) -> dict:
         """JSON-able, for keys and reports: every field, the Jacobian only when it is not the

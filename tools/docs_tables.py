@@ -124,6 +124,7 @@ PERFORMANCE_TOPICS = (
     ("Nonlinear MPC on the rod model", ("nmpc", "prediction_model")),
     ("Koopman MPC and learned models", ("mpc", "learned_rti")),
     ("Data collection", ("collect",)),
+    ("Calibration", ("calibration",)),
 )
 """The performance page's sections and the benchmarks (results-file stems, or their prefixes
 before ``_``) that each holds; a benchmark of none goes under "Other"."""
