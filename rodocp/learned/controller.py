@@ -48,6 +48,9 @@ class StrainRTI(RealTimeNMPC):
     solver
         The feedback QP's solver (:data:`~rodocp.control.rti.QP_SOLVERS`). Default DAQP: the
         exact solution in about 0.2 ms on two segments, where OSQP takes 4–5 ms.
+    state_gain
+        At every re-plan the model's state becomes its prediction plus this share of the
+        measured state's difference from it (1: the measured state itself).
     **kwargs
         As :class:`~rodocp.control.RealTimeNMPC` (no robot: the model is the prediction).
 
@@ -63,10 +66,14 @@ class StrainRTI(RealTimeNMPC):
     """
 
     def __init__(self, model: StrainModel, *, ik_iterations: int = 3,
-                 strain_disturbance_gain: float = 0.05, solver: str = "daqp", **kwargs):
+                 strain_disturbance_gain: float = 0.05, solver: str = "daqp",
+                 state_gain: float = 1.0, **kwargs):
         if not 0 <= strain_disturbance_gain <= 1:
             raise ValueError(f"strain_disturbance_gain must be in [0, 1], got "
                              f"{strain_disturbance_gain!r}")
+        if not 0 < state_gain <= 1:
+            raise ValueError(f"state_gain must be in (0, 1], got {state_gain!r}")
+        self.state_gain = float(state_gain)
         if kwargs.get("iterations", 1) != 1:
             raise ValueError("the strain RTI solves one QP per re-plan: iterations must be 1")
         plant_dt = kwargs.get("plant_dt", 0.01)
@@ -179,7 +186,9 @@ class StrainRTI(RealTimeNMPC):
         prepared = self.prepare(predicted, self.u_prev, self._V0)
         t1 = time.perf_counter()
         self._observe(measurement)
-        model.x = self._measured_state()
+        # the measured state, or with a gain below 1 its blend with the model's prediction: a
+        # second-order model takes its velocity from two noisy frames
+        model.x = predicted["x"] + self.state_gain * (self._measured_state() - predicted["x"])
         dx = model.x - predicted["x"]
         if self.strain_disturbance_gain and self._calls > 1:
             model.disturbance = model.disturbance + self.strain_disturbance_gain * (

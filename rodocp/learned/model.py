@@ -30,7 +30,7 @@ from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
 __all__ = ["StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
-           "ridge_least_squares"]
+           "ridge_least_squares", "strain_coordinates"]
 
 
 def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarray,
@@ -197,15 +197,9 @@ class StrainModel:
         t0 = time.perf_counter()
         S, P = int(num_segments), int(points_per_segment)
         points, tensions = np.asarray(points, float), np.asarray(tensions, float)
-        kin = StrainKinematics(S, P, modes=modes, substeps=substeps)
+        kin, lengths, Z, residual = strain_coordinates(points, S, P, modes=modes,
+                                                       substeps=substeps, progress=progress)
         N = points.shape[0]
-        # the lengths: from the strains at the chords' lengths along a few trajectories' starts
-        guess = _chord_lengths(points[:, 0], P, S)
-        few = points[:min(N, 8), :60]
-        Z0, _ = dataset_strains(kin, few, guess)
-        lengths = kin.fit_lengths(few[:, 10::10].reshape(-1, P * S * 3), guess,
-                                  Z0[:, 10::10].reshape(-1, kin.nz))
-        Z, residual = dataset_strains(kin, points, lengths, progress)
         n_val = (int(validation_trajectories) if validation_trajectories is not None
                  else int(round(validation_fraction * N)) if N > 1 else 0)
         if not 0 <= n_val < N:
@@ -306,6 +300,24 @@ class StrainModel:
                                modes=meta["modes"], substeps=meta["substeps"])
         return cls(kin, arrays["lengths"], arrays["A_z"], arrays["B_u"], meta["dt"],
                    meta.get("provenance", {}))
+
+
+def strain_coordinates(points: np.ndarray, num_segments: int, points_per_segment: int, *,
+                       modes: int = 3, substeps: int = 2, progress: bool = False
+                       ) -> tuple[StrainKinematics, np.ndarray, np.ndarray, np.ndarray]:
+    """The kinematics, the segment lengths and every frame's strains of measured trajectories
+    (N, T, P·S, 3): the lengths from the strains at the chords' lengths along a few
+    trajectories' starts, then :func:`dataset_strains`. Returns (kinematics, lengths,
+    Z (N, T, nz), the frames' RMS point residuals (N, T))."""
+    S, P = int(num_segments), int(points_per_segment)
+    kin = StrainKinematics(S, P, modes=modes, substeps=substeps)
+    guess = _chord_lengths(points[:, 0], P, S)
+    few = points[:min(len(points), 8), :60]
+    Z0, _ = dataset_strains(kin, few, guess)
+    lengths = kin.fit_lengths(few[:, 10::10].reshape(-1, P * S * 3), guess,
+                              Z0[:, 10::10].reshape(-1, kin.nz))
+    Z, residual = dataset_strains(kin, points, lengths, progress)
+    return kin, lengths, Z, residual
 
 
 def _chord_lengths(points: np.ndarray, P: int, S: int) -> np.ndarray:
