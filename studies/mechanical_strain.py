@@ -52,7 +52,7 @@ def run(robot, model, seed: int, steps: int, world) -> dict:
     from rodocp.random_streams import Stream
 
     target = random_target(robot, seed, stream=Stream.TUNING_TARGETS)
-    ctl = StrainRTI(model, **STRAIN_RTI_SETTINGS.kwargs())
+    ctl = StrainRTI(model, **STRAIN_RTI_SETTINGS)
     t0 = time.perf_counter()
     res = run_closed_loop(robot, ctl, target, steps, sensor=world.sensor(10, run=seed))
     return {"seed": seed, "commit": code_version(),
@@ -111,8 +111,8 @@ def main(argv=None) -> int:
                                  f"{args.trajectories}.zarr"
         settings = CollectionSettings(trajectories=args.trajectories, steps=250, seed=1,
                                       noise_mm=world.noise_mm)
-        if not path.exists():
-            collect(robot, path, settings, progress=False)
+        # continued, not trusted, when it exists: an interrupted collection leaves fewer
+        collect(robot, path, settings, progress=False, resume=path.exists())
         data = TrajectoryDataset(path)
         held_out = max(2, args.trajectories // 10)
         cell = {"robot": robot.name, "segments": n, "models": {}}

@@ -86,6 +86,8 @@ class MechanicalStrainModel:
         self.lengths = np.asarray(self.lengths, float)
         self.gravity = np.asarray(self.gravity, float)
         self._hessian = self._kinetic = self._jacobian = None
+        self.last_inertia: np.ndarray | None = None
+        """M(z₀) of the last :meth:`step`."""
 
     @property
     def num_inputs(self) -> int:
@@ -137,15 +139,19 @@ class MechanicalStrainModel:
             self._kinetic = _kinetic_gradient_function(self.kinematics)
         return self._kinetic(z, v, self.lengths)[0].ravel()
 
-    def step(self, z0: np.ndarray, zm1: np.ndarray, u: np.ndarray, w: np.ndarray | None = None
+    def step(self, z0: np.ndarray, zm1: np.ndarray, u: np.ndarray, w: np.ndarray | None = None,
+             *, previous_inertia: np.ndarray | None = None
              ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """z₁ of one step from the state (z₀, z₋₁) with input u (and a constant ``w`` added to
         the strain update), and its sensitivities (∂z₁/∂z₀, ∂z₁/∂z₋₁, ∂z₁/∂u) with the
-        step's inertia frozen (module docstring). Raises :class:`StepFailed` on a non-finite
-        or singular step."""
+        step's inertia frozen (module docstring). ``previous_inertia``: M(z₋₁) if known (the
+        last step's ``last_inertia``, along a rollout). Raises :class:`StepFailed` on a
+        non-finite or singular step."""
         h = self.dt
         M0, g0, G0 = self.inertia(z0)
-        Mm = self.inertia(zm1, gravity=False)[0]
+        self.last_inertia = M0
+        Mm = (self.inertia(zm1, gravity=False)[0] if previous_inertia is None
+              else previous_inertia)
         v0 = (z0 - zm1) / h
         A = M0 + h * self.D + h ** 2 * self.K
         rhs = Mm @ v0 + h * (self._kinetic_gradient(z0, v0) - g0 - self.K @ z0
@@ -215,8 +221,8 @@ class MechanicalStrainModel:
         (as the rod's Kelvin–Voigt bending in an orthogonal Legendre basis: 2 · nz numbers),
         the damping kept ≥ 0 (a negative one, which the fit finds where the implicit step's
         own numerical damping exceeds the rod's, made the closed loops of a model fitted on
-        noisy data diverge), or ``"full"`` matrices. ``smoothing``: the Savitzky–Golay window (frames, cubic) of the
-        strains before the differences (0: none).
+        noisy data diverge), or ``"full"`` matrices. ``smoothing``: the Savitzky–Golay
+        window (frames, cubic) of the strains before the differences (0: none).
         The strains, lengths and kinematics are the linear strain model's
         (:meth:`~rodocp.learned.model.StrainModel.fit_arrays`)."""
         from rodocp.learned.model import ridge_least_squares, strain_coordinates

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from rodocp._buffered import BufferedFunction
-from rodocp.learned.mechanics import StepFailed
+from rodocp.sim import SimulationError
 
 __all__ = ["MechanicalPrediction", "MechanicalSim"]
 
@@ -50,11 +50,14 @@ class MechanicalSim:
 
     def step(self, tensions: np.ndarray) -> None:
         """One prediction step with ``tensions`` held; raises
-        :class:`~rodocp.learned.mechanics.StepFailed` and keeps the state if a step fails."""
+        :class:`~rodocp.learned.mechanics.StepFailed` (a
+        :class:`~rodocp.sim.SimulationError`) and keeps the state if a step fails."""
         z0, zm = self.x[:self.nz], self.x[self.nz:]
         u = np.asarray(tensions, float)
+        M_prev = None
         for _ in range(self.substeps):
-            z1, _ = self.model.step(z0, zm, u, self.disturbance)
+            z1, _ = self.model.step(z0, zm, u, self.disturbance, previous_inertia=M_prev)
+            M_prev = self.model.last_inertia
             z0, zm = z1, z0
         self.x = np.concatenate([z0, zm])
 
@@ -115,11 +118,14 @@ class MechanicalPrediction:
         Sx0, Sxm = np.eye(nz, 2 * nz), np.eye(nz, 2 * nz, nz)
         SU = np.zeros((self.horizon, nz, self.nv))
         SX = np.zeros((self.horizon, nz, 2 * nz))
+        M_prev = None  # M(z_{k−1}), known from the step before
         try:
             for k, b in enumerate(self.block_of_step):
                 cols = slice(b * m, (b + 1) * m)
                 for _ in range(s):
-                    z1, (A0, Am, Bu) = self.model.step(z0, zm, V[b], w)
+                    z1, (A0, Am, Bu) = self.model.step(z0, zm, V[b], w,
+                                                       previous_inertia=M_prev)
+                    M_prev = self.model.last_inertia
                     if sensitivities:
                         Su1 = A0 @ Su0 + Am @ Sum
                         Su1[:, cols] += Bu
@@ -129,7 +135,7 @@ class MechanicalPrediction:
                 Z[k] = z0
                 if sensitivities:
                     SU[k], SX[k] = Su0, Sx0
-        except StepFailed:
+        except SimulationError:  # the model's StepFailed
             self.steps_failed += 1
             nan = np.full(self.horizon * self.ny, np.nan)
             return nan, (np.zeros((nan.size, self.nv)) if sensitivities else None)
