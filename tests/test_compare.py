@@ -189,15 +189,16 @@ def test_compare_runs_its_closed_loops_on_a_dask_cluster(robot_toml, tmp_path, c
 
 def test_each_learned_controller_names_the_model_it_needs(tmp_path):
     from rodocp.compare.controllers import CONTROLLERS, resolve_controllers
-    from rodocp.compare.data import STRAIN_KINDS, ensure_true_model
+    from rodocp.compare.data import MECHANICAL, STRAIN_KINDS, ensure_true_model
 
-    names = resolve_controllers("strain-rti,strain-dagger")
-    assert [CONTROLLERS[n].model for n in names] == list(STRAIN_KINDS)
+    names = resolve_controllers("strain-rti,strain-dagger,strain-mechanical")
+    assert [CONTROLLERS[n].model for n in names] == [*STRAIN_KINDS, MECHANICAL]
     # every data-driven controller's model is a kind ensure_true_model makes
-    assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {"koopman", *STRAIN_KINDS,
-                                                                        "calibrated"}
+    assert {s.model for s in CONTROLLERS.values() if s.data_driven} == {
+        "koopman", *STRAIN_KINDS, MECHANICAL, "calibrated"}
     with pytest.raises(ValueError, match="kind must be one of koopman, strain, "
-                                         "strain-dagger, calibrated, got 'neural'"):
+                                         "strain-dagger, strain-mechanical, calibrated, got "
+                                         "'neural'"):
         ensure_true_model(tmp_path, None, world("ideal", 0), 6, kind="neural")
 
 

@@ -109,3 +109,22 @@ def test_a_state_gain_outside_its_range_is_refused():
     model = _known_model(np.random.default_rng(2))
     with pytest.raises(ValueError, match="state_gain must be in"):
         StrainRTI(model, dt=0.02, state_gain=0.0)
+
+
+def test_the_comparison_fits_and_caches_the_mechanical_model_of_a_true_robot(tmp_path):
+    from rodocp.compare.controllers import CONTROLLERS, STRAIN_MECHANICAL
+    from rodocp.compare.data import MECHANICAL, ensure_true_data, ensure_true_model
+    from rodocp.compare.world import world
+
+    plant = rodocp.load_robot("tendon_1seg")
+    w = world("ideal", 0)
+    ensure_true_data(tmp_path, plant, w, 6)
+    model = ensure_true_model(tmp_path, plant, w, 6, kind=MECHANICAL)
+    assert isinstance(model, MechanicalStrainModel)
+    assert "mechanical strain model" in model.describe() and model.provenance["validation"]
+    again = ensure_true_model(tmp_path, plant, w, 6, kind=MECHANICAL)  # from its file
+    np.testing.assert_array_equal(again.K, model.K)
+    with pytest.raises(ValueError, match="fitted on data of robot"):
+        again.check_robot(rodocp.load_robot("tendon_2seg"))
+    controller = CONTROLLERS[STRAIN_MECHANICAL].build(plant, plant, None, model)
+    assert isinstance(controller, StrainRTI) and controller.strain_model is model

@@ -259,6 +259,19 @@ class StrainRTISettings(PredictiveSettings):
 
 
 @dataclass(frozen=True)
+class MechanicalStrainRTISettings(StrainRTISettings):
+    """The RTI on the mechanical strain model (:class:`rodocp.learned.StrainRTI` on a
+    :class:`rodocp.learned.mechanics.MechanicalStrainModel`)."""
+
+    def describe(self) -> str:
+        return (f"real-time iteration ({self.solver}) on the true robot's mechanical strain "
+                f"model (Lagrangian inertia and centrifugal forces from the exact kinematics, "
+                f"learned damping, stiffness and actuation; its state measured), "
+                f"{self._horizon()}; its settings are the linear strain RTI's, its model's "
+                f"chosen on the 2-segment tuning targets")
+
+
+@dataclass(frozen=True)
 class OptimumSettings:
     """The window's optimal open-loop plan (:class:`rodocp.control.optimum.OptimalPlan`)."""
 

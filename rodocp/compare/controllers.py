@@ -22,6 +22,7 @@ from rodocp.compare.controller_settings import (
     HoldSettings,
     IpoptSettings,
     KoopmanMPCSettings,
+    MechanicalStrainRTISettings,
     OptimumSettings,
     OracleOptimumSettings,
     OracleRTISettings,
@@ -29,7 +30,11 @@ from rodocp.compare.controller_settings import (
     RTISettings,
     StrainRTISettings,
 )
-from rodocp.compare.settings import RECOLLECTION_SETTINGS, STRAIN_MODEL_SETTINGS
+from rodocp.compare.settings import (
+    MECHANICAL_MODEL_SETTINGS,
+    RECOLLECTION_SETTINGS,
+    STRAIN_MODEL_SETTINGS,
+)
 from rodocp.robot import Robot
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "ALIASES", "DEFAULT_CONTROLLERS", "MPC_SETTINGS",
@@ -164,6 +169,7 @@ RTI_CALIBRATED = "NMPC, RTI (refresh 3) on the calibrated robot"
 RTI_ORACLE = "NMPC, RTI (refresh 3) on the true robot (oracle)"
 STRAIN_RTI = "learned strain model, RTI"
 STRAIN_DAGGER = "learned strain model, closed-loop data, RTI"
+STRAIN_MECHANICAL = "mechanical strain model, RTI"
 QUASI_STATIC = "quasi-static"
 OPTIMUM = "optimum: open-loop plan over the window"
 OPTIMUM_ORACLE = "optimum on the true robot (oracle)"
@@ -180,6 +186,8 @@ _ENTRIES = [
                     model="strain"),
     ControllerEntry("strain-dagger", STRAIN_DAGGER, _STRAIN_RTI, _strain_rti, data_driven=True,
                     model="strain-dagger"),
+    ControllerEntry("strain-mechanical", STRAIN_MECHANICAL, MechanicalStrainRTISettings(),
+                    _strain_rti, data_driven=True, model="strain-mechanical"),
     ControllerEntry("nmpc-ipopt", NMPC, IpoptSettings(), _ipopt),
     ControllerEntry("rti", RTI, _RTI, _rti),
     ControllerEntry("rti-short", RTI_SHORT,
@@ -299,5 +307,6 @@ def settings_record(trajectories: int) -> dict:
             "nmpc": NMPC_SETTINGS, "rti": RTI_SETTINGS,
             "strain_model": STRAIN_MODEL_SETTINGS, "strain_rti": STRAIN_RTI_SETTINGS,
             "recollection": RECOLLECTION_SETTINGS,
+            "mechanical_strain_model": MECHANICAL_MODEL_SETTINGS,
             "rti_short": RTI_SHORT_SETTINGS,
             "controllers": {n: e.record() for n, e in CONTROLLERS.items()}}

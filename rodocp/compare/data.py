@@ -29,7 +29,8 @@ from rodocp.control.scenario import Scenario
 from rodocp.koopman.model import KoopmanModel
 from rodocp.robot import Robot
 
-__all__ = ["STRAIN_KINDS", "MODEL_KINDS", "collection_settings", "model_settings", "settings_hash",
+__all__ = ["STRAIN_KINDS", "MECHANICAL", "MODEL_KINDS", "collection_settings", "model_settings",
+           "settings_hash",
            "data_path", "ensure_true_data", "true_model_file", "ensure_true_model",
            "true_model_descriptions", "strain_model_record"]
 
@@ -38,7 +39,10 @@ STRAIN_KINDS = ("strain", "strain-dagger")
 CALIBRATED = "calibrated"
 """The kind of :func:`ensure_true_model` that is the nominal robot calibrated on the data
 (:func:`rodocp.calibrate.calibrate`)."""
-MODEL_KINDS = ("koopman", *STRAIN_KINDS, CALIBRATED)
+MECHANICAL = "strain-mechanical"
+"""The kind of :func:`ensure_true_model` that is the mechanical strain model
+(:class:`rodocp.learned.mechanics.MechanicalStrainModel`)."""
+MODEL_KINDS = ("koopman", *STRAIN_KINDS, MECHANICAL, CALIBRATED)
 """Every kind of model of :func:`ensure_true_model`."""
 
 
@@ -74,6 +78,10 @@ def model_settings(kind: str, w: Scenario) -> dict:
         from rodocp.compare.settings import CALIBRATION_SETTINGS
 
         return {"kind": kind, **CALIBRATION_SETTINGS.record()}
+    if kind == MECHANICAL:
+        from rodocp.compare.settings import MECHANICAL_MODEL_SETTINGS
+
+        return {"kind": kind, **MECHANICAL_MODEL_SETTINGS, "validation_fraction": 0.1}
     strain = {"kind": "strain", **STRAIN_MODEL_SETTINGS, "validation_fraction": 0.1}
     if kind == "strain":
         return strain
@@ -160,6 +168,8 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
 
     if kind in STRAIN_KINDS:
         return _ensure_strain_model(data, plant, w, trajectories, report, kind)
+    if kind == MECHANICAL:
+        return _ensure_mechanical_model(data, plant, w, trajectories, report)
     if kind == CALIBRATED:
         return _ensure_calibrated(data, plant, w, trajectories, report, nominal)
     if kind != "koopman":
@@ -226,6 +236,29 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
     return model
 
 
+def _ensure_mechanical_model(data, plant: Robot, w: Scenario, trajectories: int,
+                             report: bool):
+    """The mechanical strain model of a world's true robot, fitted on the first 90 % of its
+    data (gravity: the robot's, which is physics, not learned)."""
+    from rodocp.dataset import TrajectoryDataset
+    from rodocp.learned.mechanics import MechanicalStrainModel
+
+    path = true_model_file(data, plant, w, trajectories, MECHANICAL)
+    if path.is_file():
+        model = MechanicalStrainModel.load(path)
+        model.check_robot(plant)
+        return model
+    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
+    settings = dict(model_settings(MECHANICAL, w))
+    del settings["kind"]
+    model = MechanicalStrainModel.fit(ds, gravity=plant.gravity, **settings)
+    model.save(path)
+    if report:
+        print(f"fitted the mechanical strain model of {plant.name} ({world_key(w)}): "
+              f"{model.describe()}", flush=True)
+    return model
+
+
 def _ensure_calibrated(data, plant: Robot, w: Scenario, trajectories: int, report: bool,
                        nominal: Robot | None) -> Robot:
     """The nominal robot calibrated on the true robot's data, cached as its TOML."""
@@ -275,6 +308,14 @@ def true_model_descriptions(data: str | Path, plants: dict[str, tuple[Robot, Sce
             path = true_model_file(data, plant, w, trajectories, kind)
             if path.is_file():
                 out[f"{label}, {kind} model"] = strain_model_record(StrainModel.load(path))
+        path = true_model_file(data, plant, w, trajectories, MECHANICAL)
+        if path.is_file():
+            from rodocp.learned.mechanics import MechanicalStrainModel
+
+            model = MechanicalStrainModel.load(path)
+            out[f"{label}, {MECHANICAL} model"] = {
+                "description": model.describe(),
+                "held_out_open_loop": model.provenance.get("validation")}
     return out
 
 

@@ -8,7 +8,7 @@ The controllers' settings are in :mod:`rodocp.compare.controllers`.
 from __future__ import annotations
 
 __all__ = ["DATA_TRAJECTORIES", "DATA_STEPS", "KOOPMAN_MODEL_SETTINGS", "STRAIN_MODEL_SETTINGS",
-           "RECOLLECTION_SETTINGS", "CALIBRATION_SETTINGS"]
+           "RECOLLECTION_SETTINGS", "CALIBRATION_SETTINGS", "MECHANICAL_MODEL_SETTINGS"]
 
 DATA_TRAJECTORIES = 160
 """Ramp-and-hold trajectories collected from each true robot for its Koopman model (the
@@ -32,6 +32,13 @@ STRAIN_MODEL_SETTINGS = {"modes": 3, "delays": (8, 8), "ridge": 1e-6}
 per curvature direction and segment, 8 strain and 8 input lags at the data's 10 ms step. On
 the 1-segment robot (60 trajectories, held-out) 8 lags cut the 10-step open-loop error from
 5.9 mm (2 lags) to 2.6 mm, and the closed loop's residual oscillation with them."""
+
+MECHANICAL_MODEL_SETTINGS = {"modes": 3, "smoothing": 9, "structure": "diagonal",
+                             "ridge": 1e-6}
+"""The mechanical strain model (:class:`rodocp.learned.mechanics.MechanicalStrainModel`): 3
+Legendre modes, strains smoothed over 9 frames, each strain's own damping (≥ 0) and stiffness.
+Chosen on the 2-segment robot's data and tuning targets (``studies/mechanical_strain.py``)."""
+
 
 def _calibration_settings():
     from rodocp.calibrate import CalibrationSettings

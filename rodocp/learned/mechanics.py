@@ -209,6 +209,44 @@ class MechanicalStrainModel:
 
     # -- fitting --------------------------------------------------------------------------------
     @classmethod
+    def fit(cls, dataset, *, gravity, validation_fraction: float = 0.1,
+            **settings) -> MechanicalStrainModel:
+        """Learn the model from a :class:`~rodocp.dataset.TrajectoryDataset`'s measured points
+        and tensions (``gravity``: the robot's vector, m/s²), its trailing
+        ``validation_fraction`` of trajectories held out; ``settings`` as
+        :meth:`fit_arrays`'s."""
+        robot = dataset.attrs["robot"]
+        points = dataset.array("points")
+        held = int(round(validation_fraction * len(points))) if len(points) > 1 else 0
+        model = cls.fit_arrays(points, dataset.array("tensions"),
+                               dt=float(dataset.settings["dt"]),
+                               num_segments=len(robot["segments"]),
+                               points_per_segment=int(dataset.settings["points_per_segment"]),
+                               gravity=gravity, validation_trajectories=held, **settings)
+        model.provenance.update({
+            "dataset": str(Path(dataset.path).name), "dataset_robot_hash": dataset.robot_hash,
+            "robot": robot["name"], "dynamics": robot.get("dynamics", {})})
+        return model
+
+    def check_robot(self, robot) -> None:
+        """Raise ValueError unless the model was fitted on data of ``robot``."""
+        fitted = self.provenance.get("dataset_robot_hash")
+        if fitted is not None and fitted != robot.spec_hash():
+            raise ValueError(f"mechanical strain model fitted on data of robot "
+                             f"{self.provenance.get('robot')!r}, not of {robot.name!r}")
+
+    def describe(self) -> str:
+        """One line on how the model was made."""
+        p = self.provenance
+        val = p.get("validation") or {}
+        return (f"mechanical strain model, {p.get('modes')} Legendre modes/direction/segment, "
+                f"{p.get('structure')} damping and stiffness, {p.get('trajectories')} "
+                f"trajectories of {p.get('robot')!r}; equation residual "
+                f"{p.get('equation_rms', 0) / max(p.get('equation_target_rms', 1), 1e-12):.2g}"
+                f" of its terms; held-out open-loop RMS " + ", ".join(
+                    f"{k[1:-7]} steps {v:.3g} mm" for k, v in val.items()))
+
+    @classmethod
     def fit_arrays(cls, points: np.ndarray, tensions: np.ndarray, *, dt: float,
                    num_segments: int, points_per_segment: int, gravity, modes: int = 3,
                    substeps: int = 2, ridge: float = 1e-6, smoothing: int = 9,
