@@ -43,14 +43,12 @@ from scipy.linalg import lu_factor, lu_solve
 from rodocp.learned.kinematics import StrainKinematics
 from rodocp.sim import SimulationError
 
-_lu = lu_factor
-_solve = lu_solve
-
 __all__ = ["MechanicalStrainModel", "StepFailed"]
 
 
 class StepFailed(SimulationError):
-    """The implicit step's Newton did not converge."""
+    """A step of the model was singular or left the finite numbers (a
+    :class:`~rodocp.sim.SimulationError`, as the rod's failed steps)."""
 
 
 @dataclass
@@ -117,7 +115,8 @@ class MechanicalStrainModel:
         return M, g, self._gravity_jacobian(z)
 
     def _gravity_jacobian(self, z: np.ndarray) -> np.ndarray:
-        """∂g/∂z: the potential's Hessian (zero without gravity; compiled once per layout)."""
+        """∂g/∂z: the potential's Hessian (zero without gravity; a CasADi function built on
+        first use)."""
         nz = self.kinematics.nz
         if not np.any(self.gravity):
             return np.zeros((nz, nz))
@@ -158,8 +157,8 @@ class MechanicalStrainModel:
                              + self.B @ u + self.b)
         with np.errstate(all="ignore"):
             try:
-                lu = _lu(A, check_finite=True)
-                v1 = _solve(lu, rhs)
+                lu = lu_factor(A, check_finite=True)
+                v1 = lu_solve(lu, rhs)
             except (np.linalg.LinAlgError, ValueError) as err:
                 raise StepFailed(f"the mechanical strain step failed: {err}") from None
         z1 = z0 + h * v1
@@ -168,7 +167,7 @@ class MechanicalStrainModel:
         if not np.all(np.isfinite(z1)):
             raise StepFailed("the mechanical strain step left the finite numbers")
         nz = z0.size
-        dv = _solve(lu, np.hstack([Mm / h - h * (self.K + G0), -Mm / h, h * self.B]))
+        dv = lu_solve(lu, np.hstack([Mm / h - h * (self.K + G0), -Mm / h, h * self.B]))
         return z1, (np.eye(nz) + h * dv[:, :nz], h * dv[:, nz:2 * nz], h * dv[:, 2 * nz:])
 
     def steady_strain(self, u: np.ndarray, z0: np.ndarray | None = None) -> np.ndarray:
