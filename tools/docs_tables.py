@@ -122,7 +122,7 @@ PERFORMANCE_TOPICS = (
     ("Simulator and statics", ("simulate", "statics", "intervals", "cflags", "parameters",
                                "robustness")),
     ("Nonlinear MPC on the rod model", ("nmpc", "prediction_model")),
-    ("Koopman MPC and learned models", ("mpc", "learned_rti")),
+    ("Koopman MPC and learned models", ("mpc", "learned_rti", "mechanical_rollout")),
     ("Data collection", ("collect",)),
     ("Calibration", ("calibration",)),
 )

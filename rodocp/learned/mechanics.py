@@ -38,9 +38,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from rodocp.learned.kinematics import StrainKinematics
+from rodocp.rod.newton import dense_lu, dense_solve
 from rodocp.sim import SimulationError
 
 __all__ = ["MechanicalStrainModel", "StepFailed"]
@@ -155,19 +155,20 @@ class MechanicalStrainModel:
         A = M0 + h * self.D + h ** 2 * self.K
         rhs = Mm @ v0 + h * (self._kinetic_gradient(z0, v0) - g0 - self.K @ z0
                              + self.B @ u + self.b)
-        with np.errstate(all="ignore"):
-            try:
-                lu = lu_factor(A, check_finite=True)
-                v1 = lu_solve(lu, rhs)
-            except (np.linalg.LinAlgError, ValueError) as err:
-                raise StepFailed(f"the mechanical strain step failed: {err}") from None
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(rhs))):
+            raise StepFailed("the mechanical strain step left the finite numbers")
+        try:  # LAPACK directly: scipy's wrappers cost a third of a rollout (2 segments)
+            lu = dense_lu(A)
+        except np.linalg.LinAlgError as err:
+            raise StepFailed(f"the mechanical strain step is singular: {err}") from None
+        v1 = dense_solve(*lu, rhs)
         z1 = z0 + h * v1
         if w is not None:
             z1 = z1 + w
         if not np.all(np.isfinite(z1)):
             raise StepFailed("the mechanical strain step left the finite numbers")
         nz = z0.size
-        dv = lu_solve(lu, np.hstack([Mm / h - h * (self.K + G0), -Mm / h, h * self.B]))
+        dv = dense_solve(*lu, np.hstack([Mm / h - h * (self.K + G0), -Mm / h, h * self.B]))
         return z1, (np.eye(nz) + h * dv[:, :nz], h * dv[:, nz:2 * nz], h * dv[:, 2 * nz:])
 
     def steady_strain(self, u: np.ndarray, z0: np.ndarray | None = None) -> np.ndarray:
