@@ -23,13 +23,11 @@ from _results import row, verdict, write
 
 import rodocp
 from rodocp.calibrate import (
-    _DIFF_STEP,
     DEFAULT_PARAMETERS,
     CalibrationSettings,
+    _differences,
     _jacobian,
     _names,
-    _residual,
-    _robot,
     calibrate,
 )
 from rodocp.collect import CollectionSettings, collect
@@ -38,18 +36,6 @@ from rodocp.dataset import TrajectoryDataset
 
 SPEEDUP_TARGET = 3.0
 """The sensitivity Jacobian against forward differences on 3 segments, at least."""
-
-
-def differences(nominal, names, x, *args) -> np.ndarray:
-    """The forward-difference Jacobian as the least squares build it (``diff_step``)."""
-    r0 = _residual(_robot(nominal, names, x), *args)
-    J = np.zeros((r0.size, len(names)))
-    for j in range(len(names)):
-        h = _DIFF_STEP * max(1.0, abs(x[j]))
-        xj = x.copy()
-        xj[j] += h
-        J[:, j] = (_residual(_robot(nominal, names, xj), *args) - r0) / h
-    return J
 
 
 def timed(f, repeats: int, *args) -> tuple[float, object]:
@@ -87,7 +73,7 @@ def main() -> None:
             window = (points[:args.trajectories], tensions[:args.trajectories], args.steps,
                       data.settings["points_per_segment"], data.settings["dt"])
             _jacobian(nominal, names, x, *window)  # compiles the sensitivities, once
-            t_fd, J_fd = timed(differences, args.repeats, nominal, names, x, *window)
+            t_fd, J_fd = timed(_differences, args.repeats, nominal, names, x, *window)
             t_s, (J_s, _) = timed(_jacobian, args.repeats, nominal, names, x, *window)
             gap = float(np.abs(J_s - J_fd).max() / np.abs(J_s).max())
             fits = {}

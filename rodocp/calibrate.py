@@ -270,15 +270,23 @@ def _jacobian(nominal: Robot, names, x: np.ndarray, points: np.ndarray, tensions
             J[i] = out.sensitivity  # zero after a failed step, where the residual is constant
             continue
         fallbacks += 1
-        args = (points[i:i + 1], tensions[i:i + 1], steps, points_per_segment, dt)
-        r0 = _residual(robot, *args)
-        for j in range(len(names)):
-            h = _DIFF_STEP * max(1.0, abs(x[j]))
-            xj = x.copy()
-            xj[j] += h
-            J[i, :, :, j] = ((_residual(_robot(nominal, names, xj), *args) - r0) / h).reshape(
-                steps, -1)
+        J[i] = _differences(nominal, names, x, points[i:i + 1], tensions[i:i + 1], steps,
+                            points_per_segment, dt).reshape(steps, -1, len(names))
     return J.reshape(-1, len(names)), fallbacks
+
+
+def _differences(nominal: Robot, names, x: np.ndarray, *windows) -> np.ndarray:
+    """∂:func:`_residual`/∂x by forward differences, as the least squares' ``"2-point"``
+    Jacobian with ``diff_step`` :data:`_DIFF_STEP` takes them (``windows``: the residual's
+    arguments after the robot)."""
+    r0 = _residual(_robot(nominal, names, x), *windows)
+    J = np.zeros((r0.size, len(names)))
+    for j in range(len(names)):
+        h = _DIFF_STEP * max(1.0, abs(x[j]))
+        xj = x.copy()
+        xj[j] += h
+        J[:, j] = (_residual(_robot(nominal, names, xj), *windows) - r0) / h
+    return J
 
 
 SLOPPY = 1e-6
