@@ -166,10 +166,8 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
     from rodocp.koopman import Lifting
     from rodocp.koopman.quality import KoopmanFitWarning
 
-    if kind in STRAIN_KINDS:
+    if kind in (*STRAIN_KINDS, MECHANICAL):
         return _ensure_strain_model(data, plant, w, trajectories, report, kind)
-    if kind == MECHANICAL:
-        return _ensure_mechanical_model(data, plant, w, trajectories, report)
     if kind == CALIBRATED:
         return _ensure_calibrated(data, plant, w, trajectories, report, nominal)
     if kind != "koopman":
@@ -199,16 +197,23 @@ def ensure_true_model(data: str | Path, plant: Robot, w: Scenario, trajectories:
 
 def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, report: bool,
                          kind: str):
+    """A strain model of a world's true robot (a kind of :data:`STRAIN_KINDS`, or
+    :data:`MECHANICAL`: the mechanical one, its gravity the robot's, which is physics, not
+    learned), fitted on the first 90 % of its data."""
     from rodocp.dataset import TrajectoryDataset
     from rodocp.learned import StrainModel
+    from rodocp.learned.mechanics import MechanicalStrainModel
 
     path = true_model_file(data, plant, w, trajectories, kind)
     if path.is_file():
-        model = StrainModel.load(path)
+        model = (MechanicalStrainModel if kind == MECHANICAL else StrainModel).load(path)
         model.check_robot(plant)
         return model
     ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
-    if kind == "strain":
+    if kind == MECHANICAL:
+        settings = {k: v for k, v in model_settings(kind, w).items() if k != "kind"}
+        model = MechanicalStrainModel.fit(ds, gravity=plant.gravity, **settings)
+    elif kind == "strain":
         settings = model_settings(kind, w)
         model = StrainModel.fit(ds, validation_fraction=settings["validation_fraction"],
                                 **STRAIN_MODEL_SETTINGS)
@@ -232,29 +237,6 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
     model.save(path)
     if report:
         print(f"fitted the {kind} model of {plant.name} ({world_key(w)}): "
-              f"{model.describe()}", flush=True)
-    return model
-
-
-def _ensure_mechanical_model(data, plant: Robot, w: Scenario, trajectories: int,
-                             report: bool):
-    """The mechanical strain model of a world's true robot, fitted on the first 90 % of its
-    data (gravity: the robot's, which is physics, not learned)."""
-    from rodocp.dataset import TrajectoryDataset
-    from rodocp.learned.mechanics import MechanicalStrainModel
-
-    path = true_model_file(data, plant, w, trajectories, MECHANICAL)
-    if path.is_file():
-        model = MechanicalStrainModel.load(path)
-        model.check_robot(plant)
-        return model
-    ds = TrajectoryDataset(data_path(data, plant, w, trajectories), plant)
-    settings = dict(model_settings(MECHANICAL, w))
-    del settings["kind"]
-    model = MechanicalStrainModel.fit(ds, gravity=plant.gravity, **settings)
-    model.save(path)
-    if report:
-        print(f"fitted the mechanical strain model of {plant.name} ({world_key(w)}): "
               f"{model.describe()}", flush=True)
     return model
 

@@ -31,7 +31,6 @@ in the inputs for the step's inertia, first order in the configuration's change 
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from rodocp.learned.kinematics import StrainKinematics
+from rodocp.learned.model import FittedOnData, ridge_least_squares, strain_coordinates
 from rodocp.rod.newton import dense_lu, dense_solve
 from rodocp.sim import SimulationError
 
@@ -52,7 +52,7 @@ class StepFailed(SimulationError):
 
 
 @dataclass
-class MechanicalStrainModel:
+class MechanicalStrainModel(FittedOnData):
     """Second-order strain dynamics with Lagrangian inertia (module docstring).
 
     Attributes
@@ -79,6 +79,7 @@ class MechanicalStrainModel:
     gravity: np.ndarray
     dt: float
     provenance: dict[str, Any] = field(default_factory=dict)
+    what = "mechanical strain model"
 
     def __post_init__(self) -> None:
         self.lengths = np.asarray(self.lengths, float)
@@ -215,25 +216,13 @@ class MechanicalStrainModel:
         and tensions (``gravity``: the robot's vector, m/s²), its trailing
         ``validation_fraction`` of trajectories held out; ``settings`` as
         :meth:`fit_arrays`'s."""
-        robot = dataset.attrs["robot"]
         points = dataset.array("points")
         held = int(round(validation_fraction * len(points))) if len(points) > 1 else 0
         model = cls.fit_arrays(points, dataset.array("tensions"),
-                               dt=float(dataset.settings["dt"]),
-                               num_segments=len(robot["segments"]),
-                               points_per_segment=int(dataset.settings["points_per_segment"]),
-                               gravity=gravity, validation_trajectories=held, **settings)
-        model.provenance.update({
-            "dataset": str(Path(dataset.path).name), "dataset_robot_hash": dataset.robot_hash,
-            "robot": robot["name"], "dynamics": robot.get("dynamics", {})})
+                               **cls.dataset_arguments(dataset), gravity=gravity,
+                               validation_trajectories=held, **settings)
+        model.record_dataset(dataset)
         return model
-
-    def check_robot(self, robot) -> None:
-        """Raise ValueError unless the model was fitted on data of ``robot``."""
-        fitted = self.provenance.get("dataset_robot_hash")
-        if fitted is not None and fitted != robot.spec_hash():
-            raise ValueError(f"mechanical strain model fitted on data of robot "
-                             f"{self.provenance.get('robot')!r}, not of {robot.name!r}")
 
     def describe(self) -> str:
         """One line on how the model was made."""
@@ -263,8 +252,6 @@ class MechanicalStrainModel:
         window (frames, cubic) of the strains before the differences (0: none).
         The strains, lengths and kinematics are the linear strain model's
         (:meth:`~rodocp.learned.model.StrainModel.fit_arrays`)."""
-        from rodocp.learned.model import ridge_least_squares, strain_coordinates
-
         t0 = time.perf_counter()
         points = np.asarray(points, float)
         kin, lengths, Z_all, residual = strain_coordinates(
@@ -375,21 +362,15 @@ class MechanicalStrainModel:
         path = Path(path)
         np.savez(path, D=self.D, K=self.K, B=self.B, b=self.b, lengths=self.lengths,
                  gravity=self.gravity)
-        kin = self.kinematics
-        meta = {"num_segments": kin.num_segments, "points_per_segment": kin.points_per_segment,
-                "modes": kin.modes, "substeps": kin.substeps, "dt": self.dt,
-                "provenance": self.provenance}
-        Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
+        self.write_layout(path)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> MechanicalStrainModel:
         """Read a model written by :meth:`save`."""
         path = Path(path)
-        meta = json.loads(Path(f"{path}.json").read_text())
+        meta, kin = cls.layout_and_kinematics(path)
         a = np.load(path)
-        kin = StrainKinematics(meta["num_segments"], meta["points_per_segment"],
-                               modes=meta["modes"], substeps=meta["substeps"])
         return cls(kin, a["lengths"], a["D"], a["K"], a["B"], a["b"], a["gravity"], meta["dt"],
                    meta.get("provenance", {}))
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodocp._buffered import BufferedFunction
+from rodocp.learned.prediction import LearnedPrediction
 from rodocp.sim import SimulationError
 
 __all__ = ["MechanicalPrediction", "MechanicalSim"]
@@ -68,40 +68,19 @@ class MechanicalSim:
         self.x = np.asarray(state["x"], float).copy()
 
 
-class MechanicalPrediction:
+class MechanicalPrediction(LearnedPrediction):
     """Rollouts of a :class:`~rodocp.learned.mechanics.MechanicalStrainModel` with input and
-    state sensitivities (parameters as :class:`~rodocp.learned.prediction.LearnedPrediction`)."""
+    state sensitivities (parameters and checks as
+    :class:`~rodocp.learned.prediction.LearnedPrediction`, whose construction it shares)."""
 
     def __init__(self, model, dt: float, block_of_step: list[int], *,
                  points_per_segment: int = 10):
-        kin = model.kinematics
-        if points_per_segment != kin.points_per_segment:
-            raise ValueError(f"the model predicts {kin.points_per_segment} points per segment, "
-                             f"not {points_per_segment}")
-        ratio = float(dt) / model.dt
-        if not (ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
-            raise ValueError(f"dt ({dt!r}) must be a multiple of the model's step "
-                             f"({model.dt!r})")
-        self.model, self.dt = model, float(dt)
-        self.sim = MechanicalSim(model, int(round(ratio)))
-        self.block_of_step = list(block_of_step)
-        self.horizon = len(self.block_of_step)
-        self.num_blocks = max(self.block_of_step) + 1
-        self.m = model.num_inputs
-        self.nv = self.m * self.num_blocks
-        self.ny = kin.ny
-        self.compile_info = kin.compile_info
-        lengths = np.repeat(np.asarray(model.lengths, float)[:, None], self.horizon, axis=1)
-        self._points_jacobian = BufferedFunction(kin.mapped("points_jacobian", self.horizon),
-                                                 lengths)
-        self._points_only = BufferedFunction(kin.mapped("points", self.horizon), lengths)
-        self.last_rollout = None
-        self.steps_failed = 0
+        super().__init__(model, dt, block_of_step, points_per_segment=points_per_segment)
         self._J = self._SX = None
 
-    def points(self) -> np.ndarray:
-        """Points of the model's current state, flattened (3P,)."""
-        return self.model.points(self.sim.C @ self.sim.x)
+    @staticmethod
+    def _make_sim(model, substeps: int) -> MechanicalSim:
+        return MechanicalSim(model, substeps)
 
     def rollout(self, state: dict, blocks: np.ndarray, *, sensitivities: bool = True,
                 previous=None) -> tuple[np.ndarray, np.ndarray | None]:

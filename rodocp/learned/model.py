@@ -29,7 +29,7 @@ import numpy as np
 from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
-__all__ = ["StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
+__all__ = ["FittedOnData", "StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
            "ridge_least_squares", "strain_coordinates"]
 
 
@@ -57,8 +57,56 @@ def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarr
     return Z, rms
 
 
+class FittedOnData:
+    """What the strain models share (:class:`StrainModel`,
+    :class:`~rodocp.learned.mechanics.MechanicalStrainModel`): the data set they were fitted
+    on, in their provenance, and the layout their files record beside the coefficients."""
+
+    what = "strain model"
+    """How ``check_robot``'s error names the model."""
+
+    @staticmethod
+    def dataset_arguments(dataset) -> dict:
+        """A data set's time step, segments and points per segment, as ``fit_arrays`` takes
+        them."""
+        return {"dt": float(dataset.settings["dt"]),
+                "num_segments": len(dataset.attrs["robot"]["segments"]),
+                "points_per_segment": int(dataset.settings["points_per_segment"])}
+
+    def record_dataset(self, dataset) -> None:
+        """Add the data set (its file, robot and the robot's hash) to the provenance."""
+        robot = dataset.attrs["robot"]
+        self.provenance.update({
+            "dataset": str(Path(dataset.path).name), "dataset_robot_hash": dataset.robot_hash,
+            "robot": robot["name"], "dynamics": robot.get("dynamics", {})})
+
+    def check_robot(self, robot) -> None:
+        """Raise ValueError unless the model was fitted on data of ``robot``."""
+        fitted = self.provenance.get("dataset_robot_hash")
+        if fitted is not None and fitted != robot.spec_hash():
+            raise ValueError(f"{self.what} fitted on data of robot "
+                             f"{self.provenance.get('robot')!r} (hash {fitted[:12]}), not of "
+                             f"{robot.name!r} (hash {robot.spec_hash()[:12]})")
+
+    def write_layout(self, path: Path) -> None:
+        """``path.json``: the kinematics' layout, the time step and the provenance."""
+        kin = self.kinematics
+        meta = {"num_segments": kin.num_segments, "points_per_segment": kin.points_per_segment,
+                "modes": kin.modes, "substeps": kin.substeps, "dt": self.dt,
+                "provenance": self.provenance}
+        Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
+
+    @staticmethod
+    def layout_and_kinematics(path: Path) -> tuple[dict, StrainKinematics]:
+        """What :meth:`write_layout` wrote, and the kinematics it names."""
+        meta = json.loads(Path(f"{path}.json").read_text())
+        kin = StrainKinematics(meta["num_segments"], meta["points_per_segment"],
+                               modes=meta["modes"], substeps=meta["substeps"])
+        return meta, kin
+
+
 @dataclass
-class StrainModel:
+class StrainModel(FittedOnData):
     """Linear strain dynamics with exact kinematics, learned from measured trajectories.
 
     Attributes
@@ -171,16 +219,11 @@ class StrainModel:
         validation_fraction
             Trailing share of the trajectories held out for the recorded validation errors.
         """
-        robot = dataset.attrs["robot"]
         model = cls.fit_arrays(
             dataset.array("points"), dataset.array("tensions"),
-            dt=float(dataset.settings["dt"]), num_segments=len(robot["segments"]),
-            points_per_segment=int(dataset.settings["points_per_segment"]), modes=modes,
-            delays=delays, ridge=ridge, validation_fraction=validation_fraction,
-            progress=progress, substeps=substeps)
-        model.provenance.update({
-            "dataset": str(Path(dataset.path).name), "dataset_robot_hash": dataset.robot_hash,
-            "robot": robot["name"], "dynamics": robot.get("dynamics", {})})
+            **cls.dataset_arguments(dataset), modes=modes, delays=delays, ridge=ridge,
+            validation_fraction=validation_fraction, progress=progress, substeps=substeps)
+        model.record_dataset(dataset)
         return model
 
     @classmethod
@@ -247,14 +290,6 @@ class StrainModel:
         out["simulation_rms_mm"] = 1e3 * float(np.median(sims))
         return out
 
-    def check_robot(self, robot) -> None:
-        """Raise ValueError unless the model was fitted on data of ``robot``."""
-        fitted = self.provenance.get("dataset_robot_hash")
-        if fitted is not None and fitted != robot.spec_hash():
-            raise ValueError(f"strain model fitted on data of robot "
-                             f"{self.provenance.get('robot')!r} (hash {fitted[:12]}), not of "
-                             f"{robot.name!r} (hash {robot.spec_hash()[:12]})")
-
     def describe(self) -> str:
         """One line on how the model was made."""
         p = self.provenance
@@ -272,11 +307,7 @@ class StrainModel:
         provenance)."""
         path = Path(path)
         np.savez(path, A_z=self.A_z, B_u=self.B_u, lengths=self.lengths)
-        kin = self.kinematics
-        meta = {"num_segments": kin.num_segments, "points_per_segment": kin.points_per_segment,
-                "modes": kin.modes, "substeps": kin.substeps, "dt": self.dt,
-                "provenance": self.provenance}
-        Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
+        self.write_layout(path)
         return path
 
     @staticmethod
@@ -294,10 +325,8 @@ class StrainModel:
     def load(cls, path: str | Path) -> StrainModel:
         """Read a model written by :meth:`save`."""
         path = Path(path)
-        meta = json.loads(Path(f"{path}.json").read_text())
+        meta, kin = cls.layout_and_kinematics(path)
         arrays = np.load(path)
-        kin = StrainKinematics(meta["num_segments"], meta["points_per_segment"],
-                               modes=meta["modes"], substeps=meta["substeps"])
         return cls(kin, arrays["lengths"], arrays["A_z"], arrays["B_u"], meta["dt"],
                    meta.get("provenance", {}))
 

@@ -91,7 +91,7 @@ class LearnedPrediction:
             raise ValueError(f"dt ({dt!r}) must be a multiple of the model's step "
                              f"({model.dt!r})")
         self.model, self.dt = model, float(dt)
-        self.sim = LearnedSim(model, int(round(ratio)))
+        self.sim = self._make_sim(model, int(round(ratio)))
         self.block_of_step = list(block_of_step)
         self.horizon = len(self.block_of_step)
         self.num_blocks = max(self.block_of_step) + 1
@@ -107,6 +107,12 @@ class LearnedPrediction:
         self._points_only = BufferedFunction(kin.mapped("points", self.horizon), lengths)
         self.last_rollout = None  # the rod model's Newton starts: nothing to keep here
         self.steps_failed = 0
+
+    @staticmethod
+    def _make_sim(model, substeps: int) -> LearnedSim:
+        """The model run alongside the plant, one prediction step of ``substeps`` model steps
+        per ``step``."""
+        return LearnedSim(model, substeps)
 
     def points(self) -> np.ndarray:
         """Points of the model's current state, flattened (3P,)."""
