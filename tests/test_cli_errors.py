@@ -73,6 +73,16 @@ CASES = [
       "{tmp}/missing.npz"], "cannot read"),
     (["control", "tendon_2seg", "--controller", "strain-rti", "--strain-model",
       str(STRAIN_MODEL)], "1 segments and 3 tendons, tendon_2seg has 2 and 6"),
+    # a model of the other kind, and the calibrated robot's option (they had none)
+    (["control", "tendon_1seg", "--controller", "strain-mechanical", "--strain-model",
+      str(STRAIN_MODEL)], "is a strain model; --controller strain-mechanical needs a "
+                          "strain-mechanical model"),
+    (["control", "tendon_1seg", "--controller", "nmpc-calibrated"],
+     "--calibrated is required"),
+    (["control", "tendon_1seg", "--controller", "nmpc-calibrated", "--calibrated",
+      "{tmp}/bad.toml"], "--calibrated: cannot read"),
+    (["control", "tendon_1seg", "--controller", "nmpc-calibrated", "--calibrated",
+      "tendon_2seg"], "has 2 segments and 6 tendons, tendon_1seg has 1 and 3"),
     (["demo", "--trajectories", "1"], "--trajectories"),
     # a robot nothing can control, and a scheduler nobody answers at (issue #45)
     (["collect", "{tmp}/bare.toml", "--out", "{tmp}/a.zarr"], "has no tendons"),

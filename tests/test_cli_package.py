@@ -172,3 +172,35 @@ def test_control_and_compare_build_their_controllers_from_one_table(monkeypatch)
         assert built.pop("settings") == e.settings  # the comparison's, unchanged
     # an option that the controller has no setting for is refused, not ignored
     assert main(["control", "tendon_1seg", "--controller", "rti", "--max-iter", "3"]) == 2
+
+
+def test_control_runs_the_nmpc_on_the_calibrated_robot_of_calibrated(tmp_path, monkeypatch):
+    """``--calibrated TOML`` is the model of ``nmpc-calibrated`` (it asked for a strain model,
+    which it does not use); the plant stays the nominal robot (here: no scenario)."""
+    from dataclasses import replace
+
+    import rodocp
+    from rodocp.compare import controllers as ctl
+    from rodocp.robot import robot_to_toml
+
+    nominal = rodocp.load_robot("tendon_1seg")
+    stiffer = replace(nominal.segments[0].material,
+                      youngs_modulus=1.1 * nominal.segments[0].material.youngs_modulus)
+    calibrated = nominal.with_changes(
+        name="calibrated", segments=(replace(nominal.segments[0], material=stiffer),))
+    path = tmp_path / "calibrated.toml"
+    path.write_text(robot_to_toml(calibrated))
+    built = {}
+
+    def spy(settings, nominal, plant, target, model):
+        built.update(nominal=nominal, plant=plant, model=model)
+        raise ValueError("stop here")  # nothing needs to run
+
+    e = ctl.entry("nmpc-calibrated")
+    monkeypatch.setitem(ctl.CONTROLLERS, e.name,
+                        ctl.ControllerEntry(e.short, e.name, e.settings, spy,
+                                            data_driven=True, model=e.model))
+    assert main(["control", "tendon_1seg", "--controller", "nmpc-calibrated", "--calibrated",
+                 str(path), "--steps", "5"]) == 2
+    assert built["model"].segments[0].material.youngs_modulus == stiffer.youngs_modulus
+    assert built["plant"].spec_hash() == nominal.spec_hash()

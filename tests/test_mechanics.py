@@ -3,6 +3,8 @@ model's own trajectories, its rollout's sensitivities, and the real-time iterati
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -128,3 +130,34 @@ def test_the_comparison_fits_and_caches_the_mechanical_model_of_a_true_robot(tmp
         again.check_robot(rodocp.load_robot("tendon_2seg"))
     controller = CONTROLLERS[STRAIN_MECHANICAL].build(plant, plant, None, model)
     assert isinstance(controller, StrainRTI) and controller.strain_model is model
+
+
+def test_fit_and_control_take_the_mechanical_model_from_the_command_line(tmp_path, capsys):
+    """``rodocp fit --kind strain-mechanical`` writes the model that ``rodocp control
+    --controller strain-mechanical`` runs (it read every strain model as the linear one, and
+    no command fitted the mechanical one); either kind loads by what its file holds."""
+    from conftest import run
+
+    from rodocp.learned import StrainModel, load_strain_model, saved_kind
+
+    robot = rodocp.load_robot("tendon_1seg")
+    data = tmp_path / "d.zarr"
+    collect(robot, data, CollectionSettings(trajectories=6, steps=150, seed=2),
+            progress=False)
+    out = tmp_path / "m.npz"
+    code, text, err = run(["fit", data, "--kind", "strain-mechanical", "--out", out], capsys)
+    assert code == 0, err
+    assert "mechanical strain model" in text and "held-out open-loop RMS" in text
+    assert saved_kind(out) == "strain-mechanical"
+    assert isinstance(load_strain_model(out), MechanicalStrainModel)
+    linear = Path(__file__).parent / "data" / "strain_model_tendon_1seg.npz"
+    assert saved_kind(linear) == "strain" and isinstance(load_strain_model(linear), StrainModel)
+    assert StrainModel.read_layout(out) == {"kind": "strain-mechanical", "num_segments": 1,
+                                            "num_inputs": 3, "points_per_segment": 10}
+    code, text, err = run(["control", "tendon_1seg", "--controller", "strain-mechanical",
+                           "--strain-model", out, "--steps", "40"], capsys)
+    assert code == 0, err
+    assert "strain-mechanical: real-time iteration" in text and "0 failed solves" in text
+    np.savez(tmp_path / "other.npz", x=np.zeros(1))
+    with pytest.raises(ValueError, match="holds neither strain model"):
+        saved_kind(tmp_path / "other.npz")

@@ -48,12 +48,17 @@ def add_parser(sub) -> None:
                         "dynamics by the real-time iteration (one Gauss-Newton QP per re-plan, "
                         "sensitivities every 3 re-plans); rti: the same with exact "
                         "sensitivities at every re-plan; nmpc-ipopt: the same problem solved "
-                        "by IPOPT; strain-rti: the real-time iteration on a learned strain "
-                        "model (needs --strain-model); quasi-static: inverse statics by IPOPT "
-                        "each step; open-loop, oracle: tensions held")
+                        "by IPOPT; strain-rti, strain-mechanical: the real-time iteration "
+                        "on a learned strain model (need --strain-model); nmpc-calibrated: "
+                        "the nmpc on a calibrated robot (needs --calibrated); quasi-static: "
+                        "inverse statics by IPOPT each step; open-loop, oracle: tensions held")
     p.add_argument("--koopman", help="Koopman model (.npz from `rodocp fit`)")
     p.add_argument("--strain-model",
-                   help="learned strain model (.npz from `rodocp fit --kind strain`)")
+                   help="learned strain model (.npz from `rodocp fit --kind strain`, or "
+                        "`--kind strain-mechanical` for --controller strain-mechanical)")
+    p.add_argument("--calibrated",
+                   help="calibrated robot (.toml from `rodocp calibrate`) for --controller "
+                        "nmpc-calibrated; the plant stays the scenario's true robot")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--target-seed", type=int, default=0,
                         help="random static target: tensions U(0, u_max) from this seed")
@@ -145,16 +150,40 @@ def _entry_settings(args: argparse.Namespace):
         raise UserError(str(err)) from None
 
 
-def _load_model(args: argparse.Namespace, kind: str, plant, robot, world):
-    """The data-driven controller's model, from --koopman or --strain-model, checked against
-    the plant and the robot."""
-    from rodocp.koopman import KoopmanModel
-    from rodocp.learned import StrainModel
+MODEL_OPTIONS = {"koopman": "--koopman", "strain": "--strain-model",
+                 "strain-dagger": "--strain-model", "strain-mechanical": "--strain-model",
+                 "calibrated": "--calibrated"}
+"""The option that gives each kind of model (``ControllerEntry.model``)."""
 
-    option = "--koopman" if kind == "koopman" else "--strain-model"
-    path = args.koopman if kind == "koopman" else args.strain_model
+
+def _load_calibrated(args: argparse.Namespace, robot):
+    """The calibrated robot of --calibrated (a TOML of `rodocp calibrate`), checked to be a
+    copy of ``robot``'s topology."""
+    from rodocp.robot import load_robot
+
+    try:
+        model = load_robot(args.calibrated, dynamics=args.dynamics)
+    except (ValueError, KeyError, OSError) as err:
+        raise UserError(f"--calibrated: cannot read {args.calibrated}: {err}") from None
+    if (model.num_segments, model.num_tendons) != (robot.num_segments, robot.num_tendons):
+        raise UserError(f"--calibrated: {args.calibrated} has {model.num_segments} segments "
+                        f"and {model.num_tendons} tendons, {robot.name} has "
+                        f"{robot.num_segments} and {robot.num_tendons}")
+    return model
+
+
+def _load_model(args: argparse.Namespace, kind: str, plant, robot, world):
+    """The data-driven controller's model, from --koopman, --strain-model or --calibrated,
+    checked against the plant and the robot."""
+    from rodocp.koopman import KoopmanModel
+    from rodocp.learned import StrainModel, load_strain_model
+
+    option = MODEL_OPTIONS[kind]
+    path = getattr(args, option[2:].replace("-", "_"))
     if not path:
         raise UserError(f"{option} is required with --controller {args.controller}")
+    if kind == "calibrated":
+        return _load_calibrated(args, robot)
     try:  # a strain model's layout first: loading builds (and may compile) its kinematics
         if kind == "koopman":
             model = KoopmanModel.load(path)
@@ -164,11 +193,17 @@ def _load_model(args: argparse.Namespace, kind: str, plant, robot, world):
             segments, inputs = layout["num_segments"], layout["num_inputs"]
     except (ValueError, KeyError, OSError) as err:
         raise UserError(f"{option}: cannot read {path}: {err}") from None
+    if kind != "koopman":
+        wanted = "strain-mechanical" if kind == "strain-mechanical" else "strain"
+        if layout["kind"] != wanted:
+            raise UserError(f"{option}: {path} is a {layout['kind']} model; --controller "
+                            f"{args.controller} needs a {wanted} model (`rodocp fit --kind "
+                            f"{wanted}`)")
     if (segments, inputs) != (robot.num_segments, robot.num_tendons):
         raise UserError(f"{option}: {path} models {segments} segments and {inputs} tendons, "
                         f"{robot.name} has {robot.num_segments} and {robot.num_tendons}")
     if kind != "koopman":
-        model = StrainModel.load(path)
+        model = load_strain_model(path)
     try:
         model.check_robot(plant)  # a data-driven model learns the robot as it is
     except ValueError as err:

@@ -15,13 +15,17 @@ def add_parser(sub) -> None:
     p = add_command(sub, "fit", "fit a Koopman model to a trajectory dataset", [
         "rodocp fit data/3seg.zarr --out koopman_3seg.npz",
         "rodocp fit data/1seg.zarr --kind strain --out strain_1seg.npz",
+        "rodocp fit data/2seg.zarr --kind strain-mechanical --out mechanical_2seg.npz",
         "rodocp fit data/3seg.zarr --projection off --input u --alpha 0 --out plain.npz",
         "rodocp fit data/3seg.zarr --model tendon_3seg --alpha 1e-6 --out lasso.npz"])
     p.add_argument("data", help="dataset (.zarr) written by `rodocp collect`")
-    p.add_argument("--kind", choices=("koopman", "strain"), default="koopman",
-                   help="koopman (default) or strain: the learned strain model of "
-                        "`rodocp control --controller strain-rti` (its own lags, "
-                        "STRAIN_MODEL_SETTINGS; only --model, --dynamics and --out apply)")
+    p.add_argument("--kind", choices=("koopman", "strain", "strain-mechanical"),
+                   default="koopman",
+                   help="koopman (default); strain: the learned linear strain model of "
+                        "`rodocp control --controller strain-rti` (STRAIN_MODEL_SETTINGS); "
+                        "strain-mechanical: the mechanical strain model of --controller "
+                        "strain-mechanical (MECHANICAL_MODEL_SETTINGS, the gravity of the "
+                        "data set's robot). For both only --model, --dynamics and --out apply")
     p.add_argument("--input", choices=("u", "delta"), default="delta")
     p.add_argument("--projection", choices=("on", "off"), default="on")
     p.add_argument("--delays", type=int, default=2)
@@ -39,13 +43,22 @@ def add_parser(sub) -> None:
 
 
 def _fit_strain(data, args: argparse.Namespace) -> int:
-    from rodocp.compare.settings import STRAIN_MODEL_SETTINGS
+    from rodocp.compare.settings import MECHANICAL_MODEL_SETTINGS, STRAIN_MODEL_SETTINGS
     from rodocp.learned import StrainModel
+    from rodocp.learned.mechanics import MechanicalStrainModel
+    from rodocp.robot import robot_from_dict
 
-    model = StrainModel.fit(data, progress=args.progress, **STRAIN_MODEL_SETTINGS)
+    if args.kind == "strain":
+        model = StrainModel.fit(data, progress=args.progress, **STRAIN_MODEL_SETTINGS)
+        quality = f"; spectral radius {model.spectral_radius():.4f}"
+    else:  # gravity is physics, not learned: the robot's that made the data
+        gravity = robot_from_dict(data.attrs["robot"], args.data).gravity
+        model = MechanicalStrainModel.fit(data, gravity=gravity, progress=args.progress,
+                                          **MECHANICAL_MODEL_SETTINGS)
+        quality = ""  # its description gives the held-out errors
     model.save(args.out)
-    print(f"fit {model.describe()} in {model.provenance['fit_seconds']:.1f} s; spectral "
-          f"radius {model.spectral_radius():.4f}; wrote {args.out}")
+    print(f"fit {model.describe()} in {model.provenance['fit_seconds']:.1f} s{quality}; "
+          f"wrote {args.out}")
     return 0
 
 
@@ -59,7 +72,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     try:
         robot = load_robot(args.model, dynamics=args.dynamics) if args.model else None
         data = TrajectoryDataset(args.data, robot)
-        if args.kind == "strain":
+        if args.kind != "koopman":
             return _fit_strain(data, args)
         lifting = Lifting(num_segments=len(data.attrs["robot"]["segments"]),
                           points_per_segment=data.settings["points_per_segment"],

@@ -30,7 +30,7 @@ from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
 __all__ = ["FittedOnData", "StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
-           "ridge_least_squares", "strain_coordinates"]
+           "load_strain_model", "ridge_least_squares", "saved_kind", "strain_coordinates"]
 
 
 def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarray,
@@ -97,12 +97,46 @@ class FittedOnData:
         Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
 
     @staticmethod
+    def read_layout(path: str | Path) -> dict:
+        """A saved strain model's kind (:func:`saved_kind`), segments, inputs and points per
+        segment, without building its kinematics (which compiles them once per layout)."""
+        path = Path(path)
+        meta = json.loads(Path(f"{path}.json").read_text())
+        kind = saved_kind(path)
+        with np.load(path) as arrays:
+            m = int(arrays["B_u"].shape[2] if kind == "strain" else arrays["B"].shape[1])
+        return {"kind": kind, "num_segments": int(meta["num_segments"]), "num_inputs": m,
+                "points_per_segment": int(meta["points_per_segment"])}
+
+    @staticmethod
     def layout_and_kinematics(path: Path) -> tuple[dict, StrainKinematics]:
         """What :meth:`write_layout` wrote, and the kinematics it names."""
         meta = json.loads(Path(f"{path}.json").read_text())
         kin = StrainKinematics(meta["num_segments"], meta["points_per_segment"],
                                modes=meta["modes"], substeps=meta["substeps"])
         return meta, kin
+
+
+def saved_kind(path: str | Path) -> str:
+    """Which strain model a saved ``.npz`` holds: ``"strain"`` (:class:`StrainModel`, the
+    linear ARX dynamics) or ``"strain-mechanical"``
+    (:class:`~rodocp.learned.mechanics.MechanicalStrainModel`); ValueError for anything else."""
+    with np.load(path) as arrays:
+        names = set(arrays.files)
+    if {"A_z", "B_u"} <= names:
+        return "strain"
+    if {"D", "K", "B"} <= names:
+        return "strain-mechanical"
+    raise ValueError(f"{path} holds neither strain model (its arrays: {', '.join(sorted(names))})")
+
+
+def load_strain_model(path: str | Path):
+    """The strain model saved in ``path``, of either kind (:func:`saved_kind`)."""
+    if saved_kind(path) == "strain":
+        return StrainModel.load(path)
+    from rodocp.learned.mechanics import MechanicalStrainModel
+
+    return MechanicalStrainModel.load(path)
 
 
 @dataclass
@@ -310,16 +344,6 @@ class StrainModel(FittedOnData):
         self.write_layout(path)
         return path
 
-    @staticmethod
-    def read_layout(path: str | Path) -> dict:
-        """A saved model's segments, inputs and points per segment, without building its
-        kinematics (which compiles them once per layout)."""
-        path = Path(path)
-        meta = json.loads(Path(f"{path}.json").read_text())
-        with np.load(path) as arrays:
-            m = int(arrays["B_u"].shape[2])
-        return {"num_segments": int(meta["num_segments"]), "num_inputs": m,
-                "points_per_segment": int(meta["points_per_segment"])}
 
     @classmethod
     def load(cls, path: str | Path) -> StrainModel:
