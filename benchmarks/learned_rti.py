@@ -2,11 +2,12 @@
 
 Runs closed loops of ``--steps`` steps on the full-physics robot to ``--targets`` seeded
 tuning targets with :class:`rodocp.learned.StrainRTI` (the comparison's settings) on a fitted
-strain model (``StrainModel.save``; e.g. the ``*.strain.npz`` that ``rodocp compare`` caches
-beside its data) and prints the median and p99 of both phases over all re-plans, and of the
-strain fit of a measured frame (part of the feedback at a re-plan), and the closed loops'
-median final RMS error, which must not depend on the solver (the solvers solve the same QP).
-Target (issue #37): preparation p99 ≤ 20 ms, feedback ≤ 2 ms, at the 0.02 s re-plan
+strain model of either kind (``rodocp fit --kind strain`` or ``--kind strain-mechanical``;
+e.g. the ``*.strain*.npz`` that ``rodocp compare`` caches beside its data) and prints the
+median and p99 of both phases over all re-plans, and of the strain fit of a measured frame
+(part of the feedback at a re-plan), and the closed loops' median final RMS error, which
+must not depend on the solver (the solvers solve the same QP).
+Target (issues #37 and #47): preparation p99 ≤ 20 ms, feedback ≤ 2 ms, at the 0.02 s re-plan
 period.
 
     python benchmarks/learned_rti.py --robot tendon_1seg --model MODEL.strain.npz
@@ -26,7 +27,7 @@ import rodocp
 from rodocp.compare.controllers import STRAIN_RTI_SETTINGS
 from rodocp.control import random_target, run_closed_loop
 from rodocp.control.rti import QP_SOLVERS
-from rodocp.learned import StrainModel, StrainRTI
+from rodocp.learned import StrainRTI, load_strain_model, saved_kind
 from rodocp.random_streams import Stream
 
 
@@ -39,6 +40,9 @@ def main() -> None:
                         help="a strain model (.npz) of that robot")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--targets", type=int, default=3)
+    parser.add_argument("--name", default="learned_rti",
+                        help="results file benchmarks/results/NAME.json (e.g. "
+                             "learned_rti_mechanical for the mechanical models)")
     parser.add_argument("--solvers", default=",".join(QP_SOLVERS),
                         help="the feedback's QP solvers to time, comma-separated (the "
                              "comparison's is OSQP)")
@@ -54,20 +58,21 @@ def main() -> None:
     for name, path in zip(args.robot, args.model, strict=True):
         robot = rodocp.load_robot(name)
         for solver in solvers:
-            fig = _time(robot, StrainModel.load(path), solver, args.targets, args.steps)
-            label = f"{robot.name}, {solver}"
+            fig = _time(robot, load_strain_model(path), solver, args.targets, args.steps)
+            kind = "mechanical" if saved_kind(path) == "strain-mechanical" else "linear"
+            label = f"{robot.name}, {kind}, {solver}"
             figures[label] = fig
             print(f"{label:22s} {fig['preparation_ms_median']:11.2f} / "
                   f"{fig['preparation_ms_p99']:6.2f} ms {fig['feedback_ms_median']:10.2f} / "
                   f"{fig['feedback_ms_p99']:6.2f} ms {fig['strain_fit_ms_median']:15.2f} ms "
                   f"{fig['final_rms_mm_median']:7.2f} mm")
-            rows.append(row(f"RTI on the learned strain model, {label}: preparation p99, "
+            rows.append(row(f"RTI on the learned strain model ({label}): preparation p99, "
                             f"feedback median", f"{fig['preparation_ms_p99']:.1f} ms, "
                             f"{fig['feedback_ms_median']:.2f} ms",
                             f"≤ 20 ms ({verdict(fig['preparation_ms_p99'], 20.0)}), ≤ 2 ms "
                             f"({verdict(fig['feedback_ms_median'], 2.0)})"))
     print("target: preparation p99 ≤ 20 ms, feedback ≤ 2 ms")
-    write("learned_rti", rows, figures)
+    write(args.name, rows, figures)
 
 
 def _time(robot, model, solver: str, targets: int, steps: int) -> dict:

@@ -121,7 +121,7 @@ def _benchmark(name: str) -> dict | None:
 PERFORMANCE_TOPICS = (
     ("Simulator and statics", ("simulate", "statics", "intervals", "cflags", "parameters",
                                "robustness")),
-    ("Nonlinear MPC on the rod model", ("nmpc", "prediction_model")),
+    ("Nonlinear MPC on the rod model", ("nmpc", "prediction_model", "rti")),
     ("Koopman MPC and learned models", ("mpc", "learned_rti", "mechanical_rollout")),
     ("Data collection", ("collect",)),
     ("Calibration", ("calibration",)),
