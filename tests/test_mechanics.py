@@ -161,3 +161,28 @@ def test_fit_and_control_take_the_mechanical_model_from_the_command_line(tmp_pat
     np.savez(tmp_path / "other.npz", x=np.zeros(1))
     with pytest.raises(ValueError, match="holds neither strain model"):
         saved_kind(tmp_path / "other.npz")
+
+
+def test_closed_loop_recollection_refines_the_mechanical_model_too(tmp_path):
+    """``refine_by_closed_loop`` refits a model of its own kind and settings
+    (``FittedOnData.refit``), and the refit keeps the data set's provenance."""
+    from rodocp.learned.recollect import refine_by_closed_loop
+
+    robot = rodocp.load_robot("tendon_1seg")
+    steps = 100
+    collect(robot, tmp_path / "d.zarr", CollectionSettings(trajectories=5, steps=steps, seed=3),
+            progress=False)
+    data = TrajectoryDataset(tmp_path / "d.zarr", robot)
+    points, tensions = data.array("points"), data.array("tensions")
+    first = MechanicalStrainModel.fit(data, gravity=robot.gravity, smoothing=7)
+    refined = refine_by_closed_loop(
+        first, robot, points[:4], tensions[:4], validation=(points[4:], tensions[4:]),
+        iterations=1, loops=2, steps=steps, seed=1,
+        controller_settings={"dt": 0.02, "horizon": 15, "du_max": 1.0, "r": 30.0})
+    assert isinstance(refined, MechanicalStrainModel)
+    assert refined.provenance["smoothing"] == 7 and refined.provenance["trajectories"] == 7
+    assert refined.provenance["dataset_robot_hash"] == robot.spec_hash()
+    (only,) = refined.provenance["recollection"]["rounds"]
+    assert only["failed_loops"] == 0 and only["trajectories"] == 6
+    assert not np.allclose(refined.K, first.K)
+    refined.check_robot(robot)

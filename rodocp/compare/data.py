@@ -232,8 +232,6 @@ def _ensure_strain_model(data, plant: Robot, w: Scenario, trajectories: int, rep
             validation=(points[train:], tensions[train:]), noise_mm=w.noise_mm, seed=w.seed,
             controller_settings=STRAIN_RTI_SETTINGS, progress=report,
             store=path.with_suffix(".rounds"), **RECOLLECTION_SETTINGS)
-        model.provenance.update({k: first.provenance[k] for k in
-                                 ("dataset", "dataset_robot_hash", "robot", "dynamics")})
     model.save(path)
     if report:
         print(f"fitted the {kind} model of {plant.name} ({world_key(w)}): "

@@ -365,6 +365,11 @@ class MechanicalStrainModel(FittedOnData):
         self.write_layout(path)
         return path
 
+    def _fit_settings(self) -> dict:
+        p = self.provenance
+        return {"gravity": self.gravity, "smoothing": p.get("smoothing", 9),
+                "structure": p.get("structure", "diagonal")}
+
     @classmethod
     def load(cls, path: str | Path) -> MechanicalStrainModel:
         """Read a model written by :meth:`save`."""

@@ -96,6 +96,23 @@ class FittedOnData:
                 "provenance": self.provenance}
         Path(f"{path}.json").write_text(json.dumps(meta, indent=1))
 
+    def refit(self, points: np.ndarray, tensions: np.ndarray, *,
+              validation_trajectories: int = 0):
+        """A model of the same kind and settings (its provenance's) fitted on other arrays,
+        e.g. more data (:func:`~rodocp.learned.recollect.refine_by_closed_loop`)."""
+        kin = self.kinematics
+        p = self.provenance
+        common = {"dt": self.dt, "num_segments": kin.num_segments,
+                  "points_per_segment": kin.points_per_segment,
+                  "modes": p.get("modes", kin.modes), "substeps": p.get("substeps", 2),
+                  "ridge": p.get("ridge", 1e-6),
+                  "validation_trajectories": int(validation_trajectories)}
+        return type(self).fit_arrays(points, tensions, **common, **self._fit_settings())
+
+    def _fit_settings(self) -> dict:
+        """``fit_arrays``'s settings of this kind beyond :meth:`refit`'s common ones."""
+        raise NotImplementedError
+
     @staticmethod
     def read_layout(path: str | Path) -> dict:
         """A saved strain model's kind (:func:`saved_kind`), segments, inputs and points per
@@ -344,6 +361,9 @@ class StrainModel(FittedOnData):
         self.write_layout(path)
         return path
 
+
+    def _fit_settings(self) -> dict:
+        return {"delays": tuple(self.delays)}
 
     @classmethod
     def load(cls, path: str | Path) -> StrainModel:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rodocp.learned.model import StrainModel
+from rodocp.learned.model import FittedOnData
 from rodocp.progress import Progress, progress_bar
 
 __all__ = ["RecordingSensor", "refine_by_closed_loop"]
@@ -43,26 +43,28 @@ class RecordingSensor:
         return measured
 
 
-def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tensions: np.ndarray,
+def refine_by_closed_loop(model: FittedOnData, plant, points: np.ndarray, tensions: np.ndarray,
                           *, validation: tuple[np.ndarray, np.ndarray] | None = None,
                           iterations: int = 4, loops: int = 30, steps: int = 250,
                           noise_mm: float = 0.0, seed: int = 0,
                           controller_settings: dict | None = None,
                           store: str | Path | None = None,
-                          progress: Progress = False) -> StrainModel:
+                          progress: Progress = False) -> FittedOnData:
     """Refine ``model`` on closed loops of :class:`~rodocp.learned.StrainRTI` on ``plant``.
 
     Parameters
     ----------
     model
-        The model fitted on (``points``, ``tensions``); its modes, lags, ridge and sub-steps
-        are kept in every refit.
+        The model fitted on (``points``, ``tensions``): a
+        :class:`~rodocp.learned.model.StrainModel` or a
+        :class:`~rodocp.learned.mechanics.MechanicalStrainModel`; its settings are kept in
+        every refit (:meth:`~rodocp.learned.model.FittedOnData.refit`).
     plant
         The robot the closed loops run on (the true robot).
     points, tensions
         The training trajectories, (N, T+1, P·S, 3) measured and (N, T+1, m) applied
         (``tensions[:, k]`` drove step k − 1 → k), as
-        :meth:`~rodocp.learned.model.StrainModel.fit_arrays`.
+        :meth:`~rodocp.learned.model.StrainModel.fit_arrays` takes them.
     validation
         Held-out (points, tensions) on which every refit's open-loop errors are recorded
         (never trained on); T must be the training data's.
@@ -91,10 +93,11 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
 
     Returns
     -------
-    StrainModel
-        The last refit; its ``provenance["recollection"]`` has the settings and, per round,
-        the trajectories trained on, the closed loops that failed and the median final RMS
-        of the round's closed loops (true shape error, mean over the last 20 steps).
+    FittedOnData
+        The last refit, of ``model``'s kind; its ``provenance["recollection"]`` has the
+        settings and, per round, the trajectories trained on, the closed loops that failed
+        and the median final RMS of the round's closed loops (true shape error, mean over the
+        last 20 steps).
 
     Raises
     ------
@@ -112,11 +115,6 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
         raise ValueError(f"iterations and loops must be >= 1, got {iterations!r}, {loops!r}")
     model.check_robot(plant)
     settings = dict(controller_settings or {})
-    P = model.kinematics.points_per_segment
-    fit = {"dt": model.dt, "num_segments": model.kinematics.num_segments,
-           "points_per_segment": P, "modes": model.provenance.get("modes", 3),
-           "delays": tuple(model.delays), "ridge": model.provenance.get("ridge", 1e-6),
-           "substeps": model.provenance.get("substeps", 2)}
     val_points, val_tensions = validation if validation is not None else (points[:0],
                                                                          tensions[:0])
     sim = Simulator(plant, dt=model.dt)
@@ -148,9 +146,12 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
             points = np.concatenate([points, np.array(new_points)])
             tensions = np.concatenate([tensions, np.array(new_tensions)])
         n_val = len(val_points)
-        model = StrainModel.fit_arrays(
-            np.concatenate([points, val_points]), np.concatenate([tensions, val_tensions]),
-            validation_trajectories=n_val, **fit)
+        provenance = model.provenance  # the data set's, which a refit does not know
+        model = model.refit(np.concatenate([points, val_points]),
+                            np.concatenate([tensions, val_tensions]),
+                            validation_trajectories=n_val)
+        model.provenance = {**{k: v for k, v in provenance.items() if k.startswith("dataset")
+                               or k in ("robot", "dynamics")}, **model.provenance}
         rounds.append({"trajectories": int(len(points)), "failed_loops": failed,
                        "closed_loop_final_rms_mm_median":
                            float(np.median(finals)) if finals else None,
@@ -168,7 +169,7 @@ def refine_by_closed_loop(model: StrainModel, plant, points: np.ndarray, tension
     return model
 
 
-def _round(model: StrainModel, plant, sim, r: int, loops: int, steps: int, noise_mm: float,
+def _round(model: FittedOnData, plant, sim, r: int, loops: int, steps: int, noise_mm: float,
            seed: int, settings: dict, *, progress: Progress = False,
            desc: str = "") -> tuple[list, list, list, int]:
     """Round ``r``'s closed loops: what was measured, the tensions (with the zero row before
