@@ -263,6 +263,12 @@ class MechanicalStrainRTISettings(StrainRTISettings):
     """The RTI on the mechanical strain model (:class:`rodocp.learned.StrainRTI` on a
     :class:`rodocp.learned.mechanics.MechanicalStrainModel`)."""
 
+    solver: str = "daqp"
+    """The QP solver: DAQP solves the linear strain RTI's QP exactly, where OSQP stops 2e-5 N
+    from it, and keeps the feedback within 2 ms on 2 segments (0.80 ms median against OSQP's
+    2.40, ``benchmarks/learned_rti.py --name learned_rti_mechanical``; the closed loops end at
+    the same errors)."""
+
     def describe(self) -> str:
         return (f"real-time iteration ({self.solver}) on the true robot's mechanical strain "
                 f"model (Lagrangian inertia and centrifugal forces from the exact kinematics, "
