@@ -1,5 +1,6 @@
-"""State estimation for the rod NMPC (rodocp.control.estimate): the output offset, the slow
-modes of a linearized step, and the Kalman filter on them."""
+"""State estimation (rodocp.control.estimate): for the rod NMPC the output offset, the slow
+modes of a linearized step and the Kalman filter on them; for the Koopman MPC the input
+observer and the integral action."""
 
 import numpy as np
 import pytest
@@ -101,3 +102,41 @@ def test_the_modal_kalman_filter_needs_the_rod_model_s_linearization():
         ModalKalman().start(None, None)
     with pytest.raises(ValueError, match="modes"):
         ModalKalman(modes=0)
+
+
+def test_the_koopman_mpcs_input_observer_recovers_a_constant_input_offset():
+    """``InputDisturbanceObserver`` (LinearMPC's ``offset_free``): on a plant that is the model
+    with a constant input offset, gain 1 finds the offset from one prediction error, and a
+    smaller gain converges to it geometrically."""
+    from types import SimpleNamespace
+
+    from rodocp.control.estimate import InputDisturbanceObserver
+
+    rng = np.random.default_rng(3)
+    n, m = 6, 2
+    A, B = 0.9 * np.eye(n) + 0.01 * rng.normal(size=(n, n)), rng.normal(size=(n, m))
+    model = SimpleNamespace(A=A, B=B, lifting=SimpleNamespace(state_dim=n))
+    offset = np.array([0.3, -0.2])
+    for gain, steps, tol in ((1.0, 1, 1e-12), (0.5, 40, 1e-9)):
+        observer = InputDisturbanceObserver(gain)
+        observer.start(model, m)
+        x = rng.normal(size=n)
+        for _ in range(steps + 1):
+            observer.correct(x)
+            v = rng.normal(size=m)
+            observer.predict(x, v)
+            x = A @ x + B @ (v + offset)  # the plant
+        observer.correct(x)
+        np.testing.assert_allclose(observer.disturbance, offset, atol=tol)
+    with pytest.raises(ValueError, match="offset_free must be a gain"):
+        InputDisturbanceObserver(0.0)
+
+
+def test_the_koopman_mpcs_integral_action_moves_the_reference_against_the_error():
+    from rodocp.control.estimate import IntegralAction
+
+    action = IntegralAction(0.25)
+    action.start(np.array([1.0, 2.0]))
+    action.correct(np.array([0.6, 2.0, 9.0]))  # the points first, then the rest of the state
+    np.testing.assert_allclose(action.reference, [1.1, 2.0])
+    np.testing.assert_allclose(action.target, [1.0, 2.0])

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from rodocp.control.estimate.lifted import InputDisturbanceObserver, IntegralAction
 from rodocp.control.targets import Measurement, Target
 from rodocp.koopman.model import KoopmanModel
 
@@ -163,12 +164,11 @@ class LinearMPC:
             raise ValueError(f"blocks must be positive lengths summing to horizon "
                              f"{self.horizon}, got {blocks}")
         self.blocks = blocks
-        if offset_free is not None and not 0 < offset_free <= 1:
-            raise ValueError(f"offset_free must be a gain in (0, 1], got {offset_free!r}")
-        self.offset_free = offset_free
-        if integral is not None and not 0 < integral <= 1:
-            raise ValueError(f"integral must be a gain in (0, 1], got {integral!r}")
-        self.integral = integral
+        self.offset_free, self.integral = offset_free, integral
+        # the offset-free estimates (rodocp.control.estimate.lifted), in the order they correct
+        self.observer = None if offset_free is None else InputDisturbanceObserver(offset_free)
+        self.integral_action = None if integral is None else IntegralAction(integral)
+        self.estimators = [e for e in (self.observer, self.integral_action) if e is not None]
         if input_target_weight is not None and not (
                 np.isfinite(input_target_weight) and input_target_weight > 0):
             raise ValueError(f"input_target_weight must be a positive number, "
@@ -184,7 +184,6 @@ class LinearMPC:
         self._condense()
         self._solver_settings = (solver, tol)
         self._build(solver, tol)
-        self._b_pinv = np.linalg.pinv(model.B[:self.lifting.state_dim])
         self._history: np.ndarray | None = None
         self.input_target: np.ndarray | None = None
         self._D = np.zeros(len(self.blocks) * m)
@@ -292,7 +291,10 @@ class LinearMPC:
         self._D = np.zeros(len(self.blocks) * m)
         self._lam = np.zeros(self._num_constraints)
         self.disturbance = np.zeros(m)
-        self._one_step: np.ndarray | None = None  # the model's prediction of the next x
+        if self.observer is not None:
+            self.observer.start(self.model, m)
+        if self.integral_action is not None:
+            self.integral_action.start(self.target_reference)
 
     def solve(self, z0: np.ndarray, u_prev: np.ndarray, reference: np.ndarray,
               disturbance: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
@@ -320,12 +322,12 @@ class LinearMPC:
         x = lif.state(measurement.points, measurement.base_positions, measurement.base_rotations)
         self._history = np.concatenate([x[None, :], self._history[:-1]])
         t0 = time.perf_counter()
-        if self.offset_free is not None and self._one_step is not None:
-            self.disturbance = self.disturbance + self.offset_free * (
-                self._b_pinv @ (x - self._one_step))
-        if self.integral is not None:
-            r0 = self.target_reference
-            self.reference = self.reference + self.integral * (r0 - x[:r0.size])
+        for estimator in self.estimators:
+            estimator.correct(x)
+        if self.observer is not None:
+            self.disturbance = self.observer.disturbance
+        if self.integral_action is not None:
+            self.reference = self.integral_action.reference
         z0 = self._history.reshape(-1)
         D, ok, status = self.solve(z0, self.u_prev, self.reference, self.disturbance)
         seconds = time.perf_counter() - t0
@@ -335,10 +337,9 @@ class LinearMPC:
                 self._D = np.concatenate([D[self.num_inputs:], np.zeros(self.num_inputs)])
         else:
             u = self.u_prev.copy()
-        if self.offset_free is not None:
-            n = lif.state_dim
-            v = u - self.u_prev if lif.input == "delta" else u
-            self._one_step = self.model.A[:n] @ z0 + self.model.B[:n] @ (v + self.disturbance)
+        v = u - self.u_prev if lif.input == "delta" else u
+        for estimator in self.estimators:
+            estimator.predict(z0, v)
         self.u_prev = u
         return ControlStep(u, seconds, ok, status)
 

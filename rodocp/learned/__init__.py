@@ -6,8 +6,9 @@ model of :class:`~rodocp.control.NonlinearMPC` and :class:`~rodocp.control.RealT
 """
 
 from rodocp.learned.controller import StrainRTI
+from rodocp.learned.files import load_strain_model
 from rodocp.learned.kinematics import StrainKinematics
-from rodocp.learned.model import StrainModel, dataset_strains, load_strain_model, saved_kind
+from rodocp.learned.model import StrainModel, dataset_strains, saved_kind
 from rodocp.learned.prediction import LearnedPrediction, LearnedSim
 
 __all__ = ["LearnedPrediction", "LearnedSim", "StrainKinematics", "StrainModel", "StrainRTI",

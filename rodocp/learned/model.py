@@ -30,7 +30,7 @@ from rodocp.learned.kinematics import StrainKinematics
 from rodocp.progress import progress_bar
 
 __all__ = ["FittedOnData", "StrainModel", "arx_coefficients", "arx_regression", "dataset_strains",
-           "load_strain_model", "ridge_least_squares", "saved_kind", "strain_coordinates"]
+           "ridge_least_squares", "saved_kind", "strain_coordinates"]
 
 
 def dataset_strains(kin: StrainKinematics, points: np.ndarray, lengths: np.ndarray,
@@ -145,15 +145,6 @@ def saved_kind(path: str | Path) -> str:
     if {"D", "K", "B"} <= names:
         return "strain-mechanical"
     raise ValueError(f"{path} holds neither strain model (its arrays: {', '.join(sorted(names))})")
-
-
-def load_strain_model(path: str | Path):
-    """The strain model saved in ``path``, of either kind (:func:`saved_kind`)."""
-    if saved_kind(path) == "strain":
-        return StrainModel.load(path)
-    from rodocp.learned.mechanics import MechanicalStrainModel
-
-    return MechanicalStrainModel.load(path)
 
 
 @dataclass

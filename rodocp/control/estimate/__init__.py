@@ -14,13 +14,19 @@ the estimator
 :class:`OutputOffset` is the NMPC's estimate since the beginning: no state correction, d the
 filtered difference. :class:`ModalKalman` also corrects the model's slowest modes, with the
 steady-state Kalman gain of the model linearized at the target.
+
+The Koopman MPC measures its (lifted) state, and estimates what its linear model gets wrong
+(:mod:`rodocp.control.estimate.lifted`): :class:`InputDisturbanceObserver`, a constant input
+disturbance, and :class:`IntegralAction`, the reference moved against the remaining error.
 """
 
 from rodocp.control.estimate.base import Estimator
+from rodocp.control.estimate.lifted import InputDisturbanceObserver, IntegralAction
 from rodocp.control.estimate.modal_kalman import ModalKalman
 from rodocp.control.estimate.output_offset import OutputOffset
 
-__all__ = ["ESTIMATORS", "Estimator", "ModalKalman", "OutputOffset", "make_estimator"]
+__all__ = ["ESTIMATORS", "Estimator", "InputDisturbanceObserver", "IntegralAction", "ModalKalman",
+           "OutputOffset", "make_estimator"]
 
 ESTIMATORS = {"offset": OutputOffset, "modal-kalman": ModalKalman}
 """The estimators by name."""
