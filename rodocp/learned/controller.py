@@ -19,10 +19,10 @@ Gauss–Newton steps). :class:`StrainRTI` keeps the real-time iteration's split:
 from __future__ import annotations
 
 import time
-from collections import deque
 
 import numpy as np
 
+from rodocp.control.estimate.measured_strains import MeasuredStrains
 from rodocp.control.linear_mpc import ControlStep
 from rodocp.control.rti import Prepared, RealTimeNMPC
 from rodocp.control.targets import Measurement, Target
@@ -56,8 +56,6 @@ class StrainRTI(RealTimeNMPC):
 
     Attributes
     ----------
-    observe_seconds : list of float
-        Wall time of every frame's strain fit (the re-plans' fits are in their feedback time).
     prediction_errors : dict of int to list of float
         Along the closed loop's own trajectory: for h prediction steps (5, 12 and 25, the last
         the horizon), the RMS error in m between the points the model predicted at each
@@ -82,6 +80,8 @@ class StrainRTI(RealTimeNMPC):
                              f"its state holds the strains of consecutive frames")
         super().__init__(None, model=model, solver=solver, **kwargs)
         self.strain_model, self.ik_iterations = model, int(ik_iterations)
+        self.strains = MeasuredStrains(model, ik_iterations)
+        """The model's measured state (:class:`~rodocp.control.estimate.MeasuredStrains`)."""
         self.strain_disturbance_gain = float(strain_disturbance_gain)
         sim = self.prediction.sim
         self._explain = np.linalg.pinv(sim.C @ sim.E)  # strain error ↦ Δw
@@ -90,25 +90,28 @@ class StrainRTI(RealTimeNMPC):
               tensions: np.ndarray | None = None) -> None:
         """Start a run with the plant at rest: its past strains and inputs are the current."""
         super().reset(measurement, target, tensions)
-        na, nb = self.strain_model.delays
-        self._z: np.ndarray | None = None
-        self._z_past: deque = deque(maxlen=na)
-        self._u_past: deque = deque([self.u_prev.copy()] * (nb - 1), maxlen=max(nb - 1, 1))
-        self.observe_seconds: list[float] = []
-        self.refits = 0
         self.prediction_errors: dict[int, list[float]] = {h: [] for h in self.CHECKED_STEPS
                                                           if h <= self.horizon}
         self._pending: list[tuple[int, int, np.ndarray]] = []  # (due step, h, points)
-        self._observe(measurement)
-        if self._z is None:
-            raise ValueError("the strains of the first measured frame could not be fitted")
-        self._z_past.extend([self._z] * (na - 1))
-        self.prediction.sim.x = self._measured_state()
+        self.strains.start(measurement, self.u_prev)
+        self.prediction.sim.x = self.strains.state()
         self.prediction.sim.disturbance = np.zeros(self.strain_model.kinematics.nz)
 
-    REFIT_RMS = 0.01
-    """A frame's strain fit with an RMS point residual above this (m) is fitted again from
-    the straight rod (counted in ``refits``)."""
+    @property
+    def observe_seconds(self) -> list[float]:
+        """Wall time of every frame's strain fit (the re-plans' fits are in their feedback
+        time)."""
+        return self.strains.seconds
+
+    @property
+    def refits(self) -> int:
+        """Frames whose strains were fitted again from the straight rod."""
+        return self.strains.refits
+
+    @property
+    def _z(self) -> np.ndarray | None:
+        return self.strains.z
+
     CHECKED_STEPS = (5, 12, 25)
     """Prediction steps at which the closed loop's prediction errors are recorded."""
 
@@ -136,30 +139,6 @@ class StrainRTI(RealTimeNMPC):
         for h in self.prediction_errors:
             self._pending.append((now + h * self.substeps, h, Y[h - 1]))
 
-    def _observe(self, measurement: Measurement) -> None:
-        """Fit the strains of a measured frame (from the last frame's)."""
-        t0 = time.perf_counter()
-        kin, model = self.strain_model.kinematics, self.strain_model
-        y = np.asarray(measurement.points, float).reshape(1, -1)
-        warm = self._z is not None
-        z, rms = kin.fit(y, model.lengths, self._z[None] if warm else None,
-                         iterations=self.ik_iterations if warm else 40)
-        if warm and not (np.all(np.isfinite(z)) and rms[0] < self.REFIT_RMS):
-            # the warm start lost the frame (a jump, a bad measurement): from the straight rod
-            cold, cold_rms = kin.fit(y, model.lengths, None, iterations=40)
-            if np.all(np.isfinite(cold)) and not cold_rms[0] >= rms[0]:  # rms may be NaN
-                z = cold
-            self.refits += 1
-        if np.all(np.isfinite(z)):  # else the last frame's strains stand in
-            self._z = z[0]
-        self._z_past.appendleft(self._z)
-        self.observe_seconds.append(time.perf_counter() - t0)
-
-    def _measured_state(self) -> np.ndarray:
-        nb = self.strain_model.delays[1]
-        parts = list(self._z_past) + (list(self._u_past)[:nb - 1] if nb > 1 else [])
-        return np.concatenate(parts)
-
     def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
         """The RTI's preparation, and the gradient's part per unit state error."""
         prepared = super().prepare(state, u_prev, V0)
@@ -174,10 +153,10 @@ class StrainRTI(RealTimeNMPC):
         if self.reference is None:
             raise RuntimeError("call reset(measurement, target) before control()")
         if self._calls > 0:
-            self._u_past.appendleft(self.u_prev.copy())  # the input of the step just taken
+            self.strains.applied(self.u_prev)  # the input of the step just taken
         self._check_predictions(measurement)
         if self._calls % self.substeps:
-            self._observe(measurement)
+            self.strains.observe(measurement)
             return super().control(measurement)  # holds the input
         hold = self._hold_or_advance(t0)  # the model, from the last measured state
         assert hold is None
@@ -185,10 +164,10 @@ class StrainRTI(RealTimeNMPC):
         predicted = model.save_state()
         prepared = self.prepare(predicted, self.u_prev, self._V0)
         t1 = time.perf_counter()
-        self._observe(measurement)
+        self.strains.observe(measurement)
         # the measured state, or with a gain below 1 its blend with the model's prediction: a
         # second-order model takes its velocity from two noisy frames
-        model.x = predicted["x"] + self.state_gain * (self._measured_state() - predicted["x"])
+        model.x = predicted["x"] + self.state_gain * (self.strains.state() - predicted["x"])
         dx = model.x - predicted["x"]
         if self.strain_disturbance_gain and self._calls > 1:
             model.disturbance = model.disturbance + self.strain_disturbance_gain * (

@@ -18,15 +18,18 @@ steady-state Kalman gain of the model linearized at the target.
 The Koopman MPC measures its (lifted) state, and estimates what its linear model gets wrong
 (:mod:`rodocp.control.estimate.lifted`): :class:`InputDisturbanceObserver`, a constant input
 disturbance, and :class:`IntegralAction`, the reference moved against the remaining error.
+A learned strain model's state is measured too (:class:`MeasuredStrains`: every frame's
+strains fitted by the kinematics).
 """
 
 from rodocp.control.estimate.base import Estimator
 from rodocp.control.estimate.lifted import InputDisturbanceObserver, IntegralAction
+from rodocp.control.estimate.measured_strains import MeasuredStrains
 from rodocp.control.estimate.modal_kalman import ModalKalman
 from rodocp.control.estimate.output_offset import OutputOffset
 
-__all__ = ["ESTIMATORS", "Estimator", "InputDisturbanceObserver", "IntegralAction", "ModalKalman",
-           "OutputOffset", "make_estimator"]
+__all__ = ["ESTIMATORS", "Estimator", "InputDisturbanceObserver", "IntegralAction",
+           "MeasuredStrains", "ModalKalman", "OutputOffset", "make_estimator"]
 
 ESTIMATORS = {"offset": OutputOffset, "modal-kalman": ModalKalman}
 """The estimators by name."""
