@@ -304,22 +304,46 @@ class RealTimeNMPC(NonlinearMPC):
 
     def control(self, measurement: Measurement) -> ControlStep:
         """Re-plan every ``dt``: preparation (model step, rollout, sensitivities, Hessian),
-        then feedback (disturbance estimate, gradient, QP); hold the input in between."""
+        then feedback (the estimate, the gradient, the QP); hold the input in between.
+
+        A subclass with another estimate changes three steps, not this sequence: ``_measured``
+        (every plant step, before anything), ``_correct`` (the feedback's estimate, and the
+        gradient's part for a state it corrects) and ``_replanned`` (after a re-plan's
+        timing)."""
         t0 = time.perf_counter()
+        self._measured(measurement)
         hold = self._hold_or_advance(t0)
         if hold is not None:
             return hold
         model = self.prediction.sim
-        prepared = self.prepare(model.save_state(), self.u_prev, self._V0)
+        predicted = model.save_state()
+        prepared = self.prepare(predicted, self.u_prev, self._V0)
         t1 = time.perf_counter()
-        self._update_disturbance(measurement)
+        gradient = self._correct(measurement, predicted)
         if prepared is None:
             V, ok, status = self.u_prev.copy(), False, "model failed"
         else:
             Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
+            if gradient is not None:
+                g = g + gradient
             V, ok, status = self.feedback(Hqp, g, self.u_prev)
             V, ok, status = self._iterate(model.save_state(), V, ok, status)
-        return self._finish(V, ok, status, t0, t1)
+        step = self._finish(V, ok, status, t0, t1)
+        self._replanned(V, ok)
+        return step
+
+    def _measured(self, measurement: Measurement) -> None:
+        """Every plant step's measurement, before the hold or the re-plan: nothing here (the
+        rod model's estimate corrects at re-plans only)."""
+
+    def _correct(self, measurement: Measurement, predicted: dict) -> np.ndarray | None:
+        """The feedback's estimate from the measurement (``predicted``: the model's state the
+        preparation started from); what it adds to the QP's gradient (None: nothing)."""
+        self._update_disturbance(measurement)
+        return None
+
+    def _replanned(self, V: np.ndarray, ok: bool) -> None:
+        """After a re-plan, outside its timing: nothing here."""
 
     def _iterate(self, state: dict, V: np.ndarray, ok: bool, status: str
                  ) -> tuple[np.ndarray, bool, str]:

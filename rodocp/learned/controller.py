@@ -18,12 +18,9 @@ Gauss–Newton steps). :class:`StrainRTI` keeps the real-time iteration's split:
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from rodocp.control.estimate.measured_strains import MeasuredStrains
-from rodocp.control.linear_mpc import ControlStep
 from rodocp.control.rti import Prepared, RealTimeNMPC
 from rodocp.control.targets import Measurement, Target
 from rodocp.learned.model import StrainModel
@@ -142,14 +139,13 @@ class StrainRTI(RealTimeNMPC):
     def prepare(self, state: dict, u_prev: np.ndarray, V0: np.ndarray) -> Prepared | None:
         """The RTI's preparation, and the gradient's part per unit state error."""
         prepared = super().prepare(state, u_prev, V0)
-        if prepared is not None:
-            self._WSL_Sx = self._stored_WSL.T @ self.prediction.state_sensitivity()
+        self._WSL_Sx = (None if prepared is None
+                        else self._stored_WSL.T @ self.prediction.state_sensitivity())
         return prepared
 
-    def control(self, measurement: Measurement) -> ControlStep:
-        """Every plant step: the measured strains; every ``dt``: preparation, then feedback
-        with the measured state."""
-        t0 = time.perf_counter()
+    def _measured(self, measurement: Measurement) -> None:
+        """Every plant step: the input just applied joins the state's lags, the predictions
+        due now are checked, and between re-plans the frame's strains are fitted."""
         if self.reference is None:
             raise RuntimeError("call reset(measurement, target) before control()")
         if self._calls > 0:
@@ -157,13 +153,12 @@ class StrainRTI(RealTimeNMPC):
         self._check_predictions(measurement)
         if self._calls % self.substeps:
             self.strains.observe(measurement)
-            return super().control(measurement)  # holds the input
-        hold = self._hold_or_advance(t0)  # the model, from the last measured state
-        assert hold is None
+
+    def _correct(self, measurement: Measurement, predicted: dict) -> np.ndarray:
+        """The measured state, the strain disturbance and the output offset of the points the
+        strains do not explain; the gradient moves by the first-order effect of the measured
+        state's difference from the prediction."""
         model = self.prediction.sim
-        predicted = model.save_state()
-        prepared = self.prepare(predicted, self.u_prev, self._V0)
-        t1 = time.perf_counter()
         self.strains.observe(measurement)
         # the measured state, or with a gain below 1 its blend with the model's prediction: a
         # second-order model takes its velocity from two noisy frames
@@ -173,13 +168,8 @@ class StrainRTI(RealTimeNMPC):
             model.disturbance = model.disturbance + self.strain_disturbance_gain * (
                 self._explain @ (model.C @ dx))
         self._update_disturbance(measurement)  # the points the strains do not explain
-        if prepared is None:
-            V, ok, status = self.u_prev.copy(), False, "model failed"
-        else:
-            Hqp, g = self.qp_data(prepared, self.disturbance - self.reference)
-            g = g + self._WSL_Sx @ dx
-            V, ok, status = self.feedback(Hqp, g, self.u_prev)
-        step = self._finish(V, ok, status, t0, t1)
+        return self._WSL_Sx @ dx if self._WSL_Sx is not None else None
+
+    def _replanned(self, V: np.ndarray, ok: bool) -> None:
         if ok:
             self._record_prediction(V)
-        return step
