@@ -352,7 +352,6 @@ class StrainModel(FittedOnData):
         self.write_layout(path)
         return path
 
-
     def _fit_settings(self) -> dict:
         return {"delays": tuple(self.delays)}
 
