@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,3 +43,18 @@ def write(name: str, rows: list[dict], figures: dict) -> Path:
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")
     return path
+
+
+def measured_elsewhere(script: str, *args: str, checkout: str | None = None,
+                       cache: str | None = None) -> dict:
+    """Run ``script --measure ARGS`` in a fresh process and read the JSON of its last line:
+    with ``checkout``'s rodocp first on the path (a source tree of an earlier commit, so that a
+    speed-up is old against new code in one run) and/or the compile cache ``cache``."""
+    env = dict(os.environ)
+    if checkout:
+        env["PYTHONPATH"] = os.path.abspath(checkout)
+    if cache:
+        env["RODOCP_CACHE"] = cache
+    out = subprocess.run([sys.executable, script, "--measure", *map(str, args)], env=env,
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])

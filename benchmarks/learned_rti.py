@@ -4,10 +4,9 @@ Runs closed loops of ``--steps`` steps on the full-physics robot to ``--targets`
 tuning targets with :class:`rodocp.learned.StrainRTI` (the comparison's settings) on a fitted
 strain model of either kind (from ``rodocp fit`` with ``--kind strain`` or ``--kind
 strain-mechanical``; e.g. the ``*.strain*.npz`` that ``rodocp compare`` caches beside its
-data) and prints the
-median and p99 of both phases over all re-plans, and of the strain fit of a measured frame
-(part of the feedback at a re-plan), and the closed loops' median final RMS error, which
-must not depend on the solver (the solvers solve the same QP).
+data) and prints the median and p99 of both phases over all re-plans, and of the strain fit
+of a measured frame (part of the feedback at a re-plan), and the closed loops' median final
+RMS error, which must not depend on the solver (the solvers solve the same QP).
 Target (issues #37 and #47): preparation p99 ≤ 20 ms, feedback ≤ 2 ms, at the 0.02 s re-plan
 period.
 

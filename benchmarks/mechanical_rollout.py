@@ -16,13 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 import time
 
 import numpy as np
-from _results import row, write
+from _results import measured_elsewhere, row, write
 
 BLOCKS = (1, 1, 1, 1, 1, 5, 5, 5, 5)
 """The strain RTI's input blocks (25 prediction steps)."""
@@ -58,10 +55,7 @@ def measure(segments: int, repeats: int) -> dict:
 
 def measure_baseline(checkout: str, segments: int, repeats: int) -> dict:
     """:func:`measure` with the rodocp of ``checkout`` (a subprocess, its source first)."""
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(checkout))
-    out = subprocess.run([sys.executable, __file__, "--measure", str(segments), "--repeats",
-                          str(repeats)], env=env, capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return measured_elsewhere(__file__, segments, "--repeats", repeats, checkout=checkout)
 
 
 def main() -> None:

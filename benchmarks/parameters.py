@@ -21,14 +21,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
-from _results import row, verdict, write
+from _results import measured_elsewhere, row, verdict, write
 
 SETUP_TARGET_S, RATIO_TARGET = 2.0, 1.1
 
@@ -105,14 +102,7 @@ def measure_cold(name: str, dynamics: str) -> dict:
 def in_subprocess(what: str, args: list[str], checkout: str | None = None,
                   cache: str | None = None) -> dict:
     """Run ``measure_<what>`` in a fresh process (``checkout``'s rodocp first on the path)."""
-    env = dict(os.environ)
-    if checkout:
-        env["PYTHONPATH"] = os.path.abspath(checkout)
-    if cache:
-        env["RODOCP_CACHE"] = cache
-    out = subprocess.run([sys.executable, __file__, "--measure", what, *args], env=env,
-                         capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return measured_elsewhere(__file__, what, *args, checkout=checkout, cache=cache)
 
 
 def main() -> None:

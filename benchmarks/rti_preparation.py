@@ -27,13 +27,10 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import os
-import subprocess
-import sys
 import time
 
 import numpy as np
-from _results import row, write
+from _results import measured_elsewhere, row, write
 
 COUNTED = ("residual", "residual_jacobian", "residual_tangent", "output_tangent")
 """The compiled functions whose calls are counted."""
@@ -83,11 +80,8 @@ def measure(segments: int, targets: int, steps: int) -> dict:
 
 def measure_baseline(checkout: str, segments: int, targets: int, steps: int) -> dict:
     """:func:`measure` with the rodocp of ``checkout`` (a subprocess, its source first)."""
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(checkout))
-    out = subprocess.run([sys.executable, __file__, "--measure", str(segments), "--targets",
-                          str(targets), "--steps", str(steps)], env=env, capture_output=True,
-                         text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return measured_elsewhere(__file__, segments, "--targets", targets, "--steps", steps,
+                              checkout=checkout)
 
 
 def describe(fig: dict) -> str:

@@ -19,11 +19,9 @@ import argparse
 import json
 import os
 import platform
-import subprocess
-import sys
 
 import numpy as np
-from _results import row, verdict, write
+from _results import measured_elsewhere, row, verdict, write
 
 TARGET_MS = {1: 0.2, 5: 2.0}
 ROBOTS = [(1, "full"), (5, "full"), (1, "paper"), (5, "paper")]
@@ -56,11 +54,8 @@ def measure(n: int, dynamics: str, steps: int, seeds: int) -> dict:
 
 def measure_baseline(checkout: str, n: int, dynamics: str, steps: int, seeds: int) -> dict:
     """:func:`measure` with the rodocp of ``checkout`` (a subprocess, its source first)."""
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(checkout))
-    out = subprocess.run([sys.executable, __file__, "--measure", f"{n},{dynamics}",
-                          "--steps", str(steps), "--seeds", str(seeds)], env=env,
-                         capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return measured_elsewhere(__file__, f"{n},{dynamics}", "--steps", steps, "--seeds", seeds,
+                              checkout=checkout)
 
 
 def main() -> None:
