@@ -67,6 +67,25 @@ def test_the_fit_recovers_a_mechanical_model_from_its_own_trajectories():
     np.testing.assert_allclose(fit.lengths, [1.0], atol=1e-6)
 
 
+def test_the_equation_residuals_tell_the_models_own_dynamics_from_anothers():
+    """On the model's own trajectories its step equation holds at every step; on those of a
+    rod twice as stiff it leaves a residual of the order of the inertial term."""
+    rng = np.random.default_rng(2)
+    true = _known_model(rng)
+    points, tensions = _trajectories(true, rng, 4, 120)
+    fit = MechanicalStrainModel.fit_arrays(points, tensions, dt=0.01, num_segments=1,
+                                           points_per_segment=10, gravity=true.gravity,
+                                           smoothing=0)
+    residual, inertial = fit.equation_residuals(points, tensions)
+    assert residual.shape == inertial.shape == (4, 119, fit.kinematics.nz)
+    own = np.sqrt(np.mean(residual ** 2)) / np.sqrt(np.mean(inertial ** 2))
+    stiffer = MechanicalStrainModel(true.kinematics, true.lengths, true.D, 2 * true.K, true.B,
+                                    true.b, true.gravity, true.dt)
+    residual, inertial = fit.equation_residuals(*_trajectories(stiffer, rng, 4, 120))
+    other = np.sqrt(np.mean(residual ** 2)) / np.sqrt(np.mean(inertial ** 2))
+    assert own < 0.05 and other > 0.3, (own, other)
+
+
 def test_the_rollouts_input_sensitivity_is_exact_at_the_first_step():
     rng = np.random.default_rng(1)
     model = _known_model(rng)

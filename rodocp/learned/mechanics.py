@@ -319,6 +319,22 @@ class MechanicalStrainModel(FittedOnData):
                     errs[h].append(float(np.sqrt(np.mean(e.reshape(-1, 3) ** 2) * 3)))
         return {f"h{h}_rms_mm": 1e3 * float(np.median(e)) for h, e in errs.items() if e}
 
+    def equation_residuals(self, points: np.ndarray, tensions: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """The fitted step equation on trajectories of measured points (N, T+1, P·S, 3) and
+        their tensions (N, T+1, m), at every step k → k + 1 with k ≥ 1: its residual and its
+        inertial term (the regression's target), each (N, T − 1, nz), in the model's own
+        smoothing. Where the residual is large against the inertial term, the model's class
+        does not hold the data's dynamics there."""
+        from rodocp.learned.model import dataset_strains
+
+        Z, _ = dataset_strains(self.kinematics, np.asarray(points, float), self.lengths)
+        U = np.asarray(tensions, float)[:, 1:]
+        X, target = self._regression(Z, U, self.provenance.get("smoothing", 9))
+        theta = np.hstack([self.D, self.K, -self.B, -self.b[:, None]])
+        shape = (len(Z), Z.shape[1] - 2, self.kinematics.nz)
+        return (X @ theta.T - target).reshape(shape), target.reshape(shape)
+
     def _regression(self, Z: np.ndarray, U: np.ndarray, smoothing: int
                     ) -> tuple[np.ndarray, np.ndarray]:
         """The step's own equation at every step k → k + 1 with k ≥ 1 (module docstring):
