@@ -48,7 +48,7 @@ def cell(robot, data, early: int, held_out: int) -> dict:
     from rodocp.learned.mechanics import MechanicalStrainModel
 
     P, U = data.array("points"), data.array("tensions")
-    train, test = slice(0, len(P) - held_out), slice(len(P) - held_out, None)
+    train = slice(0, len(P) - held_out)
     common = {"dt": float(data.settings["dt"]), "num_segments": robot.num_segments,
               "points_per_segment": int(data.settings["points_per_segment"]),
               "gravity": robot.gravity, "validation_trajectories": held_out}
