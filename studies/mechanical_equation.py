@@ -67,7 +67,9 @@ def cell(robot, data, early: int, held_out: int) -> dict:
                                                 inertial[:, :early - 1]),
                   "equation_share_late": share(residual[:, early - 1:],
                                                inertial[:, early - 1:]),
-                  "held_out": whole.provenance["validation"]},
+                  "held_out": whole.provenance["validation"],
+                  "fit_share": whole.provenance["equation_rms"]
+                  / whole.provenance["equation_target_rms"]},
         "first_steps": {"steps": early, "equation_share": share(r1, i1),
                         "held_out": first.provenance["validation"],
                         "stiffness_diagonal": np.diag(first.K).tolist()},
@@ -127,24 +129,29 @@ def main(argv=None) -> int:
     parser.add_argument("--segments", default="1,2,3")
     parser.add_argument("--trajectories", type=int, default=40)
     parser.add_argument("--held-out", type=int, default=4)
+    parser.add_argument("--trajectory-steps", type=int, default=250,
+                        help="steps of every collected trajectory")
     parser.add_argument("--early-steps", type=int, default=60,
                         help="the first steps of every trajectory, fitted on their own")
     args = parser.parse_args(argv)
-    if not 2 < args.early_steps < 250:
-        parser.error(f"--early-steps must be in 3..249, got {args.early_steps}")
-    settings = CollectionSettings(trajectories=args.trajectories, steps=250, seed=1,
-                                  noise_mm=0.0)
+    if not 2 < args.early_steps < args.trajectory_steps:
+        parser.error(f"--early-steps must be in 3..{args.trajectory_steps - 1}, "
+                     f"got {args.early_steps}")
+    if not 0 < args.held_out < args.trajectories:
+        parser.error(f"--held-out must be in 1..{args.trajectories - 1}, got {args.held_out}")
+    settings = CollectionSettings(trajectories=args.trajectories, steps=args.trajectory_steps,
+                                  seed=1, noise_mm=0.0)
     cells = []
     for n in (int(s) for s in args.segments.split(",")):
         robot = study_robot(n, args.dynamics)
         path = Path(args.data) / f"mechanical_equation_{robot.name}_{robot.dynamics}_" \
-                                 f"{args.trajectories}.zarr"
+                                 f"{args.trajectories}x{args.trajectory_steps}.zarr"
         collect(robot, path, settings, progress=False, resume=path.exists())
         cells.append(cell(robot, TrajectoryDataset(path), args.early_steps, args.held_out))
     results = {"command": command(argv), "dynamics": args.dynamics, "noise_mm": 0.0,
                "early_steps": args.early_steps,
                "data": {"trajectories": args.trajectories, "held_out": args.held_out,
-                        "steps": 250, "seed": 1, "dt": settings.dt},
+                        "steps": args.trajectory_steps, "seed": 1, "dt": settings.dt},
                "cells": cells}
     write_results(results_folder(args), "mechanical_equation", results, plot)
     return 0

@@ -305,6 +305,31 @@ def test_strain_model_structure_study_agrees_with_the_models_recorded_errors(tmp
     assert loops["linear ARX"]["region_switches"] == [0]
 
 
+def test_the_mechanical_equation_study_measures_the_fitted_models_own_residual(tmp_path,
+                                                                            monkeypatch):
+    monkeypatch.setenv("RODOCP_NO_COMPILE", "1")  # the kinematics in the CasADi VM
+    results = tmp_path / "results"
+    run_study("mechanical_equation.py", ["--data", str(tmp_path / "data"), *PAPER, "--segments",
+                                         "1", "--trajectories", "6", "--held-out", "1",
+                                         "--trajectory-steps", "80", "--early-steps", "30",
+                                         "--results", str(results)], monkeypatch)
+    out = json.loads((results / "mechanical_equation.json").read_text())
+    (cell,) = out["cells"]
+    whole = cell["whole"]
+    # the residual of the trajectories it was fitted on is the fit's own
+    assert whole["equation_share"] == pytest.approx(whole["fit_share"], rel=1e-6)
+    assert 0 < whole["equation_share_early"] and 0 < whole["equation_share_late"]
+    assert set(whole["held_out"]) == {"h10_rms_mm", "h25_rms_mm", "h50_rms_mm"}
+    assert len(cell["frame_share_median"]) == len(cell["acceleration_median_m_s2"]) == 79
+    assert cell["first_steps"]["steps"] == 30 and cell["first_steps"]["equation_share"] > 0
+    assert (results / "mechanical_equation.png").is_file()
+    monkeypatch.setattr(sys, "argv", ["mechanical_equation.py", "--early-steps", "90",
+                                      "--trajectory-steps", "80"])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(STUDIES / "mechanical_equation.py"), run_name="__main__")
+    assert exit_.value.code == 2
+
+
 def test_control_quality_study_reports_mm_per_controller_and_resumes(tmp_path, monkeypatch):
     data, results = tmp_path / "data", tmp_path / "results"
     argv = ["--data", str(data), *PAPER, "--scenario", "mismatch", "--segments", "1",
