@@ -8,7 +8,8 @@ robot without sensor noise:
 
 * the model fitted on the whole trajectories: the residual's share over all steps, over the
   first ``--early-steps`` and over the rest, and its held-out open-loop errors;
-* the same model class fitted on the first ``--early-steps`` of every trajectory only;
+* the same model class fitted on the first ``--early-steps`` of every trajectory only (its
+  held-out errors are on the held-out trajectories' first steps, the gentle part);
 * the measured points' accelerations (second differences of the points), whose spikes are
   the rod's whip events, against the residual per frame.
 
