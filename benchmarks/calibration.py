@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from rodocp.calibrate import (
     _differences,
     _jacobian,
     _names,
+    _residual_at,
     calibrate,
 )
 from rodocp.collect import CollectionSettings, collect
@@ -73,7 +75,8 @@ def main() -> None:
             window = (points[:args.trajectories], tensions[:args.trajectories], args.steps,
                       data.settings["points_per_segment"], data.settings["dt"])
             _jacobian(nominal, names, x, *window)  # compiles the sensitivities, once
-            t_fd, J_fd = timed(_differences, args.repeats, nominal, names, x, *window)
+            t_fd, J_fd = timed(_differences, args.repeats,
+                               partial(_residual_at, nominal, names, window), x)
             t_s, (J_s, _) = timed(_jacobian, args.repeats, nominal, names, x, *window)
             gap = float(np.abs(J_s - J_fd).max() / np.abs(J_s).max())
             fits = {}

@@ -24,12 +24,21 @@ error is above :data:`UNIDENTIFIABLE` of its value (an offset: above
 quasi-static rod the curvature is τ r / (E I): Young's modulus and the offsets trade off
 there, and the offsets come out unidentifiable. The held-out trajectories give the fit's error
 on data it did not see, against the nominal robot's.
+
+The windows are independent: ``workers`` processes simulate them (and their sensitivities) in
+parallel, to the same bits as one. A ``checkpoint`` file keeps the best parameters found so
+far, so that a calibration stopped by a crash or a lost machine resumes from them.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import time
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -138,6 +147,9 @@ class Calibration:
     difference_fallbacks: int = 0
     """Windows whose Jacobian fell back to forward differences: a step needed the
     simulator's backward-Euler sub-steps, which the sensitivities do not follow."""
+    resumed_after: int = 0
+    """Evaluations of the residual made before the calibration resumed from its checkpoint
+    (0: it ran in one go); ``evaluations`` counts them too."""
 
     def record(self) -> dict:
         """JSON-able: every parameter with its nominal and fitted value and standard error."""
@@ -154,6 +166,7 @@ class Calibration:
                 "status": self.status, "evaluations": self.evaluations,
                 "jacobian_evaluations": self.jacobian_evaluations,
                 "difference_fallbacks": self.difference_fallbacks,
+                "resumed_after": self.resumed_after,
                 "seconds": round(self.seconds, 1), "settings": self.settings.record()}
 
 
@@ -234,6 +247,12 @@ def _residual(robot: Robot, points: np.ndarray, tensions: np.ndarray, steps: int
     return out.ravel()
 
 
+def _residual_at(nominal: Robot, names, windows: tuple, x: np.ndarray) -> np.ndarray:
+    """:func:`_residual` of the nominal robot with the parameters ``x`` (``windows``: its
+    arguments after the robot)."""
+    return _residual(_robot(nominal, names, x), *windows)
+
+
 _DIFF_STEP = 1e-4
 """Forward-difference step of ``jacobian="differences"``, relative (SciPy's ``diff_step``)."""
 
@@ -270,22 +289,22 @@ def _jacobian(nominal: Robot, names, x: np.ndarray, points: np.ndarray, tensions
             J[i] = out.sensitivity  # zero after a failed step, where the residual is constant
             continue
         fallbacks += 1
-        J[i] = _differences(nominal, names, x, points[i:i + 1], tensions[i:i + 1], steps,
-                            points_per_segment, dt).reshape(steps, -1, len(names))
+        window = (points[i:i + 1], tensions[i:i + 1], steps, points_per_segment, dt)
+        J[i] = _differences(partial(_residual_at, nominal, names, window),
+                            x).reshape(steps, -1, len(names))
     return J.reshape(-1, len(names)), fallbacks
 
 
-def _differences(nominal: Robot, names, x: np.ndarray, *windows) -> np.ndarray:
-    """∂:func:`_residual`/∂x by forward differences, as the least squares' ``"2-point"``
-    Jacobian with ``diff_step`` :data:`_DIFF_STEP` takes them (``windows``: the residual's
-    arguments after the robot)."""
-    r0 = _residual(_robot(nominal, names, x), *windows)
-    J = np.zeros((r0.size, len(names)))
-    for j in range(len(names)):
+def _differences(residual, x: np.ndarray, r0: np.ndarray | None = None) -> np.ndarray:
+    """∂ residual/∂x by forward differences of step :data:`_DIFF_STEP` · max(1, |x|) (SciPy's
+    ``"2-point"`` with ``diff_step``), from ``residual(x) = r0`` if given."""
+    r0 = residual(x) if r0 is None else r0
+    J = np.zeros((r0.size, len(x)))
+    for j in range(len(x)):
         h = _DIFF_STEP * max(1.0, abs(x[j]))
         xj = x.copy()
         xj[j] += h
-        J[:, j] = (_residual(_robot(nominal, names, xj), *windows) - r0) / h
+        J[:, j] = (residual(xj) - r0) / h
     return J
 
 
@@ -317,8 +336,89 @@ def _unidentifiable(names, J: np.ndarray, std: np.ndarray, std_x: np.ndarray) ->
     return out
 
 
+class _Windows:
+    """The training windows' residual and Jacobian, split over ``workers`` processes (spawned
+    once per calibration; each part is a contiguous block of windows, so that the pieces join
+    in :func:`_residual`'s order)."""
+
+    def __init__(self, nominal: Robot, names, points: np.ndarray, tensions: np.ndarray, args,
+                 workers: int):
+        self.nominal, self.names, self.points, self.tensions, self.args = \
+            nominal, names, points, tensions, args
+        bounds = np.linspace(0, len(points), min(workers, len(points)) + 1).round().astype(int)
+        self.parts = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        self.pool = None
+        if len(self.parts) > 1:
+            import concurrent.futures as cf
+            import multiprocessing
+
+            # workers import rodocp, which limits BLAS to one thread (see rodocp/__init__.py)
+            self.pool = cf.ProcessPoolExecutor(len(self.parts),
+                                               mp_context=multiprocessing.get_context("spawn"))
+
+    def _map(self, fn, *head):
+        if self.pool is None:
+            return [fn(*head, self.points, self.tensions, *self.args)]
+        futures = [self.pool.submit(fn, *head, self.points[s], self.tensions[s], *self.args)
+                   for s in self.parts]
+        return [f.result() for f in futures]
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate(self._map(_residual, _robot(self.nominal, self.names, x)))
+
+    def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, int]:
+        parts = self._map(_jacobian, self.nominal, self.names, x)
+        return np.concatenate([J for J, _ in parts]), sum(n for _, n in parts)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+
+class _Checkpoint:
+    """The best parameters a calibration has found so far, in a JSON file, under a key of the
+    nominal robot, the settings and the training data (never a path), so that a stopped
+    calibration resumes from them and a file of another one is refused. The cap on the
+    evaluations is not in the key: a calibration that ran out of them may resume with more."""
+
+    def __init__(self, path: str | Path | None, nominal: Robot, settings: CalibrationSettings,
+                 points: np.ndarray, tensions: np.ndarray):
+        self.path = None if path is None else Path(path)
+        digest = hashlib.sha256()
+        what = {k: v for k, v in settings.record().items() if k != "max_evaluations"}
+        digest.update(json.dumps([nominal.spec_hash(), what]).encode())
+        for a in (points, tensions):
+            digest.update(np.ascontiguousarray(a, float).tobytes())
+        self.key = digest.hexdigest()[:16]
+        self.state: dict | None = None
+        if self.path is not None and self.path.is_file():
+            try:
+                state = json.loads(self.path.read_text())
+            except (OSError, ValueError) as err:
+                raise ValueError(f"checkpoint {self.path} cannot be read ({err}): remove "
+                                 "it") from None
+            if state.get("key") != self.key:
+                raise ValueError(f"checkpoint {self.path} is of another calibration (another "
+                                 "robot, settings or data): remove it or name another file")
+            self.state = state
+
+    def save(self, x: np.ndarray, cost: float, evaluations: int, jacobians: int,
+             nominal_rms_mm: float, seconds: float) -> None:
+        self.state = {"key": self.key, "x": [float(v) for v in x], "cost": float(cost),
+                      "evaluations": evaluations, "jacobians": jacobians,
+                      "nominal_rms_mm": nominal_rms_mm,
+                      "seconds": round(seconds, 1)}
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(json.dumps(self.state, indent=1) + "\n")
+        os.replace(tmp, self.path)  # a crash mid-write leaves the last whole checkpoint
+
+
 def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = None, *,
-              progress: bool = False) -> Calibration:
+              progress: bool = False, workers: int = 1,
+              checkpoint: str | Path | None = None) -> Calibration:
     """Fit ``nominal``'s physical parameters to ``dataset`` (module docstring).
 
     Parameters
@@ -332,6 +432,12 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
         What to fit, on how much data (default :class:`CalibrationSettings`).
     progress
         Print a line per evaluation of the residual.
+    workers
+        Processes that simulate the training windows in parallel (the result is the same).
+    checkpoint
+        A JSON file that keeps the best parameters found so far after every evaluation. If it
+        exists (from a calibration that was stopped), the calibration resumes from it, within
+        what is left of ``settings.max_evaluations``.
 
     Returns
     -------
@@ -340,12 +446,15 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
     Raises
     ------
     ValueError
-        For a data set of another topology, or too few trajectories or steps.
+        For a data set of another topology, too few trajectories or steps, fewer than one
+        worker, or a checkpoint of another calibration.
     """
     from scipy.optimize import least_squares
 
     from rodocp.rod.parameters import topology
 
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     settings = settings or CalibrationSettings()
     robot_record = dataset.attrs.get("robot", {})
     meta = dataset.settings
@@ -374,32 +483,61 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
     train = slice(0, settings.trajectories)
     test = slice(len(points) - settings.held_out, len(points))
     args = (settings.steps, meta["points_per_segment"], meta["dt"])
-    calls = [0]
+    saved = _Checkpoint(checkpoint, nominal, settings, points[train], tensions[train])
+    earlier = saved.state or {"evaluations": 0, "seconds": 0.0}
+    calls = [earlier["evaluations"]]
+    jacobians, fallbacks = [earlier.get("jacobians", 0)], [0]
+    last: dict = {}
     t0 = time.perf_counter()
+    windows = _Windows(nominal, names, points[train], tensions[train], args, workers)
+
+    def rms_mm(r):
+        return float(1e3 * np.sqrt(np.mean(r ** 2)))
+
+    def keep(x, r):
+        """Remember ``x``'s residual; checkpoint ``x`` if it is the best so far."""
+        last["x"], last["r"] = x.copy(), r
+        cost = 0.5 * float(r @ r)
+        if saved.state is None or cost < saved.state["cost"]:
+            nominal_rms = rms_mm(r) if saved.state is None else saved.state["nominal_rms_mm"]
+            saved.save(x, cost, calls[0], jacobians[0], nominal_rms,
+                       earlier["seconds"] + time.perf_counter() - t0)
 
     def residual(x):
         calls[0] += 1
-        r = _residual(_robot(nominal, names, x), points[train], tensions[train], *args)
+        r = windows.residual(x)
         if progress:
-            print(f"calibrate {nominal.name}: evaluation {calls[0]}, RMS "
-                  f"{1e3 * np.sqrt(np.mean(r ** 2)):.3g} mm", flush=True)
+            print(f"calibrate {nominal.name}: evaluation {calls[0]}, RMS {rms_mm(r):.3g} mm",
+                  flush=True)
+        keep(x, r)
         return r
 
-    fallbacks = [0]
-
     def jacobian(x):
-        J, n = _jacobian(nominal, names, x, points[train], tensions[train], *args)
+        jacobians[0] += 1
+        if settings.jacobian == "differences":
+            r0 = last["r"] if np.array_equal(last.get("x"), x) else windows.residual(x)
+            return _differences(windows.residual, x, r0)
+        J, n = windows.jacobian(x)
         fallbacks[0] += n
         return J
 
-    x0 = np.zeros(len(names))
-    r0 = residual(x0)
-    # tight tolerances: along a valley of two parameters that trade off (Young's modulus and
-    # the offsets of the paper's quasi-static rod) the default ones stop short of the minimum
-    fit = least_squares(residual, x0, method="trf", max_nfev=settings.max_evaluations,
-                        ftol=1e-12, xtol=1e-12, gtol=1e-12,
-                        **({"jac": jacobian} if settings.jacobian == "sensitivity" else
-                           {"jac": "2-point", "diff_step": _DIFF_STEP}))
+    try:
+        if saved.state is None:
+            x0 = np.zeros(len(names))
+            keep(x0, windows.residual(x0))  # the nominal robot's error, for the report
+        else:
+            x0 = np.array(saved.state["x"], float)
+            if progress:
+                print(f"calibrate {nominal.name}: resumed from its checkpoint after "
+                      f"{earlier['evaluations']} evaluations", flush=True)
+        # tight tolerances: along a valley of two parameters that trade off (Young's modulus
+        # and the offsets of the paper's quasi-static rod) the default ones stop short of the
+        # minimum
+        fit = least_squares(residual, x0, jac=jacobian, method="trf",
+                            max_nfev=max(1, settings.max_evaluations - calls[0]),
+                            ftol=1e-12, xtol=1e-12, gtol=1e-12)
+    finally:
+        windows.close()
     J, r = fit.jac, fit.fun
     dof = max(r.size - len(names), 1)
     sigma2 = 2.0 * fit.cost / dof
@@ -416,17 +554,15 @@ def calibrate(nominal: Robot, dataset, settings: CalibrationSettings | None = No
     unidentifiable = _unidentifiable(names, J, std, std_x)
     held = None
     if settings.held_out:
-        before = _residual(nominal, points[test], tensions[test], *args)
-        after = _residual(robot, points[test], tensions[test], *args)
-        held = (float(1e3 * np.sqrt(np.mean(before ** 2))),
-                float(1e3 * np.sqrt(np.mean(after ** 2))))
+        held = (rms_mm(_residual(nominal, points[test], tensions[test], *args)),
+                rms_mm(_residual(robot, points[test], tensions[test], *args)))
     if topology(robot) != topology(nominal):  # parameters only: the compiled code is shared
         raise RuntimeError("the calibration changed the robot's topology")
     return Calibration(
         robot=replace(robot, name=f"{nominal.name}_calibrated"), names=[n for n, _, _ in names],
         nominal=base, values=values, std=std, unidentifiable=unidentifiable,
-        train_rms_mm=(float(1e3 * np.sqrt(np.mean(r0 ** 2))),
-                      float(1e3 * np.sqrt(np.mean(r ** 2)))),
-        held_out_rms_mm=held, status=str(fit.message), evaluations=int(fit.nfev),
-        seconds=time.perf_counter() - t0, settings=settings,
-        jacobian_evaluations=int(fit.njev or 0), difference_fallbacks=fallbacks[0])
+        train_rms_mm=(saved.state["nominal_rms_mm"], rms_mm(r)), held_out_rms_mm=held,
+        status=str(fit.message),
+        evaluations=calls[0], seconds=earlier["seconds"] + time.perf_counter() - t0,
+        settings=settings, jacobian_evaluations=jacobians[0],
+        difference_fallbacks=fallbacks[0], resumed_after=earlier["evaluations"])

@@ -9,13 +9,15 @@ whether the calibration called it identifiable.
 
     python studies/calibration.py --data DATA --segments 1,2 --true-robots 0,1,2
 
-Writes ``calibration.json`` and ``.png`` into the dynamics' results folder.
+Writes ``calibration.json`` and ``.png`` into the dynamics' results folder. While a cell
+runs, its best parameters so far are kept in ``logs/calibration_<robot>_true<k>.json`` there
+(commit it to carry a long cell over to another machine): a re-run resumes from it, and it is
+removed once the cell is written.
 """
 
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -31,17 +33,25 @@ TARGETS = {"youngs_modulus": 1.0, "length": 0.2, "offset": 0.2, "bending_damping
 """Issue #47's targets: % for Young's modulus, lengths and damping, mm for the offsets."""
 
 
-def one(data: Path, segments: int, dynamics: str, k: int, trajectories: int, settings) -> dict:
-    """Calibrate the nominal robot on true robot ``k``'s data; every parameter's error."""
+def checkpoint_path(folder: Path, robot: str, k: int) -> Path:
+    """Where the cell of ``robot`` on true robot ``k`` keeps its progress."""
+    return folder / "logs" / f"calibration_{robot}_true{k}.json"
+
+
+def one(data: Path, segments: int, dynamics: str, k: int, trajectories: int, settings, *,
+        workers: int = 1, folder: Path | None = None) -> dict:
+    """Calibrate the nominal robot on true robot ``k``'s data; every parameter's error (its
+    progress checkpointed in ``folder``, if given)."""
     from rodocp.dataset import TrajectoryDataset
 
     nominal = study_robot(segments, dynamics)
     w = world("realistic", k)
     true = w.true_robot(nominal)
     ensure_true_data(data, true, w, trajectories)
-    t0 = time.perf_counter()
     fit = calibrate(nominal, TrajectoryDataset(data_path(data, true, w, trajectories), true),
-                    settings)
+                    settings, workers=workers, progress=True,
+                    checkpoint=None if folder is None else checkpoint_path(folder, nominal.name,
+                                                                           k))
     truth = _values(true, _names(nominal, settings.parameters))
     params = {}
     for name, value, std, drawn in zip(fit.names, fit.values, fit.std, truth, strict=True):
@@ -54,11 +64,15 @@ def one(data: Path, segments: int, dynamics: str, k: int, trajectories: int, set
                         "unit": "mm" if offset else "%", "target": TARGETS[kind],
                         "met": bool(abs(error) <= TARGETS[kind]),
                         "identifiable": name not in fit.unidentifiable}
-    return {"robot": nominal.name, "true_robot": k, "seconds": round(time.perf_counter() - t0, 1),
+    # the calibration's own time, over every run of it when it resumed from its checkpoint
+    return {"robot": nominal.name, "true_robot": k, "seconds": round(fit.seconds, 1),
+            "workers": workers,
             "parameters": params, "unidentifiable": fit.unidentifiable,
             "train_rms_mm": fit.train_rms_mm, "held_out_rms_mm": fit.held_out_rms_mm,
             "status": fit.status, "evaluations": fit.evaluations,
-            "jacobian_evaluations": fit.jacobian_evaluations, "settings": settings.record()}
+            "jacobian_evaluations": fit.jacobian_evaluations,
+            **({"resumed_after": fit.resumed_after} if fit.resumed_after else {}),
+            "settings": settings.record()}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -105,6 +119,8 @@ def main(argv=None) -> int:
                         help="trajectories of each true robot's data set (the comparison's)")
     parser.add_argument("--jacobian", choices=JACOBIANS, default=CALIBRATION_SETTINGS.jacobian,
                         help="the least squares' Jacobian (rodocp.calibrate)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes that simulate the calibration's windows in parallel")
     parser.set_defaults(plot_only=False, interrupted=[])  # no run log: every run is this one
     args = parser.parse_args(argv)
     settings = replace(CALIBRATION_SETTINGS, trajectories=args.trajectories,
@@ -112,7 +128,8 @@ def main(argv=None) -> int:
     cells = []
     for n in (int(s) for s in args.segments.split(",")):
         for k in (int(s) for s in args.true_robots.split(",")):
-            cell = one(Path(args.data), n, args.dynamics, k, args.data_trajectories, settings)
+            cell = one(Path(args.data), n, args.dynamics, k, args.data_trajectories, settings,
+                       workers=args.workers, folder=results_folder(args))
             worst = {kind: max(abs(p["error"]) for name, p in cell["parameters"].items()
                                if name.endswith(kind)) for kind in TARGETS}
             print(f"{cell['robot']}, true robot {k}: {cell['seconds']:.0f} s; worst error "
@@ -134,6 +151,8 @@ def main(argv=None) -> int:
                "data_trajectories": args.data_trajectories, "targets": TARGETS, "cells": cells,
                "all_met": all(p["met"] for c in cells for p in c["parameters"].values())}
     write_results(results_folder(args), "calibration", results, plot)
+    for c in cells:
+        checkpoint_path(results_folder(args), c["robot"], c["true_robot"]).unlink(missing_ok=True)
     return 0
 
 

@@ -59,6 +59,58 @@ def test_the_calibration_recovers_the_true_robots_parameters(inertial_data, jaco
         true.segments[0].length, rel=1e-6)
 
 
+def test_parallel_windows_calibrate_to_the_same_bits(inertial_data):
+    nominal, _, path = inertial_data
+    settings = CalibrationSettings(trajectories=3, held_out=1, steps=30, max_evaluations=4)
+    one = calibrate(nominal, TrajectoryDataset(path), settings)
+    two = calibrate(nominal, TrajectoryDataset(path), settings, workers=2)
+    np.testing.assert_array_equal(two.values, one.values)
+    np.testing.assert_array_equal(two.std, one.std)
+    assert two.train_rms_mm == one.train_rms_mm and two.evaluations == one.evaluations
+
+
+@pytest.mark.parametrize("jacobian", JACOBIANS)
+def test_a_stopped_calibration_resumes_from_its_checkpoint(inertial_data, tmp_path,
+                                                           monkeypatch, jacobian):
+    import rodocp.calibrate as cal
+
+    nominal, true, path = inertial_data
+    settings = CalibrationSettings(trajectories=3, held_out=1, steps=60, jacobian=jacobian)
+    whole = calibrate(nominal, TrajectoryDataset(path), settings)
+    checkpoint = tmp_path / "progress.json"
+    residual, calls = cal._Windows.residual, []
+    # the nominal residual, then two iterations of the least squares (forward differences:
+    # a simulation per parameter and Jacobian)
+    crash_after = 4 if jacobian == "sensitivity" else 17
+
+    def crashing(self, x):
+        calls.append(1)
+        if len(calls) > crash_after:
+            raise KeyboardInterrupt
+        return residual(self, x)
+
+    monkeypatch.setattr(cal._Windows, "residual", crashing)
+    with pytest.raises(KeyboardInterrupt):
+        calibrate(nominal, TrajectoryDataset(path), settings, checkpoint=checkpoint)
+    saved = json.loads(checkpoint.read_text())
+    assert 1 <= saved["evaluations"] < whole.evaluations
+    assert "/" not in json.dumps(saved)  # no path in it
+    monkeypatch.setattr(cal._Windows, "residual", residual)
+    resumed = calibrate(nominal, TrajectoryDataset(path), settings, checkpoint=checkpoint)
+    assert resumed.resumed_after == saved["evaluations"]
+    assert resumed.evaluations > resumed.resumed_after
+    assert resumed.train_rms_mm[0] == whole.train_rms_mm[0]  # the nominal error, kept
+    np.testing.assert_allclose(resumed.values, whole.values, rtol=1e-6)
+    assert resumed.record()["resumed_after"] == saved["evaluations"]
+    other = CalibrationSettings(trajectories=3, held_out=1, steps=50, jacobian=jacobian)
+    with pytest.raises(ValueError, match="checkpoint .* is of another calibration"):
+        calibrate(nominal, TrajectoryDataset(path), other, checkpoint=checkpoint)
+    more = CalibrationSettings(trajectories=3, held_out=1, steps=60, jacobian=jacobian,
+                               max_evaluations=40)  # more evaluations: the same calibration
+    assert calibrate(nominal, TrajectoryDataset(path), more,
+                     checkpoint=checkpoint).resumed_after >= saved["evaluations"]
+
+
 def test_what_the_data_cannot_separate_is_reported(true_data):
     """The paper's quasi-static rod bends by τ r / (E I): its data fix only the ratio of the
     tendon offsets to Young's modulus."""
@@ -98,6 +150,8 @@ def test_the_calibrate_command_writes_a_toml_every_command_reads(true_data, tmp_
     (["--trajectories", "9"], "the calibration needs 10 (9 + 1 held out)"),
     (["--dynamics", "full"], "the data set holds the paper's dynamics, tendon_1seg has the "
                              "full dynamics"),
+    (["--workers", "0"], "workers must be an integer >= 1"),
+    (["--checkpoint", "progress.txt"], "--checkpoint: expected a file ending in .json"),
 ])
 def test_bad_calibrations_are_one_line(true_data, tmp_path, capsys, argv, message):
     _, _, path = true_data

@@ -45,6 +45,11 @@ def add_parser(sub) -> None:
                    help="the least squares' Jacobian: the exact sensitivities from the "
                         "compiled code, or forward differences (one simulation per parameter) "
                         f"(default {d.jacobian})")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes that simulate the training windows in parallel (default 1)")
+    p.add_argument("--checkpoint",
+                   help="a .json file that keeps the best parameters so far; if it exists, "
+                        "the calibration resumes from it")
     p.add_argument("--report", help="also write the calibration's numbers to this .json file")
     p.set_defaults(func=cmd_calibrate)
 
@@ -57,6 +62,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     robot = load_robot_from_args(args, controlled=True)
     out = output_path(args.out, (".toml",), "--out")
     report = output_path(args.report, (".json",), "--report")
+    checkpoint = output_path(args.checkpoint, (".json",), "--checkpoint")
     try:
         settings = CalibrationSettings(
             parameters=tuple(p.strip() for p in args.parameters.split(",") if p.strip()),
@@ -68,7 +74,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise UserError(f"data set {args.data} not found")
     try:
         data = TrajectoryDataset(args.data)
-        result = calibrate(robot, data, settings, progress=True)
+        result = calibrate(robot, data, settings, progress=True, workers=args.workers,
+                           checkpoint=checkpoint)
     except (DatasetError, ValueError) as err:
         raise UserError(str(err)) from None
     print(f"{robot.name}: {result.status} after {result.evaluations} evaluations and "
