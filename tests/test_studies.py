@@ -427,6 +427,8 @@ def test_the_calibration_study_compares_every_fitted_parameter_with_the_drawn_on
     e = cell["parameters"]["segment0.youngs_modulus"]
     assert e["error"] == pytest.approx(100 * (e["fitted"] - e["true"]) / e["true"])
     assert (results / "calibration.png").is_file() and out["commands"]
+    assert cell["workers"] == 1 and "resumed_after" not in cell
+    assert not list(results.glob("logs/calibration_*.json"))  # the cell's checkpoint, removed
 
 
 def test_the_terminal_cost_study_recomputes_its_committed_1_segment_run(monkeypatch):
